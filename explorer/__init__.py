@@ -1,0 +1,1 @@
+"""Everything around the engine: the PyVista reference, comparison metrics, autograder, app."""
