@@ -1,0 +1,94 @@
+"""Stage 5 — depth: from many fragments per pixel to one visible fragment.
+
+- ``minimal`` pipeline (no z test): every fragment is written, so the LAST one drawn wins —
+  whatever its depth. Draw order = face order in the scene (see ``RasterTriangles.key``).
+- ``zbuffer``: a fragment is written only if it is NEARER (smaller window depth) than what the
+  pixel holds: the nearest wins; at exactly equal depth the first drawn wins (OpenGL's GL_LESS).
+
+Both also count the fragments each pixel received (``coverage``: the overdraw).
+
+Fast path: one packed int64 key per fragment — depth quantised to the high bits, draw key in the
+low bits — and ``np.minimum.at`` resolves depth test and winner in one pass (``np.maximum.at`` on
+the draw key alone for the minimal pipeline). ``ufunc.at`` has defined semantics for repeated
+indices, unlike fancy assignment. The depth is quantised only to order fragments (>= 40 bits,
+~1e-12); the Frame's depth is recomputed in float64 for the winner.
+
+Readable path: ``resolve_in_order`` replays fragments in draw order, layer by layer, calling a
+``depth_test(z_new, z_old) -> bool`` — the substitutable stage of the raster homework.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+EMPTY = np.iinfo(np.int64).max  # "nothing drawn yet" in the z-buffer key buffer
+
+
+class DepthBuffer:
+    """Accumulates fragments chunk by chunk into per-pixel winners for an image of P pixels.
+
+    ``key_bits``: bits of the draw key (parent_face * MAX_SUB + sub) — the rest of the 63 bits hold
+    the quantised depth.
+    """
+
+    def __init__(self, n_pixels: int, key_bits: int, z_test: bool):
+        self.z_test = z_test
+        self.key_bits = key_bits
+        self.depth_scale = float((1 << (63 - key_bits)) - 1)
+        self.best = np.full(n_pixels, EMPTY if z_test else -1, dtype=np.int64)
+        self.coverage = np.zeros(n_pixels, dtype=np.int64)
+
+    def add(self, pix: np.ndarray, z: np.ndarray, draw_key: np.ndarray) -> None:
+        """``pix`` (N,) int64 pixel index; ``z`` (N,) float64 in [0, 1]; ``draw_key`` (N,) int64."""
+        self.coverage += np.bincount(pix, minlength=len(self.coverage))
+        if self.z_test:
+            zq = (z * self.depth_scale).astype(np.int64)
+            np.minimum.at(self.best, pix, (zq << self.key_bits) | draw_key)
+        else:
+            np.maximum.at(self.best, pix, draw_key)
+
+    def winners(self) -> np.ndarray:
+        """(P,) int64 draw key of the visible fragment per pixel, -1 where nothing was drawn."""
+        if not self.z_test:
+            return self.best.copy()
+        mask = np.int64((1 << self.key_bits) - 1)
+        return np.where(self.best == EMPTY, -1, self.best & mask)
+
+
+def depth_test_less(z_new: np.ndarray, z_old: np.ndarray) -> np.ndarray:
+    """The z-buffer test: a fragment passes when it is strictly nearer than the stored depth."""
+    return z_new < z_old
+
+
+def resolve_in_order(pix, z, draw_key, n_pixels: int, depth_test=depth_test_less):
+    """Readable resolve: replay fragments in draw order with an explicit depth buffer.
+
+    Fragments are sorted by (pixel, draw key); the k-th fragment of every pixel forms layer k, and
+    the layers are applied in order, each as one vectorised step:
+    ``passed = depth_test(z_new, z_buffer[pix])``, then the passing ones are written. The loop is
+    over layers (the maximum overdraw, a small number), never over pixels or fragments.
+
+    Returns (winner draw key (P,) int64 with -1 background, coverage (P,) int64,
+    passed (N,) bool per fragment in the input order).
+    """
+    order = np.lexsort((draw_key, pix))
+    p, zs, ks = pix[order], z[order], draw_key[order]
+    first = np.r_[True, p[1:] != p[:-1]]
+    start = np.flatnonzero(first)
+    layer = np.arange(len(p)) - np.repeat(start, np.diff(np.r_[start, len(p)]))
+    zbuf = np.ones(n_pixels)
+    winner = np.full(n_pixels, -1, dtype=np.int64)
+    passed = np.zeros(len(p), dtype=bool)
+    for k in range(int(layer.max()) + 1 if len(layer) else 0):
+        sel = np.flatnonzero(layer == k)
+        ok = np.asarray(depth_test(zs[sel], zbuf[p[sel]]), dtype=bool).reshape(-1)
+        if ok.shape != sel.shape:
+            raise ValueError(f"depth_test must return one bool per fragment: expected shape "
+                             f"{sel.shape}, got {ok.shape}")
+        win = sel[ok]
+        zbuf[p[win]] = zs[win]
+        winner[p[win]] = ks[win]
+        passed[win] = True
+    coverage = np.bincount(pix, minlength=n_pixels).astype(np.int64)
+    out_passed = np.empty_like(passed)
+    out_passed[order] = passed
+    return winner, coverage, out_passed

@@ -1,0 +1,227 @@
+"""The story of one pixel (``Frame.explain``), in the spirit of RenderDoc's pixel history.
+
+1. Every triangle whose coverage test passes at the pixel centre, in draw order, with its depth
+   and the depth-test verdict at the moment it was drawn (z-buffer), or "written" (minimal
+   pipeline, no test). Back faces removed by culling are listed too, as culled.
+2. For the visible fragment: face, barycentrics, depth, position, normal, and — at every shading
+   site of the mode (the pixel for Phong, the face centroid for flat, the three vertices for
+   Gouraud) — n, l, v, h, r, each dot product and each term, per light.
+
+It re-derives the fragments with the same stage functions the render used (exact integer edge
+tests), for this one pixel, vectorised over triangles: no fragment list is stored per frame.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import shade
+from .clip import MAX_SUB
+from .project import SUBPIXEL, setup_triangles
+from .rasterize import counter_clockwise, depth_planes
+
+
+@dataclass
+class PixelStory:
+    """``fragments``: list of dicts (draw order) with face, mesh, depth, verdict; ``visible``:
+    dict of the visible fragment's buffers or None; ``sites``: list of shading sites, each with
+    position, n, v and per-light vectors / dot products / terms; ``terms``: the pixel's terms as
+    the engine computed them (RGB lists); ``color`` and ``rgb8`` the final values."""
+
+    x: int
+    y: int
+    mode: str
+    fragments: list = field(default_factory=list)
+    visible: dict | None = None
+    sites: list = field(default_factory=list)
+    terms: dict = field(default_factory=dict)
+    color: list | None = None
+    rgb8: list | None = None
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in ("x", "y", "mode", "fragments", "visible", "sites",
+                                              "terms", "color", "rgb8", "note")}
+
+    def __str__(self):
+        out = [f"pixel ({self.x}, {self.y}) — mode {self.mode}"]
+        if not self.fragments:
+            out.append("  no fragment reached this pixel: background")
+        for f in self.fragments:
+            out.append(f"  fragment of face {f['face']} ({f['mesh']}), depth {f['depth']:.9f}: "
+                       f"{f['verdict']}")
+        if self.visible:
+            v = self.visible
+            out.append(f"visible: face {v['face']}, bary {_fmt(v['bary'])}, depth "
+                       f"{v['depth']:.9f}, {'front' if v['front'] else 'back'}-facing")
+            out.append(f"  position {_fmt(v['position'])}  normal {_fmt(v['normal'])}")
+        if self.note:
+            out.append(self.note)
+        for s in self.sites:
+            out.append(f"site {s['site']}: P {_fmt(s['P'])}  n {_fmt(s['n'])}  v {_fmt(s['v'])}"
+                       + (f"  weight {s['weight']:.4f}" if "weight" in s else ""))
+            out.append(f"  ambient {_fmt(s['ambient'])}")
+            for li in s["lights"]:
+                out.append(f"  light {li['light']}: l {_fmt(li['l'])}  h {_fmt(li['h'])}  "
+                           f"r {_fmt(li['r'])}  I {_fmt(li['I'])}")
+                out.append(f"    n·l {li['n.l']:.5f}  n·h {li['n.h']:.5f}  v·r {li['v.r']:.5f}"
+                           f"  -> diffuse {_fmt(li['diffuse'])}  specular {_fmt(li['specular'])}")
+        for k, t in self.terms.items():
+            out.append(f"{k:>12}: {_fmt(t)}")
+        if self.color is not None:
+            out.append(f"colour {_fmt(self.color)} -> rgb8 {self.rgb8}")
+        return "\n".join(out)
+
+
+def _fmt(v):
+    return "(" + ", ".join(f"{c:.4f}" for c in np.asarray(v, dtype=float).ravel()) + ")"
+
+
+def _list(a):
+    return [float(c) for c in np.asarray(a, dtype=float).ravel()]
+
+
+def _fragments_at(frame, px, py):
+    """All raster triangles covering snapped point (px, py): (keys, z, culled) in draw order."""
+    from .render import _simple_triangles  # the same gathering the render used
+
+    vert, proj, raster, fns = frame._vert, frame._proj, frame._raster, frame._fns
+    tris = [_simple_triangles(vert.faces, proj, frame._clip.simple), raster.subs]
+    found = []
+    for t in tris:
+        if len(t) == 0:
+            continue
+        inbox = ((t.X.min(axis=1) <= px) & (t.X.max(axis=1) >= px)
+                 & (t.Y.min(axis=1) <= py) & (t.Y.max(axis=1) >= py))
+        t = t.take(np.flatnonzero(inbox))
+        keep, degenerate, culled, _ = setup_triangles(t, frame.size,
+                                                      frame.options["cull_backfaces"])
+        t = t.take(np.flatnonzero(~degenerate))
+        culled = culled[~degenerate]
+        X, Y = counter_clockwise(t)
+        inside = np.ones(len(t), dtype=bool)
+        for k in range(3):
+            ax, ay, bx, by = X[:, k], Y[:, k], X[:, (k + 1) % 3], Y[:, (k + 1) % 3]
+            e = np.asarray(fns["edge_function"](ax, ay, bx, by, px, py))
+            owned = np.asarray(fns["owns_edge"](bx - ax, by - ay), dtype=bool)
+            inside &= (e > 0) | ((e == 0) & owned)
+        z0, zx, zy = depth_planes(t)
+        z = np.clip(z0 + zx * (px - t.X[:, 0]) + zy * (py - t.Y[:, 0]), 0, 1)
+        found.append((t.key[inside], z[inside], culled[inside]))
+    if not found:
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, bool)
+    keys, z, culled = (np.concatenate(p) for p in zip(*found))
+    order = np.argsort(keys, kind="stable")
+    return keys[order], z[order], culled[order]
+
+
+def _site_story(frame, P, n, v, material, lights, Ia, fns):
+    """Every vector, dot product and term at one shading site (arrays (1, 3))."""
+    spec_name = frame._specular_fn
+    site = {"P": _list(P), "n": _list(n), "v": _list(v),
+            "ambient": _list(fns["ambient"](material.ka, material.color, Ia)), "lights": []}
+    for i, light in enumerate(lights):
+        l = np.asarray(fns["light_vector"](P, light), dtype=float)
+        I = shade.light_intensity(P, light)
+        h, r = shade.half_vector(l, v), shade.reflect(n, l)
+        site["lights"].append({
+            "light": i, "type": type(light).__name__, "l": _list(l), "h": _list(h),
+            "r": _list(r), "I": _list(np.broadcast_to(I, (1, 3))),
+            "n.l": float(shade.dot(n, l)[0]), "n.h": float(shade.dot(n, h)[0]),
+            "v.r": float(shade.dot(v, r)[0]),
+            "diffuse": _list(fns["diffuse"](n, l, material.kd, material.color, I)),
+            "specular": _list(fns[spec_name](n, l, v, material.ks, material.specular_color, I,
+                                             material.n)),
+            "specular_model": spec_name})
+    return site
+
+
+def explain_pixel(frame, x: int, y: int) -> PixelStory:
+    W, H = frame.size
+    if not (0 <= x < W and 0 <= y < H):
+        raise ValueError(f"pixel ({x}, {y}) is outside the {W}x{H} image")
+    story = PixelStory(x, y, frame.mode)
+    px, py = x * SUBPIXEL, (H - 1 - y) * SUBPIXEL
+    keys, z, culled = _fragments_at(frame, px, py)
+    z_test = frame.mode != "minimal"
+    depth_test = frame._fns["depth_test"]
+    current = None
+    names = frame.mesh_names
+    face_mesh = frame._vert.face_mesh
+    pix = y * W + x
+    winner = int(frame._raster.winner[pix])
+    for k, zz, c in zip(keys, z, culled):
+        face = int(k // MAX_SUB)
+        entry = {"face": face, "mesh": names[int(face_mesh[face])], "depth": float(zz),
+                 "sub_triangle": int(k % MAX_SUB)}
+        if c:
+            entry["verdict"] = "culled (back face): never rasterized"
+        elif not z_test:
+            entry["verdict"] = "written (no depth test)"
+        elif current is None or bool(np.asarray(depth_test(np.array([zz]),
+                                                            np.array([current])))[0]):
+            entry["verdict"] = ("passed depth test (buffer was empty)" if current is None else
+                                f"passed depth test ({zz:.9f} < {current:.9f})")
+            current = zz
+        else:
+            entry["verdict"] = f"failed depth test ({zz:.9f} >= {current:.9f})"
+        if int(k) == winner:
+            entry["verdict"] += " — VISIBLE"
+        story.fragments.append(entry)
+    story.color = _list(frame.color[y, x])
+    story.rgb8 = [int(c) for c in frame.rgb8()[y, x]]
+    g = frame._g
+    i = int(np.searchsorted(g.pix, pix))
+    if i >= len(g.pix) or g.pix[i] != pix:
+        story.note = "background colour"
+        return story
+    face = int(g.face[i])
+    story.visible = {"face": face, "mesh": names[int(face_mesh[face])],
+                     "bary": _list(g.bary[i]), "depth": float(g.depth[i]),
+                     "front": bool(g.front[i]), "position": _list(g.position[i]),
+                     "normal": _list(g.normal[i])}
+    terms = frame._pixel_terms
+    if "unlit" in terms:
+        story.note = f"{frame.mode}: unlit — colour {_fmt(terms['unlit'][i])}, no lighting"
+        return story
+    lights, materials, Ia = frame.scene_state
+    mat = materials[int(face_mesh[face])]
+    vert, fns, opt = frame._vert, frame._fns, frame.options
+    flip = opt["two_sided"] and not bool(g.front[i])
+    sign = -1.0 if flip else 1.0
+    ortho = frame.camera.projection == "orthographic"
+    forward = np.subtract(frame.camera.target, frame.camera.eye)
+    forward = forward / np.linalg.norm(forward) if ortho else None
+
+    def view(P):
+        return shade.view_vector(P, frame.camera.eye, forward)
+
+    if frame.mode == "phong" or (frame.mode == "flat" and opt["flat_per_pixel"]):
+        P = g.position[i][None]
+        n = (g.normal[i] if frame.mode == "phong" else vert.face_normal[face])[None] * sign
+        site = _site_story(frame, P, n, view(P), mat, lights, Ia, fns)
+        site["site"] = "this pixel" + (" (face normal)" if frame.mode == "flat" else "")
+        story.sites.append(site)
+    elif frame.mode == "flat":
+        P = vert.world[vert.faces[face]].mean(axis=0)[None]
+        n = vert.face_normal[face][None] * sign
+        site = _site_story(frame, P, n, view(P), mat, lights, Ia, fns)
+        site["site"] = f"centroid of face {face} (one colour for the whole face)"
+        story.sites.append(site)
+    else:
+        for k, vid in enumerate(vert.faces[face]):
+            P = vert.world[vid][None]
+            n = vert.normal[vid][None] * sign
+            site = _site_story(frame, P, n, view(P), mat, lights, Ia, fns)
+            site["site"] = f"vertex {int(vid)} of face {face}"
+            site["weight"] = float(g.bary[i, k])
+            story.sites.append(site)
+        story.note = "gouraud: the pixel's terms are the vertices' terms weighted by bary"
+    if flip:
+        story.note += " (back face, two-sided: lit with -n)"
+    story.terms["ambient"] = _list(terms["ambient"][i])
+    for key in ("diffuse", "specular"):
+        for li, t in enumerate(terms[key]):
+            story.terms[f"{key}[{li}]"] = [0.0, 0.0, 0.0] if t is None else _list(t[i])
+    return story

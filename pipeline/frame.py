@@ -1,0 +1,244 @@
+"""The Frame: every buffer a render produced, and the story of any pixel.
+
+All images are TOP-DOWN, shape (H, W, ...): ``frame.color[y, x]`` is column x of row y, row 0 at
+the top. Background = pixels no fragment survived at. Full-image buffers are built on first
+access from the compact per-visible-pixel arrays (deferred shading only shades visible pixels;
+building, say, the per-light specular image costs nothing until someone looks at it).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import output
+
+
+@dataclass
+class StageRecord:
+    """One stage of one render: ``name``, wall time ``ms``, ``counts`` (what it processed), and
+    ``skipped``: None if it ran, else the reason it did not (e.g. cached). ``notes`` list work
+    inside the stage that was skipped or worth knowing (e.g. "specular not computed: k_s = 0")."""
+
+    name: str
+    ms: float
+    counts: dict
+    skipped: str | None = None
+    notes: list = field(default_factory=list)
+
+    def __str__(self):
+        what = f"skipped ({self.skipped})" if self.skipped else f"{self.ms:8.2f} ms"
+        counts = ", ".join(f"{k}={v}" for k, v in self.counts.items())
+        extra = "".join(f"\n      - {n}" for n in self.notes)
+        return f"{self.name:<12} {what}  {counts}{extra}"
+
+
+class LazyTerms(dict):
+    """dict of term images (H, W, 3) float64, built on first access. Keys: "ambient",
+    "diffuse", "specular" (sums over lights), "diffuse[i]", "specular[i]" (light i)."""
+
+    def __init__(self, builders: dict):
+        super().__init__()
+        self._builders = builders
+
+    def __getitem__(self, key):
+        if not dict.__contains__(self, key):
+            if key not in self._builders:
+                raise KeyError(f"no term {key!r}; terms: {list(self._builders)}")
+            dict.__setitem__(self, key, self._builders[key]())
+        return dict.__getitem__(self, key)
+
+    def __contains__(self, key):
+        return key in self._builders
+
+    def __iter__(self):
+        return iter(self._builders)
+
+    def __len__(self):
+        return len(self._builders)
+
+    def keys(self):
+        return self._builders.keys()
+
+    def items(self):
+        return [(k, self[k]) for k in self._builders]
+
+    def values(self):
+        return [self[k] for k in self._builders]
+
+
+class Frame:
+    """Result of ``render``. Buffers (all top-down, H x W):
+
+    - ``color``    (H, W, 3) float64 linear RGB in [0, 1]; background = scene.background.
+    - ``depth``    (H, W) float64 window depth in [0, 1] (0 = near plane); 1.0 where nothing drawn.
+    - ``face``     (H, W) int64 id of the visible triangle in the scene's concatenated faces
+      (mesh 0's faces first); -1 background.
+    - ``mesh``     (H, W) int64 index of the visible mesh in scene.meshes; -1 background.
+    - ``coverage`` (H, W) int64 fragments generated at the pixel before the depth test (overdraw;
+      back faces included unless culled); 0 background.
+    - ``bary``     (H, W, 3) float64 perspective-correct barycentrics of the visible fragment in
+      its face (sum to 1); 0 background.
+    - ``normal``   (H, W, 3) float64 world-space unit interpolated vertex normal (as given by the
+      mesh, before any two-sided flip); 0 background.
+    - ``position`` (H, W, 3) float64 world-space position of the visible fragment; 0 background.
+    - ``front``    (H, W) bool the visible triangle is counter-clockwise on screen; False bg.
+    - ``terms``    dict of (H, W, 3) float64, unclamped: "ambient", "diffuse", "specular" and per
+      light "diffuse[i]", "specular[i]"; 0 background (and where a term was not computed).
+    Per vertex (V = the scene's concatenated vertices): ``vertices`` dict "clip" (V, 4), "ndc"
+    (V, 3), "window" (V, 3) float64 (window: x, y pixels with y UP, z depth; rows of vertices
+    behind the eye hold 0 — their triangles were clipped). Per face (F,): ``triangles`` dict of
+    bool "culled", "clipped", "degenerate", "offscreen" (entirely outside the view frustum),
+    "no_pixel_centre" (covers no pixel centre), "visible" (wins at least one pixel).
+    ``stages`` list of StageRecord; ``options`` the render options used.
+    """
+
+    @classmethod
+    def _build(cls, size, scene, camera, mode, g, raster, vert, proj, clip_out, terms, state,
+               options, fns, specular_fn, records):
+        self = cls.__new__(cls)
+        self.size = size
+        self.width, self.height = size
+        self.mode = mode
+        self.camera = camera
+        self.options = options
+        self.stages = records
+        self.scene_state = state                    # (lights, materials, I_a) at render time
+        self.background = np.asarray(scene.background, dtype=np.float64)
+        self.mesh_names = [m.name for m in scene.meshes]
+        self._g, self._raster, self._vert, self._proj = g, raster, vert, proj
+        self._clip = clip_out
+        self._fns, self._specular_fn = fns, specular_fn
+        self._pixel_terms = terms
+        self._memo = {}
+        n = len(terms["diffuse"])
+        builders = {"ambient": lambda: self._image(terms["ambient"]),
+                    "diffuse": lambda: self._image(_sum(terms["diffuse"], len(g.pix))),
+                    "specular": lambda: self._image(_sum(terms["specular"], len(g.pix)))}
+        for i in range(n):
+            builders[f"diffuse[{i}]"] = (lambda i=i: self._image(terms["diffuse"][i]))
+            builders[f"specular[{i}]"] = (lambda i=i: self._image(terms["specular"][i]))
+        self.terms = LazyTerms(builders)
+        # The colour is always needed: compose it now, on visible pixels only.
+        if "unlit" in terms:
+            lit = terms["unlit"]
+        else:
+            lit = (terms["ambient"] + _sum(terms["diffuse"], len(g.pix))
+                   + _sum(terms["specular"], len(g.pix)))
+        self._pixel_color = np.clip(lit, 0.0, 1.0)
+        self.color = self._image(self._pixel_color, background=self.background)
+        return self
+
+    # -- full-image buffers ------------------------------------------------------------------
+    def _image(self, values, background=0.0):
+        """Scatter per-visible-pixel values (P, ...) into a top-down (H, W, ...) float64 image."""
+        values = np.asarray(values)
+        tail = values.shape[1:]
+        img = np.empty((self.width * self.height,) + tail, dtype=np.float64)
+        img[...] = background
+        if values is not None and len(values):
+            img[self._g.pix] = values
+        return img.reshape((self.height, self.width) + tail)
+
+    def _lazy(self, name, make):
+        if name not in self._memo:
+            arr = make()
+            arr.flags.writeable = False
+            self._memo[name] = arr
+        return self._memo[name]
+
+    @property
+    def depth(self):
+        return self._lazy("depth", lambda: self._image(self._g.depth, background=1.0))
+
+    @property
+    def face(self):
+        def make():
+            img = np.full(self.width * self.height, -1, dtype=np.int64)
+            img[self._g.pix] = self._g.face
+            return img.reshape(self.height, self.width)
+        return self._lazy("face", make)
+
+    @property
+    def mesh(self):
+        def make():
+            img = np.full(self.width * self.height, -1, dtype=np.int64)
+            img[self._g.pix] = self._vert.face_mesh[self._g.face]
+            return img.reshape(self.height, self.width)
+        return self._lazy("mesh", make)
+
+    @property
+    def coverage(self):
+        return self._lazy("coverage", lambda: self._raster.coverage.reshape(
+            self.height, self.width).copy())
+
+    @property
+    def bary(self):
+        return self._lazy("bary", lambda: self._image(self._g.bary))
+
+    @property
+    def normal(self):
+        return self._lazy("normal", lambda: self._image(self._g.normal))
+
+    @property
+    def position(self):
+        return self._lazy("position", lambda: self._image(self._g.position))
+
+    @property
+    def front(self):
+        def make():
+            img = np.zeros(self.width * self.height, dtype=bool)
+            img[self._g.pix] = self._g.front
+            return img.reshape(self.height, self.width)
+        return self._lazy("front", make)
+
+    @property
+    def vertices(self):
+        p = self._proj
+        return {"clip": self._vert.clip, "ndc": p.ndc, "window": p.window}
+
+    @property
+    def triangles(self):
+        def make():
+            fl = dict(self._raster.flags)
+            fl["no_pixel_centre"] = fl.pop("outside")
+            vis = np.zeros(len(self._vert.faces), dtype=bool)
+            vis[self._g.face] = True
+            fl["visible"] = vis
+            return fl
+        if "triangles" not in self._memo:
+            self._memo["triangles"] = make()
+        return self._memo["triangles"]
+
+    def rgb8(self) -> np.ndarray:
+        """(H, W, 3) uint8: the colour clamped and rounded half up (not truncated)."""
+        return output.to_rgb8(self.color)
+
+    def stage(self, name: str) -> StageRecord:
+        for r in self.stages:
+            if r.name == name:
+                return r
+        raise KeyError(f"no stage {name!r}; stages: {[r.name for r in self.stages]}")
+
+    def timings(self) -> str:
+        """The stage records as a table (one line per stage)."""
+        return "\n".join(str(r) for r in self.stages)
+
+    def explain(self, x: int, y: int):
+        """The story of pixel (x, y) (column x, row y from the TOP): every fragment that reached
+        it with its depth-test verdict, and for the visible one every vector and term.
+        Returns a ``PixelStory`` (``str()`` for text, ``.to_dict()`` for JSON)."""
+        from .explain import explain_pixel
+        return explain_pixel(self, int(x), int(y))
+
+    def __repr__(self):
+        return (f"Frame({self.mode}, {self.width}x{self.height}, "
+                f"{len(self._g.pix)} visible pixels)")
+
+
+def _sum(parts, count):
+    total = np.zeros((count, 3))
+    for p in parts:
+        if p is not None:
+            total += p
+    return total

@@ -1,0 +1,34 @@
+"""Stage 7 — output: clamp, quantise to 8 bits, and colours for unlit modes.
+
+Colours stay linear floats in [0, 1] through shading; only here are they turned into bytes.
+Rounding is half up (floor(c * 255 + 0.5)), as the OpenGL reference does, never truncation.
+No gamma is applied.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def to_rgb8(color: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float in [0, 1] -> (H, W, 3) uint8, clamped, rounded half up."""
+    return np.floor(np.clip(color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+def face_palette(face: np.ndarray) -> np.ndarray:
+    """A distinct, stable colour per face id: (N,) int -> (N, 3) float64 in [0, 1].
+    Hues step by the golden ratio so neighbouring ids differ strongly (used to show draw order
+    in the minimal pipeline, and face ids)."""
+    hue = (np.asarray(face, dtype=np.float64) * 0.6180339887498949) % 1.0
+    return hsv_to_rgb(hue, 0.65, 0.95)
+
+
+def hsv_to_rgb(h, s, v) -> np.ndarray:
+    """Vectorised HSV -> RGB, h (N,) in [0, 1), s and v scalars or (N,)."""
+    h6 = np.asarray(h) * 6.0
+    i = np.floor(h6).astype(int) % 6
+    f = h6 - np.floor(h6)
+    s, v = np.broadcast_to(s, h6.shape), np.broadcast_to(v, h6.shape)
+    p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
+    table = np.stack([np.stack(c, axis=-1) for c in
+                      ((v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q))])
+    return table[i, np.arange(len(h6))]

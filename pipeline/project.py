@@ -1,0 +1,118 @@
+"""Stage 3 — projection: perspective divide, viewport transform, snapping, triangle set-up.
+
+Window coordinates follow OpenGL: x to the right, y UP from the bottom-left corner of the image,
+pixel (i, j) has its centre at (i + 0.5, j + 0.5), depth z_w = (z_ndc + 1) / 2 in [0, 1].
+(The Frame's images are top-down; the rasterizer converts rows when it writes pixels.)
+
+Snapping: window x, y are rounded to 1/256 pixel and stored as int64 in "sub-pixel units"
+relative to pixel centres: X = round((x_w - 0.5) * 256), so pixel i's centre is X = 256 i.
+This is what real GPUs do (Mesa llvmpipe uses exactly these 8 bits); it makes every edge function
+an exact integer, so the tie rule - not floating-point luck - decides pixels on an edge.
+
+Triangle set-up computes twice the signed area in snapped units: > 0 counter-clockwise on screen
+(front-facing, OpenGL's default), < 0 clockwise (back-facing), 0 degenerate (after snapping).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SUBPIXEL_BITS = 8
+SUBPIXEL = 1 << SUBPIXEL_BITS  # 256 sub-pixel units per pixel
+
+
+@dataclass
+class Projected:
+    """Per-vertex outputs of the projection stage (V vertices; rows for vertices with w <= 0,
+    which only clipped faces use, hold 0).
+
+    - ``ndc``    (V, 3) float64 normalised device coordinates, visible volume [-1, 1]^3.
+    - ``window`` (V, 3) float64 window coordinates (x, y in pixels, y up; z in [0, 1]).
+    - ``X``, ``Y`` (V,) int64 snapped window x, y in 1/256 pixel, relative to pixel centres.
+    - ``z``      (V,) float64 window depth; ``inv_w`` (V,) float64 1 / w_clip (for perspective-
+      correct interpolation; 1 for an orthographic camera).
+    """
+
+    ndc: np.ndarray
+    window: np.ndarray
+    X: np.ndarray
+    Y: np.ndarray
+    z: np.ndarray
+    inv_w: np.ndarray
+
+
+def project_points(clip: np.ndarray, size: tuple[int, int]):
+    """Divide and viewport-transform clip coordinates (..., 4) -> (ndc, window, X, Y, inv_w).
+    Points with w <= 0 give 0 everywhere (they must have been clipped away)."""
+    width, height = size
+    w = clip[..., 3]
+    ok = w > 0
+    inv_w = np.divide(1.0, w, out=np.zeros_like(w), where=ok)
+    ndc = clip[..., :3] * inv_w[..., None]
+    window = np.empty_like(ndc)
+    window[..., 0] = (ndc[..., 0] + 1) * (width / 2)
+    window[..., 1] = (ndc[..., 1] + 1) * (height / 2)
+    window[..., 2] = (ndc[..., 2] + 1) / 2
+    X = np.rint((window[..., 0] - 0.5) * SUBPIXEL).astype(np.int64)
+    Y = np.rint((window[..., 1] - 0.5) * SUBPIXEL).astype(np.int64)
+    return ndc, window, X, Y, inv_w
+
+
+def run_project(clip: np.ndarray, size: tuple[int, int]) -> Projected:
+    """Project all vertices once; simple faces gather from these arrays."""
+    ndc, window, X, Y, inv_w = project_points(clip, size)
+    return Projected(ndc=ndc, window=window, X=X, Y=Y, z=window[..., 2].copy(), inv_w=inv_w)
+
+
+@dataclass
+class RasterTriangles:
+    """Triangles ready for the rasterizer, T of them, in draw order.
+
+    - ``X``, ``Y`` (T, 3) int64 snapped window coordinates (see module docstring).
+    - ``z`` (T, 3) float64 window depth; ``inv_w`` (T, 3) float64 1 / w_clip.
+    - ``key`` (T,) int64 draw-order key = parent_face * MAX_SUB + sub_index; larger = drawn later.
+    - ``area2`` (T,) int64 twice the signed screen area in snapped units (> 0 front-facing).
+    - ``bary`` (T, 3, 3) float64 or None: for sub-triangles of clipped faces, row k = barycentric
+      coordinates of vertex k in the parent face (None: the triangle IS its face).
+    """
+
+    X: np.ndarray
+    Y: np.ndarray
+    z: np.ndarray
+    inv_w: np.ndarray
+    key: np.ndarray
+    area2: np.ndarray
+    bary: np.ndarray | None = None
+
+    def __len__(self):
+        return len(self.key)
+
+    def take(self, idx) -> "RasterTriangles":
+        return RasterTriangles(self.X[idx], self.Y[idx], self.z[idx], self.inv_w[idx],
+                               self.key[idx], self.area2[idx],
+                               None if self.bary is None else self.bary[idx])
+
+
+def signed_area2(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Twice the signed area of triangles (T, 3) in snapped units, exact int64."""
+    return ((X[:, 1] - X[:, 0]) * (Y[:, 2] - Y[:, 0])
+            - (X[:, 2] - X[:, 0]) * (Y[:, 1] - Y[:, 0]))
+
+
+def setup_triangles(tris: RasterTriangles, size: tuple[int, int], cull_backfaces: bool):
+    """Classify triangles: returns (keep, degenerate, culled, outside) boolean masks (T,).
+
+    ``outside``: the bounding box holds no pixel centre of the viewport, so the triangle can cover
+    nothing (off-screen, or small enough to fall between pixel centres)."""
+    width, height = size
+    degenerate = tris.area2 == 0
+    culled = (tris.area2 < 0) if cull_backfaces else np.zeros(len(tris), dtype=bool)
+    # Smallest / largest pixel column and row whose centre can lie inside the bounding box.
+    i0 = np.maximum(-((-tris.X.min(axis=1)) // SUBPIXEL), 0)
+    i1 = np.minimum(tris.X.max(axis=1) // SUBPIXEL, width - 1)
+    j0 = np.maximum(-((-tris.Y.min(axis=1)) // SUBPIXEL), 0)
+    j1 = np.minimum(tris.Y.max(axis=1) // SUBPIXEL, height - 1)
+    outside = (i0 > i1) | (j0 > j1)
+    keep = ~(degenerate | culled | outside)
+    return keep, degenerate, culled, outside

@@ -1,0 +1,527 @@
+"""``render``: runs the stages in order, caches what did not change, and builds the Frame.
+
+Read the stages in order: vertex.py, clip.py, project.py, rasterize.py, depth.py, shade.py,
+output.py. This file only wires them together:
+
+    vertex -> clip -> project -> rasterize + depth (in chunks) -> interpolate -> shade -> output
+
+The stage cache. Every stage's output is stored with a key made of exactly the inputs it depends
+on (meshes and their versions, camera, size, options, lights, materials...). When the key is
+unchanged the stored output is reused and the stage record says ``skipped='cached: ...'``. So a
+k_s slider re-runs shading and output only; moving a light re-runs shading only (the G-buffer —
+visible face, position and normal per pixel — is kept: deferred shading). The cache lives on the
+Scene object (one entry per stage), so separate scenes (e.g. separate app sessions) never share.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import partial
+
+import numpy as np
+
+from . import output, shade, stages
+from .clip import MAX_SUB, run_clip
+from .depth import DepthBuffer, resolve_in_order
+from .frame import Frame, StageRecord
+from .project import (SUBPIXEL, RasterTriangles, project_points, run_project, setup_triangles,
+                      signed_area2)
+from .rasterize import (TIE_RULES, owns_edge, rasterize, rasterize_bbox, screen_barycentrics)
+from .scene import MAX_IMAGE_SIDE, Camera, Scene
+from .vertex import normalize, run_vertex
+
+MODES = ("minimal", "zbuffer", "flat", "gouraud", "phong")
+CONVENTIONS = ("textbook", "vtk")
+#: Triangles per rasterization chunk, and the fragment budget of one chunk (bounds peak memory).
+CHUNK_TRIANGLES = 1 << 16
+CHUNK_FRAGMENTS = 1 << 21
+
+
+# ---------------------------------------------------------------------------------------------
+class StageCache:
+    """Stage outputs with the keys they were computed from (one entry per stage name)."""
+
+    def __init__(self):
+        self.entries: dict = {}
+
+    def run(self, name, key, compute, records, counts=None):
+        hit = self.entries.get(name)
+        if hit is not None and hit[0] == key:
+            records.append(StageRecord(name, 0.0, counts(hit[1]) if counts else {},
+                                       "cached: its inputs did not change since the last render"))
+            return hit[1]
+        t0 = time.perf_counter()
+        value = compute()
+        ms = (time.perf_counter() - t0) * 1e3
+        records.append(StageRecord(name, ms, counts(value) if counts else {}, None))
+        self.entries[name] = (key, value)
+        return value
+
+
+def _scene_cache(scene: Scene) -> StageCache:
+    cache = scene.__dict__.get("_stage_cache")
+    if cache is None:
+        cache = StageCache()
+        scene.__dict__["_stage_cache"] = cache
+    return cache
+
+
+def _readonly(*arrays):
+    for a in arrays:
+        a.flags.writeable = False
+
+
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class RasterOut:
+    """What rasterize + depth leave behind (all that later stages and ``explain`` need).
+
+    - ``winner`` (H*W,) int64 draw key of the visible fragment, -1 background (top-down order).
+    - ``coverage`` (H*W,) int64 fragments per pixel before the depth test.
+    - ``flags`` dict of (F,) bool per face: culled, clipped, degenerate, offscreen.
+    - ``subs`` RasterTriangles of the clipped faces' sub-triangles (keys sorted).
+    - ``counts`` dict of numbers for the stage records; ``ms`` per stage.
+    """
+
+    winner: np.ndarray
+    coverage: np.ndarray
+    flags: dict
+    subs: RasterTriangles
+    counts: dict
+    ms: dict = field(default_factory=dict)
+
+
+def _simple_triangles(faces, proj, ids) -> RasterTriangles:
+    """Gather RasterTriangles of unclipped faces ``ids`` from the per-vertex projection."""
+    f = faces[ids]
+    X, Y = proj.X[f], proj.Y[f]
+    return RasterTriangles(X, Y, proj.z[f], proj.inv_w[f], ids * MAX_SUB, signed_area2(X, Y))
+
+
+def _sub_triangles(clip_out, size) -> RasterTriangles:
+    _, window, X, Y, inv_w = project_points(clip_out.sub_clip, size)
+    key = clip_out.sub_parent * MAX_SUB + clip_out.sub_index
+    return RasterTriangles(X, Y, window[..., 2], inv_w, key, signed_area2(X, Y),
+                           bary=clip_out.sub_bary)
+
+
+def _chunks(n, weights, max_n, max_weight):
+    """Split range(n) into consecutive pieces of <= max_n items and about <= max_weight."""
+    start = 0
+    cum = np.cumsum(weights)
+    while start < n:
+        base = cum[start - 1] if start else 0
+        end = int(np.searchsorted(cum, base + max_weight, side="right"))
+        end = min(max(end, start + 1), start + max_n, n)
+        yield start, end
+        start = end
+
+
+def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, fns, readable):
+    """Stages 4 and 5, interleaved chunk by chunk so fragments never all exist at once."""
+    width, height = size
+    nf = len(vert.faces)
+    flags = {k: np.zeros(nf, dtype=bool) for k in ("culled", "degenerate", "outside")}
+    flags["clipped"] = clip_out.clipped
+    flags["offscreen"] = clip_out.offscreen.copy()
+    key_bits = max(1, int(nf * MAX_SUB - 1).bit_length())
+    subs = _sub_triangles(clip_out, size)
+    buf = DepthBuffer(width * height, key_bits, z_test)
+    all_frags = []  # only for the readable resolve (small homework scenes)
+    counts = {"triangles_in": nf, "rasterized": 0, "fragments": 0, "chunks": 0}
+    ms = {"rasterize": 0.0, "depth": 0.0}
+
+    def draw(tris: RasterTriangles):
+        keep, degenerate, culled, outside = setup_triangles(tris, size, cull)
+        parent = tris.key // MAX_SUB
+        flags["degenerate"][parent[degenerate]] = True
+        flags["culled"][parent[culled]] = True
+        flags["outside"][parent[outside & ~culled & ~degenerate]] = True
+        tris = tris.take(np.flatnonzero(keep))
+        # Expected fragments ~ bounding-box area / 2: split so one chunk stays within budget.
+        area = (np.ptp(tris.X, axis=1) // SUBPIXEL + 1) * (np.ptp(tris.Y, axis=1) // SUBPIXEL + 1)
+        for a, b in _chunks(len(tris), area // 2, CHUNK_TRIANGLES, CHUNK_FRAGMENTS):
+            part = tris.take(slice(a, b))
+            t0 = time.perf_counter()
+            if readable:
+                frags = rasterize_bbox(part, size, tie_rule, fns["edge_function"],
+                                       fns["owns_edge"])
+            else:
+                frags = rasterize(part, size, tie_rule)
+            t1 = time.perf_counter()
+            if readable:
+                all_frags.append((frags.pix, frags.z, part.key[frags.tri]))
+            else:
+                buf.add(frags.pix, frags.z, part.key[frags.tri])
+            ms["rasterize"] += (t1 - t0) * 1e3
+            ms["depth"] += (time.perf_counter() - t1) * 1e3
+            counts["rasterized"] += len(part)
+            counts["fragments"] += len(frags.pix)
+            counts["chunks"] += 1
+
+    simple = clip_out.simple
+    for a in range(0, len(simple), CHUNK_TRIANGLES):
+        draw(_simple_triangles(vert.faces, proj, simple[a:a + CHUNK_TRIANGLES]))
+    if len(subs):
+        draw(subs)
+
+    if readable:
+        t0 = time.perf_counter()
+        pix, z, key = (np.concatenate(parts) for parts in zip(*all_frags)) if all_frags else (
+            np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
+        if z_test:
+            winner, coverage, _ = resolve_in_order(pix, z, key, width * height,
+                                                   fns["depth_test"])
+        else:  # no z test: last drawn wins
+            winner = np.full(width * height, -1, dtype=np.int64)
+            np.maximum.at(winner, pix, key)
+            coverage = np.bincount(pix, minlength=width * height).astype(np.int64)
+        ms["depth"] += (time.perf_counter() - t0) * 1e3
+    else:
+        winner, coverage = buf.winners(), buf.coverage
+    counts["offscreen"] = int(flags["offscreen"].sum())
+    counts["clipped"] = int(flags["clipped"].sum())
+    counts["sub_triangles"] = len(subs)
+    counts["culled"] = int(flags["culled"].sum())
+    counts["degenerate"] = int(flags["degenerate"].sum())
+    counts["no_pixel_centre"] = int(flags["outside"].sum())
+    counts["covered_pixels"] = int((coverage > 0).sum())
+    counts["readable_path"] = readable
+    return RasterOut(winner, coverage, flags, subs, counts, ms)
+
+
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class GBuffer:
+    """The visible fragment of every covered pixel (P of them), the input of deferred shading.
+
+    - ``pix`` (P,) int64 top-down pixel index; ``face`` (P,) int64 scene face id;
+    - ``bary`` (P, 3) float64 perspective-correct barycentrics in the ORIGINAL face;
+    - ``depth`` (P,) float64 window depth; ``front`` (P,) bool front-facing on screen;
+    - ``position``, ``normal`` (P, 3) float64 world space (normal interpolated, unit, 0 if the
+      interpolated normal vanishes).
+    """
+
+    pix: np.ndarray
+    face: np.ndarray
+    bary: np.ndarray
+    depth: np.ndarray
+    front: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+
+
+def triangle_data(keys, faces, proj, subs, clipped_face):
+    """For draw keys (N,): X, Y (N, 3) int64, z, inv_w (N, 3), area2 (N,), and the barycentric
+    matrix (N, 3, 3) mapping sub-triangle barycentrics to the parent's (None if none clipped)."""
+    parent = keys // MAX_SUB
+    f = faces[parent]
+    X, Y, z, inv_w = proj.X[f], proj.Y[f], proj.z[f], proj.inv_w[f]
+    sub = clipped_face[parent]
+    mat = None
+    if sub.any():
+        s = np.searchsorted(subs.key, keys[sub])
+        X[sub], Y[sub], z[sub], inv_w[sub] = subs.X[s], subs.Y[s], subs.z[s], subs.inv_w[s]
+        mat = np.broadcast_to(np.eye(3), (len(keys), 3, 3)).copy()
+        mat[sub] = subs.bary[s]
+    return X, Y, z, inv_w, signed_area2(X, Y), mat
+
+
+def _interpolate(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
+    width, height = size
+    pix = np.flatnonzero(raster.winner >= 0)
+    keys = raster.winner[pix]
+    X, Y, z, inv_w, area2, mat = triangle_data(keys, vert.faces, proj, raster.subs,
+                                               raster.flags["clipped"])
+    px = (pix % width) * SUBPIXEL
+    py = (height - 1 - pix // width) * SUBPIXEL
+    lam = screen_barycentrics(X, Y, area2, px, py)
+    depth = np.clip(np.einsum("ij,ij->i", lam, z), 0.0, 1.0)
+    b = np.asarray(fns["perspective_barycentrics"](lam, inv_w), dtype=np.float64)
+    if b.shape != lam.shape:
+        raise stages.StageError("perspective_barycentrics",
+                                f"returned shape {b.shape}, expected {lam.shape}")
+    if mat is not None:
+        b = np.einsum("nk,nkj->nj", b, mat)
+    face = keys // MAX_SUB
+    f = vert.faces[face]
+    position = np.einsum("nk,nkj->nj", b, vert.world[f])
+    normal = normalize(np.einsum("nk,nkj->nj", b, vert.normal[f]))
+    g = GBuffer(pix, face, b, depth, area2 > 0, position, normal)
+    _readonly(g.pix, g.face, g.bary, g.depth, g.front, g.position, g.normal)
+    return g
+
+
+# ---------------------------------------------------------------------------------------------
+def _camera_forward(camera: Camera):
+    d = np.subtract(camera.target, camera.eye)
+    return d / np.linalg.norm(d)
+
+
+@dataclass
+class SiteGroup:
+    """Where one mesh's visible pixels are lit ("sites"), and how sites map back to pixels.
+
+    - ``sel`` (S,) int64 indices into the G-buffer of this mesh's visible pixels.
+    - ``kind``: "pixel" (phong; vtk flat), "face" (flat: one site per visible face and side),
+      "vertex" (gouraud: one site per vertex of a visible face).
+    - ``P``, ``n``, ``v`` (K, 3) world-space site positions, unit normals, unit view vectors.
+    - ``index``: None (pixel), (S,) site of each pixel (face), or (S, 3) sites of its face's
+      vertices (vertex); ``bary`` (S, 3) the pixel's barycentrics (vertex kind).
+    - ``flip`` (S,) bool: back-facing pixels lit with -n (two-sided lighting, vertex kind).
+    - ``front``, ``back``: ``shade.light_factors`` for n and -n (None when stage overrides are
+      used; then ``combine`` evaluates the substituted functions instead).
+    """
+
+    sel: np.ndarray
+    kind: str
+    P: np.ndarray
+    n: np.ndarray
+    v: np.ndarray
+    index: np.ndarray | None = None
+    bary: np.ndarray | None = None
+    flip: np.ndarray | None = None
+    front: list | None = None
+    back: list | None = None
+
+
+def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dtype,
+              flat_per_pixel, custom):
+    """Stage 6a: choose the shading sites for the mode and compute the per-light geometric
+    factors there (everything that does not depend on the material)."""
+    if mode in ("minimal", "zbuffer"):
+        return []
+    forward = _camera_forward(camera) if camera.projection == "orthographic" else None
+    groups = []
+    mesh_of_pixel = vert.face_mesh[g.face]
+    for m_id in np.unique(mesh_of_pixel):
+        sel = np.flatnonzero(mesh_of_pixel == m_id)
+        flip = (~g.front[sel]) if two_sided else np.zeros(len(sel), dtype=bool)
+        sign = np.where(flip, -1.0, 1.0)[:, None]
+        if mode == "phong" or (mode == "flat" and flat_per_pixel):
+            P = g.position[sel]
+            n = (g.normal[sel] if mode == "phong" else vert.face_normal[g.face[sel]]) * sign
+            grp = SiteGroup(sel, "pixel", P, n, shade.view_vector(P, camera.eye, forward))
+        elif mode == "flat":
+            # One colour per face: light each visible face (and side) once, at its centroid.
+            uniq, inv = np.unique(g.face[sel] * 2 + flip, return_inverse=True)
+            faces, back = uniq // 2, (uniq % 2).astype(bool)
+            P = vert.world[vert.faces[faces]].mean(axis=1)
+            n = vert.face_normal[faces] * np.where(back, -1.0, 1.0)[:, None]
+            grp = SiteGroup(sel, "face", P, n, shade.view_vector(P, camera.eye, forward),
+                            index=inv)
+        else:  # gouraud: light the vertices of the visible faces only
+            fv = vert.faces[g.face[sel]]
+            uv, inv = np.unique(fv, return_inverse=True)
+            P = vert.world[uv]
+            grp = SiteGroup(sel, "vertex", P, vert.normal[uv],
+                            shade.view_vector(P, camera.eye, forward),
+                            index=inv.reshape(fv.shape), bary=g.bary[sel].astype(dtype),
+                            flip=flip)
+        if not custom:
+            grp.front = shade.light_factors(grp.P, grp.n, grp.v, lights, spec_model, dtype)
+            if grp.kind == "vertex" and flip.any():
+                grp.back = shade.light_factors(grp.P, -grp.n, grp.v, lights, spec_model, dtype)
+        groups.append(grp)
+    return groups
+
+
+def _combine(mode, groups, g: GBuffer, vert, lights, materials, Ia, fns, specular_fn, dtype,
+             unlit):
+    """Stage 6b: apply each mesh's material at its sites and bring the terms to the pixels.
+    Returns (terms, notes): terms "ambient" (P, 3), "diffuse"/"specular" lists per light of
+    (P, 3) or None (not computed = exactly 0), and "unlit" (P, 3) for the unlit modes."""
+    notes: list[str] = []
+    npix = len(g.pix)
+    terms = {"ambient": np.zeros((npix, 3), dtype=dtype),
+             "diffuse": [None] * len(lights), "specular": [None] * len(lights)}
+    if mode in ("minimal", "zbuffer"):
+        notes.append(f"{mode}: unlit, no lighting computed (colour = "
+                     f"{'one colour per face' if unlit == 'face' else 'material colour'})")
+        base = (output.face_palette(g.face) if unlit == "face" else
+                np.array([m.color for m in materials])[vert.face_mesh[g.face]])
+        terms["unlit"] = base.astype(dtype)
+        return terms, notes
+    if not lights:
+        notes.append("no lights: only the ambient term")
+    for grp in groups:
+        mat = materials[int(vert.face_mesh[g.face[grp.sel[0]]])]
+
+        def at_sites(factors, normal):
+            if factors is None:  # substituted stages: evaluate them as written
+                return shade.shade_points(grp.P, normal, grp.v, lights, mat, Ia, fns, dtype,
+                                          specular_fn, notes)
+            return shade.combine(factors, mat, Ia, len(grp.P), dtype, notes)
+
+        front = at_sites(grp.front, grp.n)
+        back = None
+        if grp.kind == "vertex" and grp.flip.any():
+            back = at_sites(grp.back, -grp.n)
+
+        def to_pixels(t_front, t_back):
+            if grp.kind == "pixel":
+                return t_front
+            if grp.kind == "face":
+                return t_front[grp.index]
+            val = np.einsum("sk,skc->sc", grp.bary, t_front[grp.index])
+            if t_back is not None:
+                f = grp.flip
+                val[f] = np.einsum("sk,skc->sc", grp.bary[f], t_back[grp.index[f]])
+            return val
+
+        terms["ambient"][grp.sel] = to_pixels(np.asarray(front["ambient"]),
+                                              None if back is None else back["ambient"])
+        for key in ("diffuse", "specular"):
+            for i, t in enumerate(front[key]):
+                if t is None:
+                    continue
+                if terms[key][i] is None:
+                    terms[key][i] = np.zeros((npix, 3), dtype=dtype)
+                terms[key][i][grp.sel] = to_pixels(t, None if back is None else back[key][i])
+        if grp.kind != "pixel":
+            notes.append(f"{mode}: lit {len(grp.P)} {grp.kind}s for {len(grp.sel)} pixels")
+    return terms, list(dict.fromkeys(notes))
+
+
+# ---------------------------------------------------------------------------------------------
+def _check_size(size):
+    try:
+        width, height = (int(s) for s in size)
+    except Exception:
+        raise ValueError(f"size must be (width, height), got {size!r}") from None
+    if tuple(size) != (width, height) or width <= 0 or height <= 0:
+        raise ValueError(f"image size must be positive integers, got {size!r}")
+    if width > MAX_IMAGE_SIDE or height > MAX_IMAGE_SIDE:
+        raise ValueError(f"image size {width}x{height} exceeds the limit of {MAX_IMAGE_SIDE} "
+                         f"pixels per side")
+    return width, height
+
+
+def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *,
+           specular: str = "blinn", conventions: str = "textbook", tie_rule: str | None = None,
+           cull_backfaces: bool = False, two_sided: bool | None = None,
+           precision: str = "float64", unlit: str = "material", overrides: dict | None = None,
+           cache: bool = True) -> Frame:
+    """Render ``scene`` through ``camera``; returns a Frame holding every buffer.
+
+    - ``mode``: ``minimal`` (no z test, last drawn wins, unlit) | ``zbuffer`` (nearest wins,
+      unlit) | ``flat`` (one colour per face) | ``gouraud`` (lit per vertex, interpolated) |
+      ``phong`` (normal and position interpolated, lit per pixel).
+    - ``size``: (width, height) in pixels, each in 1..MAX_IMAGE_SIDE.
+    - ``specular``: ``blinn`` (n·h, the lecture's combined model) | ``phong`` (v·r).
+    - ``conventions``: ``textbook`` (default) | ``vtk``: what VTK/PyVista does, for like-for-like
+      comparison with ``explorer.reference`` — Phong specular with VTK's max(1e-5, v·r) floor,
+      two-sided lighting, flat = face normal lit per pixel, bottom-left tie rule.
+    - ``tie_rule``: ``top-left`` (Direct3D; textbook default) | ``bottom-left`` (OpenGL/Mesa; vtk
+      default): which triangle owns a pixel centre exactly on a shared edge.
+    - ``cull_backfaces``: drop clockwise (on screen) triangles before rasterization.
+    - ``two_sided``: light back faces with the flipped normal (default: False textbook, True vtk).
+    - ``precision``: ``float64`` | ``float32`` shading arithmetic (rasterization is always exact
+      integer arithmetic; depth and barycentrics float64).
+    - ``unlit``: colour of the unlit modes: ``material`` or ``face`` (a distinct colour per face,
+      which makes the draw order visible in the minimal pipeline).
+    - ``overrides``: {stage name: function} substitutes pipeline stages (see ``pipeline.stages``).
+    - ``cache``: reuse the outputs of stages whose inputs did not change since the last render of
+      this scene (default True); False computes everything afresh and stores nothing.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if specular not in shade.SPECULAR_MODELS:
+        raise ValueError(f"specular must be one of {tuple(shade.SPECULAR_MODELS)}, "
+                         f"got {specular!r}")
+    if conventions not in CONVENTIONS:
+        raise ValueError(f"conventions must be one of {CONVENTIONS}, got {conventions!r}")
+    vtk = conventions == "vtk"
+    tie_rule = tie_rule or ("bottom-left" if vtk else "top-left")
+    if tie_rule not in TIE_RULES:
+        raise ValueError(f"tie_rule must be one of {TIE_RULES}, got {tie_rule!r}")
+    if precision not in ("float64", "float32"):
+        raise ValueError(f"precision must be 'float64' or 'float32', got {precision!r}")
+    if unlit not in ("material", "face"):
+        raise ValueError(f"unlit must be 'material' or 'face', got {unlit!r}")
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a Scene, got {type(scene).__name__}")
+    if not isinstance(camera, Camera):
+        raise ValueError(f"camera must be a Camera, got {type(camera).__name__}")
+    size = _check_size(size)
+    scene.validate()
+    two_sided = vtk if two_sided is None else bool(two_sided)
+    dtype = np.float32 if precision == "float32" else np.float64
+    fns = stages.resolve(overrides)
+    user_raster = sorted(k for k in stages.RASTER_STAGES if k in (overrides or {}))
+    if fns["owns_edge"] is None:
+        fns["owns_edge"] = partial(owns_edge, rule=tie_rule)
+    if vtk and "specular_phong" not in (overrides or {}):
+        fns["specular_phong"] = shade.specular_vtk  # VTK's max(1e-5, v·r) floor
+    specular_fn = shade.SPECULAR_MODELS[specular]
+
+    store = _scene_cache(scene) if cache else StageCache()
+    records: list[StageRecord] = []
+    width, height = size
+    meshes = list(scene.meshes)
+    geo_key = (tuple((m, m.version) for m in meshes), camera, size)
+
+    aspect = width / height
+    vert = store.run("vertex", geo_key, lambda: run_vertex(
+        meshes, camera.view_matrix(), camera.projection_matrix(aspect)), records,
+        lambda v: {"vertices": len(v.world), "faces": len(v.faces)})
+    clip_out = store.run("clip", geo_key, lambda: run_clip(vert.clip, vert.faces), records,
+                         lambda c: {"kept": len(c.simple), "clipped": int(c.clipped.sum()),
+                                    "offscreen": int(c.offscreen.sum()),
+                                    "sub_triangles": len(c.sub_parent)})
+    proj = store.run("project", geo_key, lambda: run_project(vert.clip, size), records,
+                     lambda p: {"vertices": len(p.X)})
+
+    z_test = mode != "minimal"
+    raster_key = geo_key + (tie_rule, z_test, cull_backfaces,
+                            tuple((k, fns[k]) for k in user_raster))
+    n_before = len(records)
+    raster = store.run("rasterize", raster_key, lambda: _rasterize_and_resolve(
+        vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, fns, bool(user_raster)),
+        records, lambda r: {k: r.counts[k] for k in ("rasterized", "fragments", "culled",
+                                                      "degenerate", "no_pixel_centre", "chunks",
+                                                      "readable_path")})
+    rec = records[n_before]
+    depth_counts = {"covered_pixels": raster.counts["covered_pixels"],
+                    "test": "nearest wins" if z_test else "none: last drawn wins"}
+    if rec.skipped is None:  # rasterize and depth ran interleaved: split the time
+        rec.ms = raster.ms["rasterize"]
+        records.append(StageRecord("depth", raster.ms["depth"], depth_counts, None))
+    else:
+        records.append(StageRecord("depth", 0.0, depth_counts, rec.skipped))
+
+    g = store.run("interpolate", raster_key,
+                  lambda: _interpolate(raster, vert, proj, size, fns), records,
+                  lambda g: {"visible_pixels": len(g.pix)})
+
+    lights = tuple(scene.lights)
+    materials = tuple(m.material for m in meshes)
+    custom = any(k in (overrides or {}) for k in stages.SHADING_STAGES)
+    spec_model = "vtk" if (vtk and specular == "phong") else specular
+    flat_per_pixel = vtk
+    light_key = (raster_key, mode, spec_model, two_sided, precision, flat_per_pixel, lights,
+                 tuple(fns[k] for k in stages.SHADING_STAGES))
+    groups = store.run("lighting", light_key, lambda: _lighting(
+        mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom),
+        records, lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})
+    if mode in ("minimal", "zbuffer"):
+        records[-1].skipped = f"{mode} mode is unlit"
+    elif custom:
+        records[-1].notes = ["substituted shading stages: all terms evaluated in 'shade'"]
+    state = (lights, materials, tuple(scene.ambient))
+    shade_key = (light_key, materials, tuple(scene.ambient), unlit)
+    terms, notes = store.run("shade", shade_key, lambda: _combine(
+        mode, groups, g, vert, lights, materials, tuple(scene.ambient), fns, specular_fn, dtype,
+        unlit), records, lambda tn: {"pixels": len(g.pix), "lights": len(lights)})
+    records[-1].notes = list(notes)
+
+    t0 = time.perf_counter()
+    frame = Frame._build(size, scene, camera, mode, g, raster, vert, proj, clip_out, terms,
+                         state, dict(mode=mode, specular=specular, conventions=conventions,
+                                     tie_rule=tie_rule, cull_backfaces=cull_backfaces,
+                                     two_sided=two_sided, precision=precision, unlit=unlit,
+                                     flat_per_pixel=flat_per_pixel),
+                         fns, specular_fn, records)
+    records.append(StageRecord("output", (time.perf_counter() - t0) * 1e3,
+                               {"pixels": width * height}, None))
+    return frame

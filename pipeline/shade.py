@@ -1,0 +1,186 @@
+"""Stage 6 — shading: the lecture's local illumination model, term by term.
+
+    L = k_a I_a C + sum_i [ k_d I_i C max(0, n·l_i)  +  k_s I_i C_s spec_i ]
+    Blinn-Phong (default):  spec_i = max(0, n·h_i)^n,  h = normalize(l + v)
+    Phong:                  spec_i = max(0, v·r_i)^n,  r = 2 (n·l) n - l
+
+All vectors are unit vectors pointing AWAY from the surface point: l towards the light, v towards
+the eye. I_i is the light's RGB intensity (colour * intensity, attenuated for a point light);
+C = material colour, C_s = specular colour. Products of colours are component-wise (RGB).
+
+A light that is behind the surface (n·l <= 0) gives no highlight either: the specular term is
+gated by n·l > 0, as in OpenGL and VTK (without the gate a highlight can shine through the back of
+an object when v is near -l).
+
+Each function below is a pure function of arrays — the vectorised "shader" of one term. They are
+the stages a student may substitute (see ``pipeline.stages``), so their signatures are documented
+and kept. Shapes: N points; vectors (N, 3); colours and intensities (3,) or (N, 3); floats in the
+dtype given (float64 or float32). Never NaN: zero vectors stay zero, 0^0 = 1, tiny^n = 0.
+
+Where the model is evaluated is the MODE's business (render.py): once per face (flat), per vertex
+then interpolated (Gouraud), or per visible pixel (Phong) — the same functions in all three.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .scene import DirectionalLight, PointLight
+from .vertex import normalize
+
+#: Bases below this are treated as 0 in x^n: avoids denormals (32x slower) and log(0).
+TINY = 1e-30
+
+
+def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product of (N, 3) arrays -> (N,)."""
+    return np.einsum("ij,ij->i", a, b)
+
+
+def light_vector(P: np.ndarray, light) -> np.ndarray:
+    """l: unit vector from each point towards the light, (N, 3).
+    Directional: l = -direction (the light travels along ``direction``). Point: l = normalize(
+    position - P); a light exactly at the point gives l = 0 (so it adds nothing, never NaN)."""
+    if isinstance(light, DirectionalLight):
+        return np.broadcast_to(-np.asarray(light.direction, dtype=P.dtype), P.shape)
+    return normalize(np.asarray(light.position, dtype=P.dtype) - P)
+
+
+def light_intensity(P: np.ndarray, light) -> np.ndarray:
+    """I_i reaching each point, (N, 3) or (3,): colour * intensity, divided by
+    a0 + a1 d + a2 d^2 for a point light at distance d."""
+    rgb = light.rgb.astype(P.dtype)
+    if isinstance(light, PointLight) and light.attenuation != (1.0, 0.0, 0.0):
+        a0, a1, a2 = light.attenuation
+        d = np.linalg.norm(np.asarray(light.position, dtype=P.dtype) - P, axis=1)
+        return rgb / (a0 + a1 * d + a2 * d * d)[:, None]
+    return rgb
+
+
+def view_vector(P: np.ndarray, eye, forward=None) -> np.ndarray:
+    """v: unit vector from each point towards the eye, (N, 3) (a local viewer). For an
+    orthographic camera pass ``forward`` (the view direction): then v = -forward everywhere."""
+    if forward is not None:
+        return np.broadcast_to(-np.asarray(forward, dtype=P.dtype), P.shape)
+    return normalize(np.asarray(eye, dtype=P.dtype) - P)
+
+
+def reflect(n: np.ndarray, l: np.ndarray) -> np.ndarray:
+    """r = 2 (n·l) n - l: l mirrored about n (unit when n and l are)."""
+    return 2 * dot(n, l)[:, None] * n - l
+
+
+def half_vector(l: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """h = normalize(l + v): halfway between the light and eye directions (0 if l = -v)."""
+    return normalize(l + v)
+
+
+def power(x: np.ndarray, n: float) -> np.ndarray:
+    """max(0, x)^n, NaN-free for every n >= 0: bases are clamped to [0, 1] (float rounding can
+    push a cosine above 1), 0^0 = 1, and bases below TINY give 0 for n > 0 (no denormals)."""
+    x = np.clip(x, 0, 1)
+    if n == 0:
+        return np.ones_like(x)
+    out = np.zeros_like(x)
+    big = x > TINY
+    out[big] = np.exp(n * np.log(x[big]))  # 4x faster than x ** n in float32
+    return out
+
+
+def ambient(ka: float, color, Ia) -> np.ndarray:
+    """Ambient term k_a I_a C, (3,)."""
+    return ka * np.asarray(Ia) * np.asarray(color)
+
+
+def diffuse(n, l, kd: float, color, I) -> np.ndarray:
+    """Lambert's cosine law: k_d I C max(0, n·l), (N, 3)."""
+    return (kd * np.maximum(dot(n, l), 0))[:, None] * (np.asarray(color) * I)
+
+
+def specular_blinn(n, l, v, ks: float, color, I, shininess: float) -> np.ndarray:
+    """Blinn-Phong: k_s I C_s max(0, n·h)^n with h = normalize(l + v), gated by n·l > 0."""
+    nh = dot(n, half_vector(l, v))
+    s = np.where(dot(n, l) > 0, power(nh, shininess), 0)
+    return (ks * s)[:, None] * (np.asarray(color) * I)
+
+
+def specular_phong(n, l, v, ks: float, color, I, shininess: float) -> np.ndarray:
+    """Phong: k_s I C_s max(0, v·r)^n with r = 2 (n·l) n - l, gated by n·l > 0."""
+    rv = dot(v, reflect(n, l))
+    s = np.where(dot(n, l) > 0, power(rv, shininess), 0)
+    return (ks * s)[:, None] * (np.asarray(color) * I)
+
+
+def specular_vtk(n, l, v, ks: float, color, I, shininess: float) -> np.ndarray:
+    """VTK's Phong (OpenGL2 polydata shader): k_s I C_s max(1e-5, v·r)^n where n·l > 0. The
+    1e-5 floor differs from the textbook max(0, ·) (it matters only for n near 0)."""
+    rv = np.maximum(dot(v, reflect(n, l)), 1e-5)
+    s = np.where(dot(n, l) > 0, power(rv, shininess), 0)
+    return (ks * s)[:, None] * (np.asarray(color) * I)
+
+
+SPECULAR_MODELS = {"blinn": "specular_blinn", "phong": "specular_phong"}
+
+
+# ---------------------------------------------------------------------------------------------
+# The engine's fast path, split in two so that a material change re-runs only the cheap half.
+#   light_factors: everything that depends on geometry and lights, not on the material —
+#                  per light, max(0, n·l), the specular base (n·h or v·r, gated) and I_i;
+#   combine:       the material's coefficients applied to those factors.
+# It computes exactly the functions above (tests check that), just without recomputing vectors.
+
+def light_factors(P, n, v, lights, specular="blinn", dtype=np.float64):
+    """Per light: dict(nl=(N,) max(0, n·l), base=(N,) specular base in [0, 1] (0 where n·l <= 0),
+    log_base=(N,) its log (-inf at 0), I=(3,) or (N, 3)); None for a light of intensity 0.
+    ``specular``: "blinn" (n·h), "phong" (v·r) or "vtk" (max(1e-5, v·r))."""
+    P, n, v = (np.asarray(a, dtype=dtype) for a in (P, n, v))
+    out = []
+    for light in lights:
+        if light.intensity == 0 or not any(light.color):
+            out.append(None)
+            continue
+        l = light_vector(P, light)
+        nl_raw = dot(n, l)
+        if specular == "blinn":
+            base = dot(n, half_vector(l, v))
+        else:
+            base = dot(v, reflect(n, l))
+            if specular == "vtk":
+                base = np.maximum(base, 1e-5)
+        base = np.where(nl_raw > 0, np.clip(base, 0, 1), 0).astype(dtype)
+        with np.errstate(divide="ignore"):
+            log_base = np.where(base > TINY, np.log(np.maximum(base, TINY)), -np.inf)
+        out.append({"nl": np.maximum(nl_raw, 0), "base": base, "log_base": log_base.astype(dtype),
+                    "I": light_intensity(P, light)})
+    return out
+
+
+def combine(factors, material, Ia, count: int, dtype=np.float64, notes=None):
+    """Apply a material to ``light_factors``: same result dict as ``shade_points``."""
+    notes = [] if notes is None else notes
+    m = material
+    out = {"ambient": np.broadcast_to(ambient(m.ka, m.color, Ia).astype(dtype), (count, 3)),
+           "diffuse": [], "specular": []}
+    if m.ka == 0 or not any(Ia):
+        notes.append("ambient is 0 (k_a = 0 or I_a = 0)")
+    C, Cs = np.asarray(m.color, dtype=dtype), np.asarray(m.specular_color, dtype=dtype)
+    for i, f in enumerate(factors):
+        if f is None:
+            notes.append(f"light {i} not computed: intensity 0")
+            out["diffuse"].append(None)
+            out["specular"].append(None)
+            continue
+        I = np.asarray(f["I"], dtype=dtype)
+        out["diffuse"].append(None if m.kd == 0 else (m.kd * f["nl"])[:, None] * (C * I))
+        if m.ks == 0:
+            out["specular"].append(None)
+            continue
+        if m.n == 0:  # 0^0 = 1: uniform highlight wherever the light reaches
+            s = (f["nl"] > 0).astype(dtype)
+        else:
+            s = np.exp(dtype(m.n) * f["log_base"])
+        out["specular"].append((m.ks * s)[:, None] * (Cs * I))
+    if m.kd == 0 and factors:
+        notes.append("diffuse not computed: k_d = 0")
+    if m.ks == 0 and factors:
+        notes.append("specular not computed: k_s = 0")
+    return out

@@ -1,0 +1,70 @@
+"""Stage 1 — vertex processing: model -> world -> view -> clip, and normals to world space.
+
+Matrices are 4x4 float64 for column vectors (``p' = M @ p``), as in OpenGL and the lecture.
+Normals are transformed by the inverse-transpose of the model matrix's 3x3 part, so that they
+stay perpendicular to the surface under non-uniform scaling.
+
+The per-vertex lighting of Gouraud shading is also "vertex work", but it depends on lights and
+materials, not geometry; it lives in ``shade.py`` and is called by the shading stage, so that a
+light or material change never re-runs this stage.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class VertexOut:
+    """Outputs of the vertex stage, for the scene's concatenated vertices (all meshes, in order).
+
+    - ``world``  (V, 3) float64 positions in world space.
+    - ``normal`` (V, 3) float64 unit normals in world space (0 where the input normal was 0).
+    - ``clip``   (V, 4) float64 homogeneous clip coordinates (x, y, z, w), OpenGL convention:
+      a point is inside the view volume when -w <= x, y, z <= w.
+    - ``faces``  (F, 3) int64 vertex indices into the concatenated arrays (mesh offsets applied).
+    - ``face_mesh`` (F,) int64 index of the mesh each face belongs to.
+    - ``face_normal`` (F, 3) float64 unit geometric normals in world space, from the winding
+      (counter-clockwise = front); 0 for a zero-area face.
+    """
+
+    world: np.ndarray
+    normal: np.ndarray
+    clip: np.ndarray
+    faces: np.ndarray
+    face_mesh: np.ndarray
+    face_normal: np.ndarray
+
+
+def normalize(v: np.ndarray) -> np.ndarray:
+    """Unit vectors along the last axis; zero-length vectors stay 0 (never NaN)."""
+    length = np.sqrt(np.einsum("...i,...i->...", v, v))[..., None]
+    return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
+
+
+def to_homogeneous(p: np.ndarray) -> np.ndarray:
+    """(N, 3) -> (N, 4) with w = 1."""
+    return np.concatenate([p, np.ones((len(p), 1), dtype=p.dtype)], axis=1)
+
+
+def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
+    """Transform every mesh's vertices and normals; concatenate meshes in scene order."""
+    world, normal, faces, face_mesh = [], [], [], []
+    offset = 0
+    for i, mesh in enumerate(meshes):
+        model = mesh.transform
+        world.append((to_homogeneous(mesh.vertices) @ model.T)[:, :3])
+        normal_matrix = np.linalg.inv(model[:3, :3]).T  # inverse-transpose keeps n ⟂ surface
+        normal.append(normalize(mesh.vertex_normals @ normal_matrix.T))
+        faces.append(mesh.faces + offset)
+        face_mesh.append(np.full(len(mesh.faces), i, dtype=np.int64))
+        offset += len(mesh.vertices)
+    world = np.concatenate(world)
+    faces = np.concatenate(faces)
+    view_proj = projection @ view
+    clip = to_homogeneous(world) @ view_proj.T
+    a, b, c = world[faces[:, 0]], world[faces[:, 1]], world[faces[:, 2]]
+    face_normal = normalize(np.cross(b - a, c - a))
+    return VertexOut(world=world, normal=np.concatenate(normal), clip=clip, faces=faces,
+                     face_mesh=np.concatenate(face_mesh), face_normal=face_normal)

@@ -1,0 +1,22 @@
+#!/bin/sh
+# Installs the project (and with --test, what the tests need). Idempotent.
+#   sh scripts/setup.sh          the package and its runtime dependencies
+#   sh scripts/setup.sh --test   plus pytest & co, Debian's chromium (browser tests) and the
+#                                GL libraries VTK's offscreen rendering needs on a bare machine
+set -eu
+cd "$(dirname "$0")/.."
+if [ "${1:-}" = "--test" ]; then
+    python -m pip install --quiet --disable-pip-version-check -e ".[test]"
+    need=""
+    [ -x /usr/bin/chromium ] || need="$need chromium"
+    for lib in libegl1 libgl1 libosmesa6 libxrender1; do
+        dpkg -s "$lib" >/dev/null 2>&1 || need="$need $lib"
+    done
+    if [ -n "$need" ]; then
+        echo "installing Debian packages:$need"
+        apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $need >/dev/null
+    fi
+else
+    python -m pip install --quiet --disable-pip-version-check -e .
+fi
