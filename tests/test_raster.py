@@ -1,0 +1,285 @@
+"""Rasterization, clipping and depth: invariants that catch real bugs."""
+import numpy as np
+import pytest
+
+from explorer.scenes import build_scene, cube_mesh, icosphere, quad_mesh, translation
+from pipeline import Camera, DirectionalLight, Material, Mesh, PointLight, Scene, render
+from pipeline.project import RasterTriangles, signed_area2
+from pipeline.rasterize import rasterize, rasterize_bbox
+from slow_reference import slow_render
+
+RULES = ("top-left", "bottom-left")
+
+
+def reprojection_error(frame, cam, mask):
+    """Pixels between where each world position projects and its pixel centre (max)."""
+    W, H = frame.size
+    p = np.concatenate([frame.position[mask], np.ones((mask.sum(), 1))], axis=1)
+    c = p @ (cam.projection_matrix(W / H) @ cam.view_matrix()).T
+    x = (c[:, 0] / c[:, 3] + 1) * W / 2
+    y = (c[:, 1] / c[:, 3] + 1) * H / 2
+    rows, cols = np.nonzero(mask)
+    return max(np.abs(x - (cols + 0.5)).max(), np.abs(y - (H - 1 - rows + 0.5)).max())
+
+
+def ortho_camera(height=2.0):
+    return Camera.orthographic((0, 0, 5), (0, 0, 0), height=height, near=1, far=10)
+
+
+def grid_mesh(n, jitter, rng, extent=1.0, lattice=None):
+    """A screen-filling (extent > view) grid of n x n cells with jittered interior vertices and
+    random diagonals: a random tessellation with many shared edges. With ``lattice`` the
+    vertices snap to that spacing (pixel centres), which makes pixel centres lie exactly on
+    edges — the tie rule's job."""
+    xs = np.linspace(-extent, extent, n + 1)
+    X, Y = np.meshgrid(xs, xs, indexing="ij")
+    step = 2 * extent / n
+    inner = np.zeros_like(X, dtype=bool)
+    inner[1:-1, 1:-1] = True
+    X = X + inner * rng.uniform(-jitter, jitter, X.shape) * step
+    Y = Y + inner * rng.uniform(-jitter, jitter, Y.shape) * step
+    if lattice is not None:
+        X, Y = np.round(X / lattice) * lattice, np.round(Y / lattice) * lattice
+    verts = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], axis=1)
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    flip = rng.random(a.shape) < 0.5
+    t1 = np.where(flip[..., None], np.stack([a, b, c], -1), np.stack([a, b, d], -1))
+    t2 = np.where(flip[..., None], np.stack([a, c, d], -1), np.stack([b, c, d], -1))
+    faces = np.concatenate([t1.reshape(-1, 3), t2.reshape(-1, 3)])
+    return Mesh(verts, faces, normals=np.tile([0, 0, 1.0], (len(verts), 1)))
+
+
+@pytest.mark.parametrize("rule", RULES)
+def test_two_triangles_tile_the_screen_exactly_once(rule):
+    # Ortho view of [-1, 1]^2 onto 64x64: the shared diagonal passes exactly through the pixel
+    # centres (i + .5, i + .5), so every diagonal pixel is a tie that the rule must decide.
+    scene = Scene([quad_mesh(2.0)], [DirectionalLight()])
+    f = render(scene, ortho_camera(), "zbuffer", (64, 64), tie_rule=rule)
+    assert (f.coverage == 1).all()
+    # The diagonal is a LEFT edge of the lower-right triangle (face 0): both rules give it the
+    # tie pixels.
+    diag = f.face[np.arange(64)[::-1], np.arange(64)]
+    assert (diag == 0).all()
+
+
+def test_tie_rules_differ_on_a_horizontal_shared_edge():
+    # Two rectangles sharing the edge y = 0, which at height 63 falls exactly on the centres of
+    # the middle row (31.5 px). Top-left gives that row to the lower rectangle (whose TOP edge it
+    # is), bottom-left to the upper one (its BOTTOM edge).
+    lower = Mesh([[-2, -1, 0], [2, -1, 0], [2, 0, 0], [-2, 0, 0]], [[0, 1, 2], [0, 2, 3]])
+    upper = Mesh([[-2, 0, 0], [2, 0, 0], [2, 1, 0], [-2, 1, 0]], [[0, 1, 2], [0, 2, 3]])
+    scene = Scene([lower, upper], [])
+    for rule, owner in (("top-left", 0), ("bottom-left", 1)):
+        f = render(scene, ortho_camera(), "zbuffer", (64, 63), tie_rule=rule)
+        assert (f.coverage == 1).all()
+        assert (f.mesh[31] == owner).all(), rule      # row 31 from the top = GL row 31
+        assert (f.mesh[:31] == 1).all() and (f.mesh[32:] == 0).all()
+
+
+def test_without_a_tie_rule_shared_edges_are_double_covered():
+    scene = Scene([quad_mesh(2.0)], [])
+    both = {"owns_edge": lambda dx, dy: np.ones(np.shape(dx), dtype=bool)}
+    f = render(scene, ortho_camera(), "zbuffer", (64, 64), overrides=both)
+    assert (f.coverage == 2).sum() == 64  # exactly the diagonal
+    none = {"owns_edge": lambda dx, dy: np.zeros(np.shape(dx), dtype=bool)}
+    f = render(scene, ortho_camera(), "zbuffer", (64, 64), overrides=none)
+    assert (f.coverage == 0).sum() == 64
+
+
+@pytest.mark.parametrize("rule", RULES)
+@pytest.mark.parametrize("seed", range(4))
+def test_random_tessellations_are_watertight(rule, seed):
+    rng = np.random.default_rng(seed)
+    # Half the cases put every vertex on the pixel-centre lattice (1/32 of the half-extent at
+    # 64 px = 1 pixel, offset so centres coincide): maximal ties.
+    lattice = (2.0 / 64) if seed % 2 else None
+    mesh = grid_mesh(12, 0.2, rng, extent=2.5, lattice=lattice)  # 0.2: never folds
+    if lattice is not None:  # shift so lattice points are pixel centres
+        mesh.vertices = mesh.vertices + [1 / 64, 1 / 64, 0]
+    scene = Scene([mesh], [])
+    for cam in (ortho_camera(), Camera.look_at((0.3, 0.2, 3), (0, 0, 0), fov=50)):
+        f = render(scene, cam, "minimal", (64, 64), tie_rule=rule)
+        # Pixels covered by the surface (its image fills the screen): exactly once each.
+        assert (f.coverage == 1).all(), np.unique(f.coverage, return_counts=True)
+
+
+@pytest.mark.parametrize("rule", RULES)
+def test_closed_convex_mesh_covers_each_pixel_zero_or_two_times(rule):
+    # Front and back: every pixel inside the silhouette gets exactly two fragments. On the
+    # silhouette the front and back triangles share an edge from the same side, so they own it
+    # together: 2 or 0, never 1.
+    scene = Scene([icosphere(1.0, 2)], [])
+    cam = Camera.look_at((0.4, 0.3, 3.2), (0, 0, 0), fov=45)
+    f = render(scene, cam, "minimal", (96, 80), tie_rule=rule)
+    values = set(np.unique(f.coverage).tolist())
+    assert values == {0, 2}
+    assert (f.coverage == 2).sum() > 1500
+
+
+@pytest.mark.parametrize("rule", RULES)
+def test_fast_rasterizer_equals_readable_one(rule):
+    rng = np.random.default_rng(7)
+    size = (53, 41)
+    n = 300
+    X = rng.integers(-20 * 256, 70 * 256, (n, 3))
+    Y = rng.integers(-20 * 256, 60 * 256, (n, 3))
+    # Some triangles on the pixel-centre lattice so that ties happen.
+    X[:100] = X[:100] // 256 * 256
+    Y[:100] = Y[:100] // 256 * 256
+    area = signed_area2(X, Y)
+    keep = area != 0
+    tris = RasterTriangles(X[keep], Y[keep], rng.random((keep.sum(), 3)),
+                           np.ones((keep.sum(), 3)), np.arange(keep.sum()), area[keep])
+    fast = rasterize(tris, size, rule)
+    slow = rasterize_bbox(tris, size, rule)
+    a = np.lexsort((fast.pix, fast.tri))
+    b = np.lexsort((slow.pix, slow.tri))
+    assert len(fast.pix) == len(slow.pix) > 1000
+    np.testing.assert_array_equal(fast.pix[a], slow.pix[b])
+    np.testing.assert_array_equal(fast.tri[a], slow.tri[b])
+    np.testing.assert_allclose(fast.z[a], slow.z[b], atol=1e-12)
+
+
+def test_minimal_shows_last_drawn_zbuffer_shows_nearest():
+    near, far = quad_mesh(1.0), quad_mesh(1.0)
+    near.transform = translation((0.2, 0, 0.5))
+    far.transform = translation((-0.2, 0, -0.5))
+    near.material, far.material = Material(color=(1, 0, 0)), Material(color=(0, 0, 1))
+    scene = Scene([near, far], [])                     # the near one is drawn FIRST
+    cam = Camera.look_at((0, 0, 4), (0, 0, 0))
+    m = render(scene, cam, "minimal", (64, 64))
+    z = render(scene, cam, "zbuffer", (64, 64))
+    both = m.coverage == 2
+    assert both.sum() > 100
+    assert (m.mesh[both] == 1).all()                   # last drawn (far, blue) wins
+    assert (z.mesh[both] == 0).all()                   # nearest (red) wins
+    assert np.allclose(m.color[both], (0, 0, 1)) and np.allclose(z.color[both], (1, 0, 0))
+    # Story of an overlap pixel: two fragments, the verdicts say why.
+    y, x = np.argwhere(both)[0]
+    story = z.explain(x, y)
+    assert [f["face"] for f in story.fragments] == [0, 0 + 2] or len(story.fragments) == 2
+    assert "passed" in story.fragments[0]["verdict"] and "VISIBLE" in story.fragments[0]["verdict"]
+    assert "failed depth test" in story.fragments[1]["verdict"]
+    mstory = m.explain(x, y)
+    assert "VISIBLE" in mstory.fragments[-1]["verdict"]
+
+
+@pytest.mark.parametrize("mode", ["zbuffer", "minimal", "phong"])
+@pytest.mark.parametrize("specular", ["blinn", "phong"])
+def test_engine_matches_slow_per_pixel_reference(mode, specular):
+    mesh = icosphere(1.0, 1)
+    mesh.material = Material(color=(0.8, 0.5, 0.3), ka=0.2, kd=0.6, ks=0.5, n=8)
+    box = cube_mesh(0.8)
+    box.transform = translation((0.6, 0.3, 0.4))
+    scene = Scene([mesh, box], [PointLight((2, 3, 4), color=(1, 0.9, 0.8)),
+                                DirectionalLight((-1, -0.5, -1), intensity=0.5)],
+                  ambient=(0.5, 0.6, 0.7), background=(0.1, 0.2, 0.3))
+    cam = Camera.look_at((0.5, 1.0, 3.5), (0, 0, 0), fov=40)
+    size = (22, 18)
+    face, color, coverage = slow_render(scene, cam, size, mode, specular)
+    f = render(scene, cam, mode, size, specular=specular)
+    np.testing.assert_array_equal(f.coverage, coverage)
+    np.testing.assert_array_equal(f.face, face)
+    np.testing.assert_allclose(f.color, color, atol=1e-9)
+
+
+def test_triangle_crossing_the_near_plane_does_not_wrap():
+    # A floor y = -1 from behind the eye (z = +20) to far ahead (z = -60). Its vertices behind
+    # the eye project to the wrong side if not clipped first.
+    floor = Mesh([[-30, -1, 20], [30, -1, 20], [0, -1, -60]], [[0, 1, 2]],
+                 normals=[[0, 1, 0]] * 3)
+    scene = Scene([floor], [DirectionalLight((0, -1, 0))])
+    cam = Camera.look_at((0, 0, 5), (0, 0, 0), fov=60, near=0.5, far=100)
+    W, H = 80, 60
+    f = render(scene, cam, "phong", (W, H))
+    assert f.triangles["clipped"][0]
+    for buf in (f.color, f.depth, f.bary, f.normal, f.position):
+        assert np.isfinite(buf).all()
+    # Exact answer by ray casting: the ray through a pixel centre hits y = -1 iff it points
+    # down; the hit point must be the Frame's position there.
+    rows, cols = np.mgrid[0:H, 0:W]
+    t = np.tan(np.radians(30))
+    dx = ((cols + 0.5) / W * 2 - 1) * t * W / H
+    dy = (1 - (rows + 0.5) / H * 2) * t
+    down = dy < -1e-9
+    s = np.where(down, -1 / np.where(down, dy, -1), 0)          # eye at y = 0: reach y = -1
+    hit = np.stack([dx * s, -np.ones_like(s), 5 - s], -1)
+    inside = down & (np.abs(hit[..., 0]) < 30 * (hit[..., 2] + 60) / 80 - 1e-6)
+    inside &= (s * np.sqrt(1 + dx ** 2 + dy ** 2) < 100)
+    covered = f.face >= 0
+    # Up to pixels within a hair of the horizon / far plane, coverage is exactly the ray test.
+    assert (covered & ~down).sum() == 0
+    assert (covered != inside).sum() <= W
+    # Positions lie on the floor and project back onto their pixel centres (up to the 1/256 px
+    # vertex snapping, which is amplified towards the horizon).
+    np.testing.assert_allclose(f.position[covered][:, 1], -1.0, atol=1e-9)
+    assert reprojection_error(f, cam, covered) < 0.02
+
+
+def test_triangle_behind_the_eye_is_rejected():
+    behind = Mesh([[-1, -1, 6], [1, -1, 6], [0, 1, 6]], [[0, 1, 2]])
+    scene = Scene([behind], [DirectionalLight()])
+    f = render(scene, Camera.look_at((0, 0, 5), (0, 0, 0)), "phong", (32, 32))
+    assert f.triangles["offscreen"][0]
+    assert (f.coverage == 0).all() and (f.face == -1).all()
+    assert f.stage("rasterize").counts["rasterized"] == 0
+
+
+def test_perspective_correct_barycentrics_match_closed_form():
+    # A plane tilted away from the camera; the world position from the Frame's barycentrics
+    # must be where the pixel's ray meets the plane. Screen-linear barycentrics would miss.
+    quad = quad_mesh(2.0)
+    quad.transform = np.array([[1, 0, 0, 0], [0, np.cos(1.2), -np.sin(1.2), 0],
+                               [0, np.sin(1.2), np.cos(1.2), 0], [0, 0, 0, 1.0]])
+    scene = Scene([quad], [DirectionalLight()])
+    W, H = 64, 64
+    cam = Camera.look_at((0, 0, 3), (0, 0, 0), fov=60)
+    f = render(scene, cam, "phong", (W, H))
+    rows, cols = np.mgrid[0:H, 0:W]
+    t = np.tan(np.radians(30))
+    d = np.stack([((cols + 0.5) / W * 2 - 1) * t, (1 - (rows + 0.5) / H * 2) * t,
+                  -np.ones(rows.shape)], -1)
+    nrm = quad.transform[:3, :3] @ [0, 0, 1]
+    eye = np.array([0, 0, 3.0])
+    s = -(eye @ nrm) / (d @ nrm)
+    hit = eye + s[..., None] * d
+    cov = f.face >= 0
+    assert cov.sum() > 500
+    np.testing.assert_allclose(f.position[cov] @ nrm, 0.0, atol=1e-12)    # on the plane
+    np.testing.assert_allclose(f.position[cov], hit[cov], atol=2e-3)      # = the ray's hit
+    assert reprojection_error(f, cam, cov) < 0.01
+    np.testing.assert_allclose(f.bary[cov].sum(axis=1), 1.0, atol=1e-12)
+    # The check has teeth: screen-space (affine) interpolation is off by far more.
+    g = render(scene, cam, "phong", (W, H),
+               overrides={"perspective_barycentrics": lambda lam, inv_w: lam})
+    assert np.abs(g.position[cov] - hit[cov]).max() > 0.05
+
+
+def test_depth_is_window_depth_of_the_plane():
+    # A plane at distance 4 facing the camera: z_ndc = (f + n)/(f - n) - 2 f n / ((f - n) d).
+    near, far, dist = 0.5, 20.0, 4.0
+    scene = Scene([quad_mesh(4.0)], [])
+    cam = Camera.look_at((0, 0, dist), (0, 0, 0), near=near, far=far)
+    f = render(scene, cam, "zbuffer", (40, 30))
+    z_ndc = (far + near) / (far - near) - 2 * far * near / ((far - near) * dist)
+    cov = f.face >= 0
+    assert cov.all()
+    np.testing.assert_allclose(f.depth, (z_ndc + 1) / 2, atol=1e-12)
+    empty = render(Scene([quad_mesh(0.1)], []), cam, "zbuffer", (40, 30))
+    assert (empty.depth[empty.face < 0] == 1.0).all()
+
+
+def test_culling_and_offscreen_never_reach_the_rasterizer():
+    scene, cam = build_scene("sphere", tessellation=24)
+    a = render(scene, cam, "phong", (96, 96), cache=False)
+    b = render(scene, cam, "phong", (96, 96), cull_backfaces=True, cache=False)
+    assert b.stage("rasterize").counts["culled"] > 0.4 * len(b.triangles["culled"])
+    assert b.stage("rasterize").counts["rasterized"] < 0.6 * a.stage("rasterize").counts["rasterized"]
+    np.testing.assert_array_equal(a.face, b.face)   # culling removes only hidden faces here
+    assert (b.coverage <= 1).all() and (a.coverage.max() == 2)
+    # Everything to the side of the view: all off-screen.
+    side, cam2 = build_scene("sphere", tessellation=8, eye=(0, 0, 4))
+    side.meshes[0].transform = translation((10, 0, 0))
+    c = render(side, cam2, "phong", (32, 32))
+    assert c.triangles["offscreen"].all() and c.stage("rasterize").counts["rasterized"] == 0
