@@ -20,6 +20,8 @@ pytest.importorskip("pyvista")
 from explorer import reference  # noqa: E402
 from explorer.reference import RefResult, reference_render  # noqa: E402
 
+pytestmark = pytest.mark.reference
+
 
 def quad(z=0.0, half=1.0, color=(0.8, 0.5, 0.25), material=None):
     """A square in the plane z = const, facing +z (counter-clockwise seen from +z)."""

@@ -55,7 +55,18 @@ def pixel_rays(camera, size):
     return np.ascontiguousarray(o), d_view @ inv[:3, :3].T
 
 
-def raycast(origins, dirs, tris):
+def raycast(origins, dirs, tris, chunk=1 << 21):
+    """Nearest hit of each ray, in chunks of about ``chunk`` ray-triangle pairs (bounded memory).
+    See ``_raycast``."""
+    shape = origins.shape[:-1]
+    o, d = origins.reshape(-1, 3), dirs.reshape(-1, 3)
+    step = max(1, chunk // max(1, len(tris)))
+    parts = [_raycast(o[i:i + step], d[i:i + step], tris) for i in range(0, len(o), step)]
+    t, face, bary = (np.concatenate(p) for p in zip(*parts))
+    return t.reshape(shape), face.reshape(shape), bary.reshape(shape + (3,))
+
+
+def _raycast(origins, dirs, tris):
     """Nearest hit of each ray with triangles ``tris`` (F, 3, 3) (Moller-Trumbore, both sides).
 
     Returns ``t`` (H, W) float64 (inf: miss), ``face`` (H, W) int64 (-1: miss) and ``bary``
@@ -123,21 +134,28 @@ def quantize(c):
 
 
 class Model:
-    """Ray-cast one single-mesh scene and shade it per mode the way VTK (and the engine's
-    ``conventions="vtk"``) should. Attributes, (H, W, ...) top-down, world space:
-    ``hit`` bool, ``face``, ``bary``, ``P`` points, ``front`` bool (CCW on screen),
-    ``depth`` float64 window depth (1.0 on a miss), ``inner`` bool: hit and every barycentric
-    > ``margin`` (away from edges, where a rasteriser and a ray caster may pick different faces)."""
+    """Ray-cast a scene and shade it per mode the way VTK (and the engine's ``conventions="vtk"``)
+    should. Meshes are concatenated in scene order (faces numbered like ``Frame.face``).
+    Attributes, (H, W, ...) top-down, world space: ``hit`` bool, ``face`` (-1 miss), ``bary``,
+    ``P`` points, ``front`` bool (counter-clockwise on screen), ``depth`` float64 window depth
+    (1.0 on a miss), ``inner`` bool: hit and every barycentric > ``margin`` (away from edges,
+    where a rasteriser and a ray caster may pick different faces)."""
 
     def __init__(self, scene, camera, size, margin=0.02):
-        (mesh,) = scene.meshes
         self.scene, self.camera, self.size = scene, camera, size
         w, h = size
-        T = mesh.transform
-        self.pts = mesh.vertices @ T[:3, :3].T + T[:3, 3]
-        nrm = mesh.vertex_normals @ np.linalg.inv(T[:3, :3])
-        self.nrm = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
-        self.faces = mesh.faces
+        pts, nrm, faces, owner = [], [], [], []
+        offset = 0
+        for k, mesh in enumerate(scene.meshes):
+            T = mesh.transform
+            pts.append(mesh.vertices @ T[:3, :3].T + T[:3, 3])
+            n = mesh.vertex_normals @ np.linalg.inv(T[:3, :3])   # inverse-transpose
+            nrm.append(n / np.linalg.norm(n, axis=1, keepdims=True))
+            faces.append(mesh.faces + offset)
+            owner.append(np.full(len(mesh.faces), k))
+            offset += len(mesh.vertices)
+        self.pts, self.nrm = np.concatenate(pts), np.concatenate(nrm)
+        self.faces, self.owner = np.concatenate(faces), np.concatenate(owner)
         tris = self.pts[self.faces]
         fn = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
         self.fn = fn / np.linalg.norm(fn, axis=1, keepdims=True)
@@ -146,15 +164,12 @@ class Model:
         self.hit = self.face >= 0
         self.P = np.where(self.hit[..., None], o + np.where(np.isfinite(t), t, 0)[..., None] * d,
                           0.0)
-        fi = np.where(self.hit, self.face, 0)
-        self.fi = fi
-        if camera.projection == "perspective":
-            to_eye = np.asarray(camera.eye) - self.P
-        else:
-            to_eye = -d
+        self.fi = fi = np.where(self.hit, self.face, 0)
+        to_eye = np.asarray(camera.eye) - self.P if camera.projection == "perspective" else -d
         self.front = np.einsum("...k,...k", self.fn[fi], to_eye) > 0
         self.inner = self.hit & (self.bary.min(-1) > margin)
-        pv = self.P @ camera.view_matrix()[:3, :3].T + camera.view_matrix()[:3, 3]
+        view = camera.view_matrix()
+        pv = self.P @ view[:3, :3].T + view[:3, 3]
         clip = np.concatenate([pv, np.ones(pv.shape[:-1] + (1,))], -1) @ \
             camera.projection_matrix(w / h).T
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -165,28 +180,33 @@ class Model:
         return np.where(self.front[..., None], n, -n)
 
     def colour(self, mode):
-        """(H, W, 3) int levels of ``mode`` on hit pixels (background elsewhere)."""
-        sc, mat = self.scene, self.scene.meshes[0].material
+        """(H, W, 3) int levels of ``mode`` (background colour where nothing is hit)."""
+        sc = self.scene
         eye = np.asarray(self.camera.eye)
-        if mode == "phong":
-            n = np.einsum("...i,...ik->...k", self.bary, self.nrm[self.faces[self.fi]])
-            with np.errstate(invalid="ignore", divide="ignore"):
-                n = n / np.linalg.norm(n, axis=-1, keepdims=True)
-            c = vtk_shade(self.P, self._flip(n), eye, sc.lights, mat, sc.ambient)
-        elif mode == "flat":
-            c = vtk_shade(self.P, self._flip(self.fn[self.fi]), eye, sc.lights, mat, sc.ambient)
-        elif mode == "gouraud":
-            cf = vtk_shade(self.pts, self.nrm, eye, sc.lights, mat, sc.ambient)
-            cb = vtk_shade(self.pts, -self.nrm, eye, sc.lights, mat, sc.ambient)
-            per_vertex = np.where(self.front[..., None, None], cf[self.faces[self.fi]],
-                                  cb[self.faces[self.fi]])            # (H, W, 3 vertices, 3)
-            c = np.einsum("...i,...ik->...k", self.bary, per_vertex)  # perspective-correct
-        elif mode in ("zbuffer", "minimal"):
-            c = np.broadcast_to(np.asarray(mat.color), self.P.shape)
-        else:
-            raise ValueError(mode)
-        bg = np.broadcast_to(np.asarray(sc.background), self.P.shape)
-        return quantize(np.where(self.hit[..., None], c, bg))
+        out = np.broadcast_to(np.asarray(sc.background, dtype=np.float64), self.P.shape).copy()
+        vf = self.faces[self.fi]                                   # (H, W, 3) vertex ids
+        for k, mesh in enumerate(sc.meshes):
+            sel = self.hit & (self.owner[self.fi] == k)
+            mat = mesh.material
+            if mode == "phong":
+                n = np.einsum("...i,...ik->...k", self.bary, self.nrm[vf])
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+                c = vtk_shade(self.P, self._flip(n), eye, sc.lights, mat, sc.ambient)
+            elif mode == "flat":
+                c = vtk_shade(self.P, self._flip(self.fn[self.fi]), eye, sc.lights, mat,
+                              sc.ambient)
+            elif mode == "gouraud":
+                cf = vtk_shade(self.pts, self.nrm, eye, sc.lights, mat, sc.ambient)
+                cb = vtk_shade(self.pts, -self.nrm, eye, sc.lights, mat, sc.ambient)
+                per_vertex = np.where(self.front[..., None, None], cf[vf], cb[vf])  # (H,W,3,3)
+                c = np.einsum("...i,...ik->...k", self.bary, per_vertex)  # perspective-correct
+            elif mode in ("zbuffer", "minimal"):
+                c = np.broadcast_to(np.asarray(mat.color), self.P.shape)
+            else:
+                raise ValueError(mode)
+            out[sel] = c[sel]
+        return quantize(out)
 
 
 def clip_to_viewport(xy_window, size):
