@@ -184,3 +184,38 @@ def combine(factors, material, Ia, count: int, dtype=np.float64, notes=None):
     if m.ks == 0 and factors:
         notes.append("specular not computed: k_s = 0")
     return out
+
+
+def shade_points(P, n, v, lights, material, Ia, fns: dict, dtype=np.float64,
+                 specular="specular_blinn", notes=None):
+    """Evaluate every term at N points with the stage functions in ``fns`` (the defaults of this
+    module, or a student's substitutes) — the readable path, used when stages are substituted.
+
+    ``P`` (N, 3) world positions, ``n`` (N, 3) unit normals, ``v`` (N, 3) unit view vectors,
+    ``Ia`` (3,) ambient light; ``specular`` the name of the specular stage in ``fns``. Returns the
+    same dict as ``combine``: "ambient" (N, 3), "diffuse"/"specular" lists per light of (N, 3) or
+    None (not computed: exactly 0).
+    """
+    notes = [] if notes is None else notes
+    P, n, v = (np.asarray(a, dtype=dtype) for a in (P, n, v))
+    m = material
+    amb = np.asarray(fns["ambient"](m.ka, m.color, Ia), dtype=dtype)
+    out = {"ambient": np.broadcast_to(amb, P.shape).copy(), "diffuse": [], "specular": []}
+    for i, light in enumerate(lights):
+        if light.intensity == 0 or not any(light.color):
+            notes.append(f"light {i} not computed: intensity 0")
+            out["diffuse"].append(None)
+            out["specular"].append(None)
+            continue
+        l = np.asarray(fns["light_vector"](P, light), dtype=dtype)
+        if l.shape != P.shape:
+            raise ValueError(f"light_vector returned shape {l.shape}, expected {P.shape}")
+        I = light_intensity(P, light)
+        for key, fn, args in (("diffuse", fns["diffuse"], (n, l, m.kd, m.color, I)),
+                              ("specular", fns[specular],
+                               (n, l, v, m.ks, m.specular_color, I, m.n))):
+            term = np.asarray(fn(*args), dtype=dtype)
+            if term.shape != P.shape:
+                raise ValueError(f"{key} stage returned shape {term.shape}, expected {P.shape}")
+            out[key].append(term)
+    return out
