@@ -48,9 +48,10 @@ avoids VTK trying X first ("bad X server connection"). On Debian bookworm this n
 ``VTK_DEFAULT_OPENGL_WINDOW=vtkOSOpenGLRenderWindow`` (OSMesa) possible as well, which is tried when
 EGL gives no OpenGL context.
 
-Render windows (one per image size) are kept and reused between calls: the first frame of a window
-costs a shader compile (~50 ms); VTK caches compiled shader programs per window. They are closed
-at interpreter exit, or by ``close_all()``. Calls are serialised by a lock (VTK's OpenGL context is
+Render windows (one per image size, at most ``MAX_WINDOWS``, least recently used closed first) are
+kept and reused between calls: the first frame of a window costs a shader compile (~50 ms); VTK
+caches compiled shader programs per window. They are closed at interpreter exit, or by
+``close_all()``. Calls are serialised by a lock (VTK's OpenGL context is
 not thread-safe).
 """
 from __future__ import annotations
@@ -113,7 +114,9 @@ class RefResult:
 # Render windows, one per size, reused.
 
 _LOCK = threading.RLock()
-_WINDOWS: dict = {}
+_WINDOWS: dict = {}   # (W, H) -> _Window, least recently used first
+#: Render windows kept at once; an app that resizes should not keep one GL context per size.
+MAX_WINDOWS = 4
 
 
 class _Window:
@@ -181,9 +184,12 @@ def _env(name, value):
 
 
 def _window(size) -> _Window:
-    win = _WINDOWS.get(size)
+    win = _WINDOWS.pop(size, None)
     if win is None:
-        win = _WINDOWS[size] = _Window(size)
+        while len(_WINDOWS) >= MAX_WINDOWS:  # close the least recently used one
+            _WINDOWS.pop(next(iter(_WINDOWS))).close()
+        win = _Window(size)
+    _WINDOWS[size] = win  # (re)insert as most recently used
     return win
 
 
@@ -396,7 +402,7 @@ def _actor(mesh, mode, ambient, lights, cull_backfaces):
     return actor, mapper
 
 
-def _set_camera(renderer, camera, aspect):
+def _set_camera(renderer, camera):
     cam = renderer.GetActiveCamera()
     cam.SetPosition(*camera.eye)
     cam.SetFocalPoint(*camera.target)
@@ -492,7 +498,7 @@ def reference_render(scene, camera, mode: str = "phong", size=(256, 256), *,
                                            1.0))
             ren.AddActor(actor)
             keep.append((actor, mapper))
-        _set_camera(ren, camera, w / h)
+        _set_camera(ren, camera)
         pl.renderer.camera_set = True  # keep PyVista from resetting the camera
         try:
             win.render()

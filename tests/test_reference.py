@@ -270,3 +270,18 @@ def test_bad_arguments_and_shader_failure(monkeypatch):
 
 def test_quantize_helper():
     assert quantize([0.5 / 255, 1.5 / 255, 2.0]).tolist() == [1, 2, 255]
+
+
+def test_window_cache_is_bounded_and_reused():
+    sc = Scene(meshes=[quad()], lights=[DirectionalLight((0, 0, -1))])
+    first = reference_render(sc, CAM, "phong", (20, 20)).color
+    win = reference._WINDOWS[(20, 20)]
+    for k in range(reference.MAX_WINDOWS + 1):
+        reference_render(sc, CAM, "zbuffer", (21 + k, 20))
+    assert len(reference._WINDOWS) == reference.MAX_WINDOWS
+    assert (20, 20) not in reference._WINDOWS          # least recently used went first
+    assert np.array_equal(reference_render(sc, CAM, "phong", (20, 20)).color, first)
+    assert reference._WINDOWS[(20, 20)] is not win     # a fresh one, same picture
+    again = reference._WINDOWS[(20, 20)]
+    reference_render(sc, CAM, "flat", (20, 20))
+    assert reference._WINDOWS[(20, 20)] is again       # reused while cached
