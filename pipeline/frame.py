@@ -131,12 +131,15 @@ class Frame:
 
     # -- full-image buffers ------------------------------------------------------------------
     def _image(self, values, background=0.0):
-        """Scatter per-visible-pixel values (P, ...) into a top-down (H, W, ...) float64 image."""
+        """Scatter per-visible-pixel values (P, ...) into a top-down (H, W, ...) float64 image.
+        ``values`` None means a term that was not computed: exactly 0, shape (H, W, 3)."""
+        if values is None:
+            return np.zeros((self.height, self.width, 3))
         values = np.asarray(values)
         tail = values.shape[1:]
         img = np.empty((self.width * self.height,) + tail, dtype=np.float64)
         img[...] = background
-        if values is not None and len(values):
+        if len(values):
             img[self._g.pix] = values
         return img.reshape((self.height, self.width) + tail)
 
