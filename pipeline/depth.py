@@ -3,7 +3,8 @@
 - ``minimal`` pipeline (no z test): every fragment is written, so the LAST one drawn wins —
   whatever its depth. Draw order = face order in the scene (see ``RasterTriangles.key``).
 - ``zbuffer``: a fragment is written only if it is NEARER (smaller window depth) than what the
-  pixel holds: the nearest wins; at exactly equal depth the first drawn wins (OpenGL's GL_LESS).
+  pixel holds: the nearest wins; at exactly equal depth the first drawn wins (OpenGL's GL_LESS,
+  the textbook test) — or, with ``later_wins_ties`` (VTK's GL_LEQUAL), the last drawn.
 
 Both also count the fragments each pixel received (``coverage``: the overdraw).
 
@@ -30,9 +31,11 @@ class DepthBuffer:
     the quantised depth.
     """
 
-    def __init__(self, n_pixels: int, key_bits: int, z_test: bool):
+    def __init__(self, n_pixels: int, key_bits: int, z_test: bool, later_wins_ties=False):
         self.z_test = z_test
         self.key_bits = key_bits
+        # For GL_LEQUAL the low bits hold (max key - draw key): on equal depth, later is smaller.
+        self.flip = (1 << key_bits) - 1 if later_wins_ties else 0
         self.depth_scale = float((1 << (63 - key_bits)) - 1)
         self.best = np.full(n_pixels, EMPTY if z_test else -1, dtype=np.int64)
         self.coverage = np.zeros(n_pixels, dtype=np.int64)
@@ -42,7 +45,7 @@ class DepthBuffer:
         self.coverage += np.bincount(pix, minlength=len(self.coverage))
         if self.z_test:
             zq = (z * self.depth_scale).astype(np.int64)
-            np.minimum.at(self.best, pix, (zq << self.key_bits) | draw_key)
+            np.minimum.at(self.best, pix, (zq << self.key_bits) | (draw_key ^ self.flip))
         else:
             np.maximum.at(self.best, pix, draw_key)
 
@@ -51,12 +54,17 @@ class DepthBuffer:
         if not self.z_test:
             return self.best.copy()
         mask = np.int64((1 << self.key_bits) - 1)
-        return np.where(self.best == EMPTY, -1, self.best & mask)
+        return np.where(self.best == EMPTY, -1, (self.best & mask) ^ self.flip)
 
 
 def depth_test_less(z_new: np.ndarray, z_old: np.ndarray) -> np.ndarray:
     """The z-buffer test: a fragment passes when it is strictly nearer than the stored depth."""
     return z_new < z_old
+
+
+def depth_test_lequal(z_new: np.ndarray, z_old: np.ndarray) -> np.ndarray:
+    """VTK's test (GL_LEQUAL): a fragment also passes at exactly the stored depth."""
+    return z_new <= z_old
 
 
 def resolve_in_order(pix, z, draw_key, n_pixels: int, depth_test=depth_test_less):
@@ -75,7 +83,7 @@ def resolve_in_order(pix, z, draw_key, n_pixels: int, depth_test=depth_test_less
     first = np.r_[True, p[1:] != p[:-1]]
     start = np.flatnonzero(first)
     layer = np.arange(len(p)) - np.repeat(start, np.diff(np.r_[start, len(p)]))
-    zbuf = np.ones(n_pixels)
+    zbuf = np.full(n_pixels, np.inf)  # cleared: anything drawn passes the first test
     winner = np.full(n_pixels, -1, dtype=np.int64)
     passed = np.zeros(len(p), dtype=bool)
     for k in range(int(layer.max()) + 1 if len(layer) else 0):

@@ -107,7 +107,7 @@ def _fragments_at(frame, px, py):
             owned = np.asarray(fns["owns_edge"](bx - ax, by - ay), dtype=bool)
             inside &= (e > 0) | ((e == 0) & owned)
         z0, zx, zy = depth_planes(t)
-        z = np.clip(z0 + zx * (px - t.X[:, 0]) + zy * (py - t.Y[:, 0]), 0, 1)
+        z = np.clip(z0 + zx * (px - t.fx[:, 0]) + zy * (py - t.fy[:, 0]), 0, 1)
         found.append((t.key[inside], z[inside], culled[inside]))
     if not found:
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, bool)
@@ -190,7 +190,7 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
     vert, fns, opt = frame._vert, frame._fns, frame.options
     flip = opt["two_sided"] and not bool(g.front[i])
     sign = -1.0 if flip else 1.0
-    ortho = frame.camera.projection == "orthographic"
+    ortho = frame.camera.projection == "orthographic" and not opt["local_viewer"]
     forward = np.subtract(frame.camera.target, frame.camera.eye)
     forward = forward / np.linalg.norm(forward) if ortho else None
 

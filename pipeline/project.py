@@ -29,7 +29,8 @@ class Projected:
 
     - ``ndc``    (V, 3) float64 normalised device coordinates, visible volume [-1, 1]^3.
     - ``window`` (V, 3) float64 window coordinates (x, y in pixels, y up; z in [0, 1]).
-    - ``X``, ``Y`` (V,) int64 snapped window x, y in 1/256 pixel, relative to pixel centres.
+    - ``X``, ``Y`` (V,) int64 snapped window x, y in 1/256 pixel, relative to pixel centres;
+      ``fx``, ``fy`` (V,) float64 the same before rounding.
     - ``z``      (V,) float64 window depth; ``inv_w`` (V,) float64 1 / w_clip (for perspective-
       correct interpolation; 1 for an orthographic camera).
     """
@@ -40,10 +41,13 @@ class Projected:
     Y: np.ndarray
     z: np.ndarray
     inv_w: np.ndarray
+    fx: np.ndarray
+    fy: np.ndarray
 
 
 def project_points(clip: np.ndarray, size: tuple[int, int]):
-    """Divide and viewport-transform clip coordinates (..., 4) -> (ndc, window, X, Y, inv_w).
+    """Divide and viewport-transform clip coordinates (..., 4) -> (ndc, window, X, Y, inv_w,
+    fx, fy).
     Points with w <= 0 give 0 everywhere (they must have been clipped away)."""
     width, height = size
     w = clip[..., 3]
@@ -54,15 +58,18 @@ def project_points(clip: np.ndarray, size: tuple[int, int]):
     window[..., 0] = (ndc[..., 0] + 1) * (width / 2)
     window[..., 1] = (ndc[..., 1] + 1) * (height / 2)
     window[..., 2] = (ndc[..., 2] + 1) / 2
-    X = np.rint((window[..., 0] - 0.5) * SUBPIXEL).astype(np.int64)
-    Y = np.rint((window[..., 1] - 0.5) * SUBPIXEL).astype(np.int64)
-    return ndc, window, X, Y, inv_w
+    fx = (window[..., 0] - 0.5) * SUBPIXEL
+    fy = (window[..., 1] - 0.5) * SUBPIXEL
+    X = np.rint(fx).astype(np.int64)
+    Y = np.rint(fy).astype(np.int64)
+    return ndc, window, X, Y, inv_w, fx, fy
 
 
 def run_project(clip: np.ndarray, size: tuple[int, int]) -> Projected:
     """Project all vertices once; simple faces gather from these arrays."""
-    ndc, window, X, Y, inv_w = project_points(clip, size)
-    return Projected(ndc=ndc, window=window, X=X, Y=Y, z=window[..., 2].copy(), inv_w=inv_w)
+    ndc, window, X, Y, inv_w, fx, fy = project_points(clip, size)
+    return Projected(ndc=ndc, window=window, X=X, Y=Y, z=window[..., 2].copy(), inv_w=inv_w,
+                     fx=fx, fy=fy)
 
 
 @dataclass
@@ -71,6 +78,9 @@ class RasterTriangles:
 
     - ``X``, ``Y`` (T, 3) int64 snapped window coordinates (see module docstring).
     - ``z`` (T, 3) float64 window depth; ``inv_w`` (T, 3) float64 1 / w_clip.
+    - ``fx``, ``fy`` (T, 3) float64 the UNSNAPPED window x, y in the same sub-pixel units.
+      Coverage uses the snapped X, Y (exact ties); depth and barycentrics are interpolated over
+      the unsnapped positions, as llvmpipe does, so snapping never shifts an attribute.
     - ``key`` (T,) int64 draw-order key = parent_face * MAX_SUB + sub_index; larger = drawn later.
     - ``area2`` (T,) int64 twice the signed screen area in snapped units (> 0 front-facing).
     - ``bary`` (T, 3, 3) float64 or None: for sub-triangles of clipped faces, row k = barycentric
@@ -83,6 +93,8 @@ class RasterTriangles:
     inv_w: np.ndarray
     key: np.ndarray
     area2: np.ndarray
+    fx: np.ndarray
+    fy: np.ndarray
     bary: np.ndarray | None = None
 
     def __len__(self):
@@ -90,7 +102,7 @@ class RasterTriangles:
 
     def take(self, idx) -> "RasterTriangles":
         return RasterTriangles(self.X[idx], self.Y[idx], self.z[idx], self.inv_w[idx],
-                               self.key[idx], self.area2[idx],
+                               self.key[idx], self.area2[idx], self.fx[idx], self.fy[idx],
                                None if self.bary is None else self.bary[idx])
 
 

@@ -80,13 +80,15 @@ def counter_clockwise(tris: RasterTriangles):
 
 
 def depth_planes(tris: RasterTriangles):
-    """Window depth as a plane over the snapped screen, per triangle: z(X, Y) =
-    z0 + zx (X - X0) + zy (Y - Y0). Returns (z0, zx, zy), each (T,) float64. Depth is affine in
-    screen space for both perspective and orthographic projection, so this is exact."""
-    x1, x2 = (tris.X[:, 1] - tris.X[:, 0]).astype(float), (tris.X[:, 2] - tris.X[:, 0]).astype(float)
-    y1, y2 = (tris.Y[:, 1] - tris.Y[:, 0]).astype(float), (tris.Y[:, 2] - tris.Y[:, 0]).astype(float)
+    """Window depth as a plane over the screen, per triangle: z(x, y) = z0 + zx (x - fx0) +
+    zy (y - fy0), x, y in sub-pixel units. Returns (z0, zx, zy), each (T,) float64. Depth is
+    affine in screen space for perspective and orthographic projection alike, so this is exact.
+    The plane goes through the UNSNAPPED vertices (``fx``, ``fy``): snapping decides coverage
+    only, never the depth."""
+    x1, x2 = tris.fx[:, 1] - tris.fx[:, 0], tris.fx[:, 2] - tris.fx[:, 0]
+    y1, y2 = tris.fy[:, 1] - tris.fy[:, 0], tris.fy[:, 2] - tris.fy[:, 0]
     z1, z2 = tris.z[:, 1] - tris.z[:, 0], tris.z[:, 2] - tris.z[:, 0]
-    a = tris.area2.astype(float)
+    a = x1 * y2 - x2 * y1
     a = np.where(a == 0, 1.0, a)
     zx = (z1 * y2 - z2 * y1) / a
     zy = (z2 * x1 - z1 * x2) / a
@@ -129,7 +131,7 @@ def rasterize(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-lef
     tri = np.repeat(t, length)
     pix = np.repeat(row_base, length) + i
     z0, zx, zy = depth_planes(tris)
-    z_row = z0[t] + zy[t] * (Yp - tris.Y[t, 0]) - zx[t] * tris.X[t, 0]
+    z_row = z0[t] + zy[t] * (Yp - tris.fy[t, 0]) - zx[t] * tris.fx[t, 0]
     z = np.repeat(z_row, length) + zx[tri] * (i * SUBPIXEL)
     return Fragments(pix=pix, tri=tri, z=np.clip(z, 0.0, 1.0))
 
@@ -162,7 +164,7 @@ def rasterize_bbox(tris: RasterTriangles, size: tuple[int, int], rule: str = "to
         inside &= (e > 0) | ((e == 0) & owned)
     t, i, j = t[inside], i[inside], j[inside]
     z0, zx, zy = depth_planes(tris)
-    z = z0[t] + zx[t] * (i * SUBPIXEL - tris.X[t, 0]) + zy[t] * (j * SUBPIXEL - tris.Y[t, 0])
+    z = z0[t] + zx[t] * (i * SUBPIXEL - tris.fx[t, 0]) + zy[t] * (j * SUBPIXEL - tris.fy[t, 0])
     return Fragments(pix=(height - 1 - j) * width + i, tri=t, z=np.clip(z, 0.0, 1.0))
 
 
@@ -177,13 +179,15 @@ def perspective_barycentrics(lam: np.ndarray, inv_w: np.ndarray) -> np.ndarray:
     return np.divide(q, total, out=np.full_like(q, 1 / 3), where=total > 0)
 
 
-def screen_barycentrics(X: np.ndarray, Y: np.ndarray, area2: np.ndarray, px, py,
-                        edge_fn=edge_function) -> np.ndarray:
-    """Screen-space barycentrics (N, 3) float64 of points (px, py) (N,) snapped units in triangles
-    X, Y (N, 3) int64 (ANY winding; ``area2`` (N,) their signed doubled areas, non-zero).
-    lam_k = E(opposite edge) / area2 is exact up to one division."""
+def screen_barycentrics(fx: np.ndarray, fy: np.ndarray, px, py) -> np.ndarray:
+    """Screen-space barycentrics (N, 3) float64 of points (px, py) (N,) in sub-pixel units, in
+    triangles with UNSNAPPED vertices fx, fy (N, 3) float64 (any winding, non-degenerate):
+    lam_k = E(opposite edge at p) / E(opposite edge at vertex k). Sum to 1; a point that the
+    snapped triangle covers but the unsnapped one just misses gets a tiny negative weight."""
     lam = np.empty((len(px), 3))
+    area = edge_function(fx[:, 0], fy[:, 0], fx[:, 1], fy[:, 1], fx[:, 2], fy[:, 2])
+    area = np.where(area == 0, 1.0, area)
     for k in range(3):
         a, b = (k + 1) % 3, (k + 2) % 3
-        lam[:, k] = edge_fn(X[:, a], Y[:, a], X[:, b], Y[:, b], px, py)
-    return lam / area2[:, None].astype(float)
+        lam[:, k] = edge_function(fx[:, a], fy[:, a], fx[:, b], fy[:, b], px, py) / area
+    return lam

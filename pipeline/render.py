@@ -22,7 +22,7 @@ import numpy as np
 
 from . import output, shade, stages
 from .clip import MAX_SUB, run_clip
-from .depth import DepthBuffer, resolve_in_order
+from .depth import DepthBuffer, depth_test_lequal, resolve_in_order
 from .frame import Frame, StageRecord
 from .project import (SUBPIXEL, RasterTriangles, project_points, run_project, setup_triangles,
                       signed_area2)
@@ -95,13 +95,14 @@ def _simple_triangles(faces, proj, ids) -> RasterTriangles:
     """Gather RasterTriangles of unclipped faces ``ids`` from the per-vertex projection."""
     f = faces[ids]
     X, Y = proj.X[f], proj.Y[f]
-    return RasterTriangles(X, Y, proj.z[f], proj.inv_w[f], ids * MAX_SUB, signed_area2(X, Y))
+    return RasterTriangles(X, Y, proj.z[f], proj.inv_w[f], ids * MAX_SUB, signed_area2(X, Y),
+                           proj.fx[f], proj.fy[f])
 
 
 def _sub_triangles(clip_out, size) -> RasterTriangles:
-    _, window, X, Y, inv_w = project_points(clip_out.sub_clip, size)
+    _, window, X, Y, inv_w, fx, fy = project_points(clip_out.sub_clip, size)
     key = clip_out.sub_parent * MAX_SUB + clip_out.sub_index
-    return RasterTriangles(X, Y, window[..., 2], inv_w, key, signed_area2(X, Y),
+    return RasterTriangles(X, Y, window[..., 2], inv_w, key, signed_area2(X, Y), fx, fy,
                            bary=clip_out.sub_bary)
 
 
@@ -117,7 +118,8 @@ def _chunks(n, weights, max_n, max_weight):
         start = end
 
 
-def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, fns, readable):
+def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, fns, readable,
+                           later_wins_ties=False):
     """Stages 4 and 5, interleaved chunk by chunk so fragments never all exist at once."""
     width, height = size
     nf = len(vert.faces)
@@ -126,7 +128,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     flags["offscreen"] = clip_out.offscreen.copy()
     key_bits = max(1, int(nf * MAX_SUB - 1).bit_length())
     subs = _sub_triangles(clip_out, size)
-    buf = DepthBuffer(width * height, key_bits, z_test)
+    buf = DepthBuffer(width * height, key_bits, z_test, later_wins_ties)
     all_frags = []  # only for the readable resolve (small homework scenes)
     counts = {"triangles_in": nf, "rasterized": 0, "fragments": 0, "chunks": 0}
     ms = {"rasterize": 0.0, "depth": 0.0}
@@ -212,32 +214,35 @@ class GBuffer:
 
 
 def triangle_data(keys, faces, proj, subs, clipped_face):
-    """For draw keys (N,): X, Y (N, 3) int64, z, inv_w (N, 3), area2 (N,), and the barycentric
-    matrix (N, 3, 3) mapping sub-triangle barycentrics to the parent's (None if none clipped)."""
+    """For draw keys (N,): the RasterTriangles they name (gathered from the per-vertex
+    projection, or from the sub-triangles of clipped faces), and the barycentric matrix
+    (N, 3, 3) mapping sub-triangle barycentrics to the parent's (None if none is clipped)."""
     parent = keys // MAX_SUB
     f = faces[parent]
-    X, Y, z, inv_w = proj.X[f], proj.Y[f], proj.z[f], proj.inv_w[f]
+    X, Y, z, inv_w, fx, fy = (a[f] for a in (proj.X, proj.Y, proj.z, proj.inv_w, proj.fx,
+                                             proj.fy))
     sub = clipped_face[parent]
     mat = None
     if sub.any():
         s = np.searchsorted(subs.key, keys[sub])
-        X[sub], Y[sub], z[sub], inv_w[sub] = subs.X[s], subs.Y[s], subs.z[s], subs.inv_w[s]
+        for mine, theirs in ((X, subs.X), (Y, subs.Y), (z, subs.z), (inv_w, subs.inv_w),
+                             (fx, subs.fx), (fy, subs.fy)):
+            mine[sub] = theirs[s]
         mat = np.broadcast_to(np.eye(3), (len(keys), 3, 3)).copy()
         mat[sub] = subs.bary[s]
-    return X, Y, z, inv_w, signed_area2(X, Y), mat
+    return RasterTriangles(X, Y, z, inv_w, keys, signed_area2(X, Y), fx, fy), mat
 
 
 def _interpolate(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
     width, height = size
     pix = np.flatnonzero(raster.winner >= 0)
     keys = raster.winner[pix]
-    X, Y, z, inv_w, area2, mat = triangle_data(keys, vert.faces, proj, raster.subs,
-                                               raster.flags["clipped"])
+    t, mat = triangle_data(keys, vert.faces, proj, raster.subs, raster.flags["clipped"])
     px = (pix % width) * SUBPIXEL
     py = (height - 1 - pix // width) * SUBPIXEL
-    lam = screen_barycentrics(X, Y, area2, px, py)
-    depth = np.clip(np.einsum("ij,ij->i", lam, z), 0.0, 1.0)
-    b = np.asarray(fns["perspective_barycentrics"](lam, inv_w), dtype=np.float64)
+    lam = screen_barycentrics(t.fx, t.fy, px, py)
+    depth = np.clip(np.einsum("ij,ij->i", lam, t.z), 0.0, 1.0)
+    b = np.asarray(fns["perspective_barycentrics"](lam, t.inv_w), dtype=np.float64)
     if b.shape != lam.shape:
         raise stages.StageError("perspective_barycentrics",
                                 f"returned shape {b.shape}, expected {lam.shape}")
@@ -247,7 +252,7 @@ def _interpolate(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
     f = vert.faces[face]
     position = np.einsum("nk,nkj->nj", b, vert.world[f])
     normal = normalize(np.einsum("nk,nkj->nj", b, vert.normal[f]))
-    g = GBuffer(pix, face, b, depth, area2 > 0, position, normal)
+    g = GBuffer(pix, face, b, depth, t.area2 > 0, position, normal)
     _readonly(g.pix, g.face, g.bary, g.depth, g.front, g.position, g.normal)
     return g
 
@@ -286,12 +291,15 @@ class SiteGroup:
 
 
 def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dtype,
-              flat_per_pixel, custom):
+              flat_per_pixel, custom, local_viewer):
     """Stage 6a: choose the shading sites for the mode and compute the per-light geometric
     factors there (everything that does not depend on the material)."""
     if mode in ("minimal", "zbuffer"):
         return []
-    forward = _camera_forward(camera) if camera.projection == "orthographic" else None
+    # v: towards the eye; an orthographic camera has no eye point, so v = -view direction —
+    # except in VTK's conventions, whose shader keeps v = normalize(camera position - P).
+    ortho = camera.projection == "orthographic" and not local_viewer
+    forward = _camera_forward(camera) if ortho else None
     groups = []
     mesh_of_pixel = vert.face_mesh[g.face]
     for m_id in np.unique(mesh_of_pixel):
@@ -398,7 +406,7 @@ def _check_size(size):
 
 
 def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *,
-           specular: str = "blinn", conventions: str = "textbook", tie_rule: str | None = None,
+           specular: str | None = None, conventions: str = "textbook", tie_rule: str | None = None,
            cull_backfaces: bool = False, two_sided: bool | None = None,
            precision: str = "float64", unlit: str = "material", overrides: dict | None = None,
            cache: bool = True) -> Frame:
@@ -408,10 +416,12 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
       unlit) | ``flat`` (one colour per face) | ``gouraud`` (lit per vertex, interpolated) |
       ``phong`` (normal and position interpolated, lit per pixel).
     - ``size``: (width, height) in pixels, each in 1..MAX_IMAGE_SIDE.
-    - ``specular``: ``blinn`` (n·h, the lecture's combined model) | ``phong`` (v·r).
+    - ``specular``: ``blinn`` (n·h, the lecture's combined model; textbook default) | ``phong``
+      (v·r; the default with ``conventions="vtk"``, the only model VTK's shader has).
     - ``conventions``: ``textbook`` (default) | ``vtk``: what VTK/PyVista does, for like-for-like
       comparison with ``explorer.reference`` — Phong specular with VTK's max(1e-5, v·r) floor,
-      two-sided lighting, flat = face normal lit per pixel, bottom-left tie rule.
+      two-sided lighting, flat = face normal lit per pixel, bottom-left tie rule, GL_LEQUAL
+      depth test (later wins equal depth), a local viewer even for orthographic cameras.
     - ``tie_rule``: ``top-left`` (Direct3D; textbook default) | ``bottom-left`` (OpenGL/Mesa; vtk
       default): which triangle owns a pixel centre exactly on a shared edge.
     - ``cull_backfaces``: drop clockwise (on screen) triangles before rasterization.
@@ -426,6 +436,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if specular is None:
+        specular = "phong" if conventions == "vtk" else "blinn"
     if specular not in shade.SPECULAR_MODELS:
         raise ValueError(f"specular must be one of {tuple(shade.SPECULAR_MODELS)}, "
                          f"got {specular!r}")
@@ -453,6 +465,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         fns["owns_edge"] = partial(owns_edge, rule=tie_rule)
     if vtk and "specular_phong" not in (overrides or {}):
         fns["specular_phong"] = shade.specular_vtk  # VTK's max(1e-5, v·r) floor
+    if vtk and "depth_test" not in (overrides or {}):
+        fns["depth_test"] = depth_test_lequal      # VTK: GL_LEQUAL, later wins equal depth
     specular_fn = shade.SPECULAR_MODELS[specular]
 
     store = _scene_cache(scene) if cache else StageCache()
@@ -473,11 +487,12 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
                      lambda p: {"vertices": len(p.X)})
 
     z_test = mode != "minimal"
-    raster_key = geo_key + (tie_rule, z_test, cull_backfaces,
+    raster_key = geo_key + (tie_rule, z_test, cull_backfaces, vtk,
                             tuple((k, fns[k]) for k in user_raster))
     n_before = len(records)
     raster = store.run("rasterize", raster_key, lambda: _rasterize_and_resolve(
-        vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, fns, bool(user_raster)),
+        vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, fns, bool(user_raster),
+        later_wins_ties=vtk),
         records, lambda r: {k: r.counts[k] for k in ("rasterized", "fragments", "culled",
                                                       "degenerate", "no_pixel_centre", "chunks",
                                                       "readable_path")})
@@ -502,7 +517,7 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     light_key = (raster_key, mode, spec_model, two_sided, precision, flat_per_pixel, lights,
                  tuple(fns[k] for k in stages.SHADING_STAGES))
     groups = store.run("lighting", light_key, lambda: _lighting(
-        mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom),
+        mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom, vtk),
         records, lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})
     if mode in ("minimal", "zbuffer"):
         records[-1].skipped = f"{mode} mode is unlit"
@@ -520,7 +535,7 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
                          state, dict(mode=mode, specular=specular, conventions=conventions,
                                      tie_rule=tie_rule, cull_backfaces=cull_backfaces,
                                      two_sided=two_sided, precision=precision, unlit=unlit,
-                                     flat_per_pixel=flat_per_pixel),
+                                     flat_per_pixel=flat_per_pixel, local_viewer=vtk),
                          fns, specular_fn, records)
     records.append(StageRecord("output", (time.perf_counter() - t0) * 1e3,
                                {"pixels": width * height}, None))

@@ -43,7 +43,8 @@ def slow_render(scene, camera, size, mode="phong", specular="blinn", tie_rule="t
                 zw = (c[2] / w + 1) / 2
                 X = int(np.rint((xw - 0.5) * 256))
                 Y = int(np.rint((yw - 0.5) * 256))
-                verts.append((X, Y, zw, w, p[:3], Nm @ mesh.vertex_normals[vi]))
+                fx, fy = (xw - 0.5) * 256, (yw - 0.5) * 256     # unsnapped, for interpolation
+                verts.append((X, Y, zw, w, p[:3], Nm @ mesh.vertex_normals[vi], fx, fy))
             tris.append((fid, verts, mesh.material))
             fid += 1
 
@@ -75,10 +76,12 @@ def slow_render(scene, camera, size, mode="phong", specular="blinn", tie_rule="t
                 if not inside:
                     continue
                 coverage[row, col] += 1
+                # Snapped positions decide coverage; attributes interpolate over the true ones.
+                fa2 = (v[1][6] - v[0][6]) * (v[2][7] - v[0][7]) - (v[2][6] - v[0][6]) * (v[1][7] - v[0][7])
                 lam = []
                 for k in range(3):
                     a, b = v[(k + 1) % 3], v[(k + 2) % 3]
-                    lam.append(((b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0])) / a2)
+                    lam.append(((b[6] - a[6]) * (py - a[7]) - (b[7] - a[7]) * (px - a[6])) / fa2)
                 z = sum(l * vk[2] for l, vk in zip(lam, v))
                 q = [l / vk[3] for l, vk in zip(lam, v)]
                 bary = [qk / sum(q) for qk in q]

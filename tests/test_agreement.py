@@ -6,8 +6,9 @@ Bounds, on pixels covered in both images unless said otherwise:
 - depth: max |diff| <= 1e-4 and median <= 1e-6.
 
 Where the two disagree, the independent NumPy model in vtk_model.py (ray casting + VTK's light
-formula) says which side is wrong; those cases are strict xfails naming the engine's deviation, so
-they turn into failures (XPASS) the moment the engine is fixed and the mark must go.
+formula) says which side is wrong. The one remaining strict xfail names a documented difference
+(llvmpipe's viewport clipping of tie-prone triangles); it turns into a failure (XPASS) the moment
+the engine changes and the mark must go.
 """
 import os
 import sys
@@ -154,17 +155,6 @@ def _metrics(name, mode):
     return compare_images(frame.rgb8(), ref.color, frame.depth < 1.0, ref.coverage)
 
 
-ORTHO_VIEWER = pytest.mark.xfail(strict=True, reason=(
-    "engine: with an orthographic camera VTK still uses a LOCAL viewer V = normalize(eye - P) "
-    "(eye = camera position; its shader has no parallel branch), the engine uses the view "
-    "direction; the NumPy model with V = normalize(eye - P) matches VTK to 0 levels "
-    "(test_engine_colour_matches_model)"))
-SNAPPED_DEPTH = pytest.mark.xfail(strict=True, reason=(
-    "engine: depth is interpolated over the SNAPPED (1/256 px) vertex positions; llvmpipe "
-    "snaps only for coverage and interpolates depth over the unsnapped float positions "
-    "(test_reference/engine_depth_vs_analytic: VTK within ~3e-7 of the exact ray-cast depth, engine up to 8e-5)"))
-
-
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("name", list(SCENES))
 def test_coverage_agrees(name, mode):
@@ -173,18 +163,13 @@ def test_coverage_agrees(name, mode):
     assert m.coverage_mismatch <= COVERAGE_SHARE * m.covered_either, m.summary()
 
 
-@pytest.mark.parametrize("name,mode", [
-    pytest.param(n, m, marks=ORTHO_VIEWER if (n == "ortho" and m in ("phong", "flat", "gouraud"))
-                 else ()) for n in SCENES for m in MODES])
+@pytest.mark.parametrize("name,mode", [(n, m) for n in SCENES for m in MODES])
 def test_colour_agrees(name, mode):
     m = _metrics(name, mode)
     assert m.max_abs <= COLOUR_LEVELS, m.summary()
 
 
-@pytest.mark.parametrize("name", [
-    "sphere",
-    pytest.param("ground", marks=SNAPPED_DEPTH),
-    pytest.param("ortho", marks=SNAPPED_DEPTH)])
+@pytest.mark.parametrize("name", ["sphere", "ground", "ortho"])
 def test_depth_agrees(name):
     ref, frame = pair(name, "zbuffer")
     d = compare_depth(frame.depth, ref.depth)
@@ -207,7 +192,7 @@ def test_reference_depth_vs_analytic(name):
     assert np.abs(ref.depth - md.depth)[md.inner].max() <= 1e-6
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=SNAPPED_DEPTH) for n in SCENES])
+@pytest.mark.parametrize("name", list(SCENES))
 def test_engine_depth_vs_analytic(name):
     md = model(name)
     _, frame = pair(name, "zbuffer")
@@ -221,7 +206,6 @@ def test_reference_colour_matches_model_ortho(mode):
     assert np.abs(ref.color.astype(int) - md.colour(mode))[md.inner].max() <= 1
 
 
-@ORTHO_VIEWER
 @pytest.mark.parametrize("mode", ("phong", "flat", "gouraud"))
 def test_engine_colour_matches_model(mode):
     md = model("ortho")
@@ -252,9 +236,8 @@ def test_offscreen_tie_triangles_agree():
     assert np.array_equal(frame.depth < 1, ref.coverage)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "engine: VTK's depth test is GL_LEQUAL, so of two fragments at exactly the same depth the "
-    "LATER one wins; the engine's z-buffer keeps the earlier one (strict less)"))
+# VTK's depth test is GL_LEQUAL: of two fragments at exactly equal depth the LATER wins;
+# conventions="vtk" does the same.
 def test_equal_depth_tie_agrees():
     def quad(color):
         v = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=float)

@@ -130,7 +130,9 @@ def test_fast_rasterizer_equals_readable_one(rule):
     area = signed_area2(X, Y)
     keep = area != 0
     tris = RasterTriangles(X[keep], Y[keep], rng.random((keep.sum(), 3)),
-                           np.ones((keep.sum(), 3)), np.arange(keep.sum()), area[keep])
+                           np.ones((keep.sum(), 3)), np.arange(keep.sum()), area[keep],
+                           X[keep] + rng.uniform(-0.5, 0.5, (keep.sum(), 3)),
+                           Y[keep] + rng.uniform(-0.5, 0.5, (keep.sum(), 3)))
     fast = rasterize(tris, size, rule)
     slow = rasterize_bbox(tris, size, rule)
     a = np.lexsort((fast.pix, fast.tri))
