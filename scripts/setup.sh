@@ -9,7 +9,7 @@ if [ "${1:-}" = "--test" ]; then
     python -m pip install --quiet --disable-pip-version-check -e ".[test]"
     need=""
     [ -x /usr/bin/chromium ] || need="$need chromium"
-    for lib in libegl1 libgl1 libosmesa6 libxrender1; do
+    for lib in libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6; do
         dpkg -s "$lib" >/dev/null 2>&1 || need="$need $lib"
     done
     if [ -n "$need" ]; then
