@@ -1,0 +1,167 @@
+"""A catalogue of typical mistakes, written with the engine's own functions (trusted code).
+
+When a check fails, the grader renders the test scene once per catalogued mistake of the
+substituted stages (in its own process: this is not student code) and, if the student's buffer
+equals the buffer that mistake produces, says so by name — "this is exactly what an
+un-normalised h gives" — next to the measured symptom.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from pipeline import depth, rasterize, shade
+from pipeline.vertex import normalize
+
+
+@dataclass(frozen=True)
+class Mistake:
+    """``overrides``: the stage functions that reproduce the mistake; ``explanation``:
+    what went wrong and how to fix it (Markdown)."""
+
+    name: str
+    overrides: dict
+    explanation: str
+
+    @property
+    def stages(self) -> set:
+        return set(self.overrides)
+
+
+def _dot(a, b):
+    return np.einsum("ij,ij->i", a, b)
+
+
+def _blinn_unnormalised(n, l, v, ks, color, I, shininess):
+    s = np.where(_dot(n, l) > 0, shade.power(_dot(n, l + v), shininess), 0)
+    return (ks * s)[:, None] * (np.asarray(color) * I)
+
+
+def _diffuse_unclamped(n, l, kd, color, I):
+    return (kd * _dot(n, l))[:, None] * (np.asarray(color) * I)
+
+
+def _light_away(P, light):
+    return -np.asarray(shade.light_vector(P, light))
+
+
+def _light_unnormalised(P, light):
+    if hasattr(light, "direction"):
+        return shade.light_vector(P, light)
+    return np.asarray(light.position, dtype=P.dtype) - P
+
+
+def _spec_ungated(model):
+    def fn(n, l, v, ks, color, I, shininess):
+        base = _dot(n, shade.half_vector(l, v)) if model == "blinn" else _dot(v, shade.reflect(n, l))
+        return (ks * shade.power(base, shininess))[:, None] * (np.asarray(color) * I)
+    return fn
+
+
+def _spec_unclamped_power(model):
+    def fn(n, l, v, ks, color, I, shininess):
+        base = _dot(n, shade.half_vector(l, v)) if model == "blinn" else _dot(v, shade.reflect(n, l))
+        s = np.where(_dot(n, l) > 0, np.abs(base) ** shininess, 0)
+        return (ks * s)[:, None] * (np.asarray(color) * I)
+    return fn
+
+
+def _owns_all(dx, dy):
+    return np.ones(np.broadcast(dx, dy).shape, dtype=bool)
+
+
+def _owns_none(dx, dy):
+    return np.zeros(np.broadcast(dx, dy).shape, dtype=bool)
+
+
+def _owns_bottom_left(dx, dy):
+    return rasterize.owns_edge(dx, dy, "bottom-left")
+
+
+def _edge_flipped(ax, ay, bx, by, px, py):
+    return -rasterize.edge_function(ax, ay, bx, by, px, py)
+
+
+def _no_perspective(lam, inv_w):
+    return np.asarray(lam, dtype=float)
+
+
+def _perspective_unnormalised(lam, inv_w):
+    return lam * inv_w
+
+
+def _depth_greater(z_new, z_old):
+    return z_new > z_old
+
+
+def _depth_always(z_new, z_old):
+    return np.ones(np.shape(z_new), dtype=bool)
+
+
+CATALOGUE: tuple[Mistake, ...] = (
+    Mistake("h not normalised", {"specular_blinn": _blinn_unnormalised},
+            "`h = l + v` has length up to 2, so `n·h` exceeds the cosine and the highlight is "
+            "too large and too bright. Use `h = normalize(l + v)`."),
+    Mistake("Phong computed where Blinn-Phong is asked for",
+            {"specular_blinn": shade.specular_phong},
+            "`specular_blinn` computes `max(0, v·r)^n` (Phong). Blinn-Phong uses the half vector: "
+            "`max(0, n·h)^n` with `h = normalize(l + v)`. Are the two functions swapped?"),
+    Mistake("Blinn-Phong computed where Phong is asked for",
+            {"specular_phong": shade.specular_blinn},
+            "`specular_phong` computes `max(0, n·h)^n` (Blinn-Phong). Phong reflects l: "
+            "`r = 2(n·l)n - l`, then `max(0, v·r)^n`. Are the two functions swapped?"),
+    Mistake("diffuse without max(0, n·l)", {"diffuse": _diffuse_unclamped},
+            "Where the surface faces away from the light `n·l < 0` and your diffuse term goes "
+            "negative (it darkens the ambient light). Lambert's law is `k_d I C max(0, n·l)`."),
+    Mistake("l points away from the light", {"light_vector": _light_away},
+            "l must point from the surface point TOWARDS the light: `l = -direction` for a "
+            "directional light (its direction is the way the light travels) and "
+            "`l = normalize(position - P)` for a point light."),
+    Mistake("l not normalised (point light)", {"light_vector": _light_unnormalised},
+            "For a point light `position - P` must be divided by its length."),
+    Mistake("Blinn-Phong specular not gated by n·l > 0",
+            {"specular_blinn": _spec_ungated("blinn")},
+            "A light behind the surface (`n·l <= 0`) must not produce a highlight."),
+    Mistake("Phong specular not gated by n·l > 0", {"specular_phong": _spec_ungated("phong")},
+            "A light behind the surface (`n·l <= 0`) must not produce a highlight."),
+    Mistake("Phong specular without max(0, v·r)", {"specular_phong": _spec_unclamped_power("phong")},
+            "Clamp the cosine before the power: `max(0, v·r)^n` (a negative cosine raised to an "
+            "even power is positive)."),
+    Mistake("no tie rule: a triangle owns every edge", {"owns_edge": _owns_all},
+            "A pixel centre exactly on an edge shared by two triangles is covered by BOTH. "
+            "The tie rule must give it to exactly one: own only left edges (`dy < 0`) and top "
+            "edges (`dy == 0 and dx < 0`)."),
+    Mistake("no tie rule: no triangle owns any edge", {"owns_edge": _owns_none},
+            "A pixel centre exactly on a shared edge is covered by NEITHER triangle: holes "
+            "along shared edges. Own left edges (`dy < 0`) and top edges (`dy == 0 and dx < 0`)."),
+    Mistake("bottom-left tie rule instead of top-left", {"owns_edge": _owns_bottom_left},
+            "Your rule owns bottom edges (`dy == 0 and dx > 0`); the assignment asks for the "
+            "top-left rule: top edges are horizontal with `dx < 0`."),
+    Mistake("edge function with the wrong sign", {"edge_function": _edge_flipped},
+            "`E = (b.x - a.x)(p.y - a.y) - (b.y - a.y)(p.x - a.x)` is positive to the LEFT of "
+            "a -> b; with the opposite sign no pixel of a counter-clockwise triangle is inside."),
+    Mistake("no perspective correction", {"perspective_barycentrics": _no_perspective},
+            "Screen-space barycentrics are not the 3-D ones under perspective. Divide by w: "
+            "`q_k = lam_k / w_k` (i.e. `lam * inv_w`), then renormalise `q / sum(q)`."),
+    Mistake("perspective barycentrics not renormalised",
+            {"perspective_barycentrics": _perspective_unnormalised},
+            "`lam * inv_w` must be divided by its row sum so the barycentrics sum to 1."),
+    Mistake("depth test reversed (z_new > z_old)", {"depth_test": _depth_greater},
+            "Window depth grows AWAY from the eye (0 = near plane) and the buffer starts at 1.0 "
+            "(far). A fragment passes when it is NEARER: `z_new < z_old`. With `>` no fragment "
+            "ever beats the cleared buffer."),
+    Mistake("depth test always passes", {"depth_test": _depth_always},
+            "Every fragment overwrites the pixel, so the last one drawn wins, not the nearest: "
+            "`z_new < z_old`."),
+)
+
+
+def candidates(stages) -> list[Mistake]:
+    """The catalogued mistakes that only involve ``stages`` (names)."""
+    stages = set(stages)
+    return [m for m in CATALOGUE if m.stages <= stages]
+
+
+Renderer = Callable[[dict], object]
