@@ -298,7 +298,7 @@ def test_markdown(a, oc: TestOutcome, exp_frame, got_story, artifact_paths) -> s
     head = [f"*{t.about}*",
             f"Scene `{t.scene}`, mode `{t.mode}`, {W}x{H}"
             + (f", specular `{t.specular}`" if a.name == "shading" else "")
-            + f"; your functions plugged in: {', '.join(f'`{s}`' for s in t.stages)}." + lights]
+            + f"; your functions plugged in: {', '.join(f'`{s}`' for s in t.stages)}."]
     if oc.status != "ok":
         return "\n\n".join(head + [_error_text(oc)])
     rows = ["| check (in pipeline order) | result | points |", "|---|---|---|"]
