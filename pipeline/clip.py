@@ -98,11 +98,15 @@ def run_clip(clip: np.ndarray, faces: np.ndarray) -> ClipOut:
     ``clip`` (V, 4) float64 clip coordinates; ``faces`` (F, 3) int64.
     """
     nf = len(faces)
-    inside_clip = (clip @ CLIP_PLANES.T >= 0).all(axis=1)          # (V,) per vertex
-    outside_frustum = clip @ FRUSTUM_PLANES.T < 0                   # (V, 6)
-    offscreen = (outside_frustum[faces[:, 0]] & outside_frustum[faces[:, 1]]
-                 & outside_frustum[faces[:, 2]]).any(axis=1)
-    all_in = inside_clip[faces].all(axis=1)
+    # Outcodes: bit p set when a vertex is outside plane p. A face is entirely outside a plane
+    # when the AND of its vertices' codes has that bit; it needs clipping when the OR of its
+    # clip-plane codes is non-zero. One byte per vertex, three gathers per face.
+    bits = (1 << np.arange(6)).astype(np.uint8)
+    frustum_code = ((clip @ FRUSTUM_PLANES.T < 0) * bits).sum(axis=1, dtype=np.uint8)
+    clip_code = ((clip @ CLIP_PLANES.T < 0) * bits).sum(axis=1, dtype=np.uint8)
+    f0, f1, f2 = faces[:, 0], faces[:, 1], faces[:, 2]
+    offscreen = (frustum_code[f0] & frustum_code[f1] & frustum_code[f2]) != 0
+    all_in = (clip_code[f0] | clip_code[f1] | clip_code[f2]) == 0
     simple = np.flatnonzero(all_in & ~offscreen)
     todo = np.flatnonzero(~all_in & ~offscreen)
     clipped = np.zeros(nf, dtype=bool)

@@ -95,7 +95,7 @@ def _fragments_at(frame, px, py):
         inbox = ((t.X.min(axis=1) <= px) & (t.X.max(axis=1) >= px)
                  & (t.Y.min(axis=1) <= py) & (t.Y.max(axis=1) >= py))
         t = t.take(np.flatnonzero(inbox))
-        keep, degenerate, culled, _ = setup_triangles(t, frame.size,
+        keep, degenerate, culled, _, _ = setup_triangles(t, frame.size,
                                                       frame.options["cull_backfaces"])
         t = t.take(np.flatnonzero(~degenerate))
         culled = culled[~degenerate]
@@ -199,13 +199,13 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
 
     if frame.mode == "phong" or (frame.mode == "flat" and opt["flat_per_pixel"]):
         P = g.position[i][None]
-        n = (g.normal[i] if frame.mode == "phong" else vert.face_normal[face])[None] * sign
+        n = (g.normal[i] if frame.mode == "phong" else vert.face_normals([face])[0])[None] * sign
         site = _site_story(frame, P, n, view(P), mat, lights, Ia, fns)
         site["site"] = "this pixel" + (" (face normal)" if frame.mode == "flat" else "")
         story.sites.append(site)
     elif frame.mode == "flat":
         P = vert.world[vert.faces[face]].mean(axis=0)[None]
-        n = vert.face_normal[face][None] * sign
+        n = vert.face_normals([face]) * sign
         site = _site_story(frame, P, n, view(P), mat, lights, Ia, fns)
         site["site"] = f"centroid of face {face} (one colour for the whole face)"
         story.sites.append(site)

@@ -106,6 +106,17 @@ class RasterTriangles:
                                None if self.bary is None else self.bary[idx])
 
 
+def min3(A: np.ndarray) -> np.ndarray:
+    """Row-wise min of a (T, 3) array (three elementwise minima: a short-axis reduction is ~5x
+    slower in NumPy)."""
+    return np.minimum(np.minimum(A[:, 0], A[:, 1]), A[:, 2])
+
+
+def max3(A: np.ndarray) -> np.ndarray:
+    """Row-wise max of a (T, 3) array."""
+    return np.maximum(np.maximum(A[:, 0], A[:, 1]), A[:, 2])
+
+
 def signed_area2(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     """Twice the signed area of triangles (T, 3) in snapped units, exact int64."""
     return ((X[:, 1] - X[:, 0]) * (Y[:, 2] - Y[:, 0])
@@ -113,7 +124,8 @@ def signed_area2(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
 
 
 def setup_triangles(tris: RasterTriangles, size: tuple[int, int], cull_backfaces: bool):
-    """Classify triangles: returns (keep, degenerate, culled, outside) boolean masks (T,).
+    """Classify triangles: returns (keep, degenerate, culled, outside) boolean masks (T,) and
+    ``box`` (T,) int64, the number of pixel centres in each clipped bounding box.
 
     ``outside``: the bounding box holds no pixel centre of the viewport, so the triangle can cover
     nothing (off-screen, or small enough to fall between pixel centres)."""
@@ -121,10 +133,12 @@ def setup_triangles(tris: RasterTriangles, size: tuple[int, int], cull_backfaces
     degenerate = tris.area2 == 0
     culled = (tris.area2 < 0) if cull_backfaces else np.zeros(len(tris), dtype=bool)
     # Smallest / largest pixel column and row whose centre can lie inside the bounding box.
-    i0 = np.maximum(-((-tris.X.min(axis=1)) // SUBPIXEL), 0)
-    i1 = np.minimum(tris.X.max(axis=1) // SUBPIXEL, width - 1)
-    j0 = np.maximum(-((-tris.Y.min(axis=1)) // SUBPIXEL), 0)
-    j1 = np.minimum(tris.Y.max(axis=1) // SUBPIXEL, height - 1)
+    i0 = np.maximum(-((-min3(tris.X)) >> SUBPIXEL_BITS), 0)   # >> floors, like // 256
+    i1 = np.minimum(max3(tris.X) >> SUBPIXEL_BITS, width - 1)
+    j0 = np.maximum(-((-min3(tris.Y)) >> SUBPIXEL_BITS), 0)
+    j1 = np.minimum(max3(tris.Y) >> SUBPIXEL_BITS, height - 1)
     outside = (i0 > i1) | (j0 > j1)
     keep = ~(degenerate | culled | outside)
-    return keep, degenerate, culled, outside
+    # Pixel centres in the bounding box: an upper bound on the fragments (for chunking).
+    box = (np.maximum(i1 - i0 + 1, 0) * np.maximum(j1 - j0 + 1, 0))
+    return keep, degenerate, culled, outside, box

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .project import SUBPIXEL, RasterTriangles
+from .project import SUBPIXEL, SUBPIXEL_BITS, RasterTriangles
 
 TIE_RULES = ("top-left", "bottom-left")
 _INF = np.iinfo(np.int64).max // 4
@@ -96,32 +96,45 @@ def depth_planes(tris: RasterTriangles):
 
 
 def rasterize(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left") -> Fragments:
-    """Exact span rasterization of non-degenerate triangles (see module docstring)."""
+    """Exact span rasterization of non-degenerate triangles (see module docstring).
+
+    For each (triangle, row) pair the three inequalities E_k >= threshold_k are solved for the
+    covered columns: with X = 256 i on row Yp, edge k reads  a_k i >= c_k - dx_k Yp  where
+    a_k = -256 dy_k. The pairs are laid out triangle by triangle, so per-triangle values are
+    expanded with ``repeat`` (cheap) rather than gathered.
+
+    The division is done in float64 and is still exact: every operand is an integer below 2^53,
+    and a quotient n - e (e >= 1/|a|, |a| < 2^32 thanks to the guard band, |n| < 2^14) is never
+    rounded onto the integer n, so floor/ceil give the integer answers.
+    """
     width, height = size
     X, Y = counter_clockwise(tris)
+    # Edge-major layout (3, T): every per-edge row below is one contiguous array.
+    X, Y = X.T, Y.T
+    dx, dy = np.roll(X, -1, axis=0) - X, np.roll(Y, -1, axis=0) - Y     # edge k: vertex k -> k+1
+    threshold = np.where(owns_edge(dx, dy, rule), 0, 1)
+    a = (-SUBPIXEL * dy).astype(np.float64)                             # (3, T)
+    c = (threshold + dx * Y - dy * X).astype(np.float64)
     # Rows whose centre (Y = 256 j) lies within the triangle's y-extent, clipped to the image.
-    j0 = np.maximum(-((-Y.min(axis=1)) // SUBPIXEL), 0)
-    j1 = np.minimum(Y.max(axis=1) // SUBPIXEL, height - 1)
+    j0 = np.maximum(-((-np.minimum(np.minimum(Y[0], Y[1]), Y[2])) >> SUBPIXEL_BITS), 0)
+    j1 = np.minimum(np.maximum(np.maximum(Y[0], Y[1]), Y[2]) >> SUBPIXEL_BITS, height - 1)
     rows = np.maximum(j1 - j0 + 1, 0)
-    t = np.repeat(np.arange(len(tris)), rows)                       # triangle of each (tri, row)
+    t = np.repeat(np.arange(len(tris)), rows)                           # triangle of each pair
     j = np.arange(len(t)) - np.repeat(np.cumsum(rows) - rows - j0, rows)
-    Yp = j * SUBPIXEL
+    Yp = (j * SUBPIXEL).astype(np.float64)
 
-    lo = np.zeros(len(t), dtype=np.int64)
-    hi = np.full(len(t), width - 1, dtype=np.int64)
-    empty = np.zeros(len(t), dtype=bool)
-    for k in range(3):
-        ax, ay = X[t, k], Y[t, k]
-        dx, dy = X[t, (k + 1) % 3] - ax, Y[t, (k + 1) % 3] - ay
-        threshold = np.where(owns_edge(dx, dy, rule), 0, 1)
-        # E(X) = dx (Yp - ay) - dy (X - ax) >= threshold, with X = 256 i  <=>  a i >= s
-        a = -dy * SUBPIXEL
-        s = threshold - dx * (Yp - ay) - dy * ax
-        safe = np.where(a == 0, 1, a)
-        lo = np.maximum(lo, np.where(a > 0, -((-s) // safe), -_INF))
-        hi = np.minimum(hi, np.where(a < 0, s // safe, _INF))
-        empty |= (a == 0) & (s > 0)
-    length = np.where(empty, 0, np.maximum(hi - lo + 1, 0))
+    ar = np.repeat(a, rows, axis=1)                                     # (3, P)
+    s = np.repeat(c, rows, axis=1) - np.repeat(dx.astype(np.float64), rows, axis=1) * Yp
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = s / ar
+    lo_k = np.where(ar > 0, np.ceil(q), -np.inf)
+    hi_k = np.where(ar < 0, np.floor(q), np.inf)
+    lo = np.maximum(np.maximum(np.maximum(lo_k[0], lo_k[1]), lo_k[2]), 0)
+    hi = np.minimum(np.minimum(np.minimum(hi_k[0], hi_k[1]), hi_k[2]), width - 1)
+    blocked = (ar == 0) & (s > 0)                                       # a horizontal edge fails
+    empty = blocked[0] | blocked[1] | blocked[2] | (hi < lo)
+    length = np.where(empty, 0, hi - lo + 1).astype(np.int64)
+    lo = lo.astype(np.int64)
 
     # Emit the pixels of every span: one repeat, no loop.
     n = int(length.sum())
@@ -130,9 +143,11 @@ def rasterize(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-lef
     row_base = (height - 1 - j) * width                             # top-down row of GL row j
     tri = np.repeat(t, length)
     pix = np.repeat(row_base, length) + i
+    # Depth: the plane's value at X = 0 on each row, plus its x-slope per pixel.
     z0, zx, zy = depth_planes(tris)
-    z_row = z0[t] + zy[t] * (Yp - tris.fy[t, 0]) - zx[t] * tris.fx[t, 0]
-    z = np.repeat(z_row, length) + zx[tri] * (i * SUBPIXEL)
+    z_at_origin = z0 - zx * tris.fx[:, 0] - zy * tris.fy[:, 0]
+    z_row = np.repeat(z_at_origin, rows) + np.repeat(zy, rows) * Yp
+    z = np.repeat(z_row, length) + np.repeat(np.repeat(zx * SUBPIXEL, rows), length) * i
     return Fragments(pix=pix, tri=tri, z=np.clip(z, 0.0, 1.0))
 
 

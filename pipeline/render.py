@@ -35,6 +35,8 @@ CONVENTIONS = ("textbook", "vtk")
 #: Triangles per rasterization chunk, and the fragment budget of one chunk (bounds peak memory).
 CHUNK_TRIANGLES = 1 << 16
 CHUNK_FRAGMENTS = 1 << 21
+#: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
+BLOCK = 1 << 15
 
 
 # ---------------------------------------------------------------------------------------------
@@ -134,15 +136,15 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     ms = {"rasterize": 0.0, "depth": 0.0}
 
     def draw(tris: RasterTriangles):
-        keep, degenerate, culled, outside = setup_triangles(tris, size, cull)
+        keep, degenerate, culled, outside, box = setup_triangles(tris, size, cull)
         parent = tris.key // MAX_SUB
         flags["degenerate"][parent[degenerate]] = True
         flags["culled"][parent[culled]] = True
         flags["outside"][parent[outside & ~culled & ~degenerate]] = True
-        tris = tris.take(np.flatnonzero(keep))
+        kept = np.flatnonzero(keep)
+        tris = tris.take(kept)
         # Expected fragments ~ bounding-box area / 2: split so one chunk stays within budget.
-        area = (np.ptp(tris.X, axis=1) // SUBPIXEL + 1) * (np.ptp(tris.Y, axis=1) // SUBPIXEL + 1)
-        for a, b in _chunks(len(tris), area // 2, CHUNK_TRIANGLES, CHUNK_FRAGMENTS):
+        for a, b in _chunks(len(tris), box[kept] // 2, CHUNK_TRIANGLES, CHUNK_FRAGMENTS):
             part = tris.take(slice(a, b))
             t0 = time.perf_counter()
             if readable:
@@ -233,26 +235,50 @@ def triangle_data(keys, faces, proj, subs, clipped_face):
     return RasterTriangles(X, Y, z, inv_w, keys, signed_area2(X, Y), fx, fy), mat
 
 
+def blocks(n: int, size: int = BLOCK):
+    """Slices covering range(n) in blocks of ``size``: per-pixel stages work block by block so
+    their temporaries stay in cache (a Python loop over blocks, never over pixels)."""
+    return [slice(a, min(a + size, n)) for a in range(0, n, size)]
+
+
+def interpolate3(b: np.ndarray, values: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """sum_k b[:, k] * values[f[:, k]]: barycentric interpolation of per-vertex rows.
+    ``b`` (N, 3) weights, ``values`` (V, C), ``f`` (N, 3) vertex ids -> (N, C). Three row gathers
+    and multiply-adds: several times faster than an einsum over a gathered (N, 3, C) array."""
+    out = values[f[:, 0]] * b[:, 0:1]
+    out += values[f[:, 1]] * b[:, 1:2]
+    out += values[f[:, 2]] * b[:, 2:3]
+    return out
+
+
 def _interpolate(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
+    """Stage "interpolate": the G-buffer of the visible fragments (see GBuffer)."""
     width, height = size
     pix = np.flatnonzero(raster.winner >= 0)
-    keys = raster.winner[pix]
-    t, mat = triangle_data(keys, vert.faces, proj, raster.subs, raster.flags["clipped"])
-    px = (pix % width) * SUBPIXEL
-    py = (height - 1 - pix // width) * SUBPIXEL
-    lam = screen_barycentrics(t.fx, t.fy, px, py)
-    depth = np.clip(np.einsum("ij,ij->i", lam, t.z), 0.0, 1.0)
-    b = np.asarray(fns["perspective_barycentrics"](lam, t.inv_w), dtype=np.float64)
-    if b.shape != lam.shape:
-        raise stages.StageError("perspective_barycentrics",
-                                f"returned shape {b.shape}, expected {lam.shape}")
-    if mat is not None:
-        b = np.einsum("nk,nkj->nj", b, mat)
-    face = keys // MAX_SUB
-    f = vert.faces[face]
-    position = np.einsum("nk,nkj->nj", b, vert.world[f])
-    normal = normalize(np.einsum("nk,nkj->nj", b, vert.normal[f]))
-    g = GBuffer(pix, face, b, depth, t.area2 > 0, position, normal)
+    n = len(pix)
+    face = raster.winner[pix] // MAX_SUB
+    bary, position, normal = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    depth, front = np.empty(n), np.empty(n, dtype=bool)
+    for sl in blocks(n):
+        keys = raster.winner[pix[sl]]
+        t, mat = triangle_data(keys, vert.faces, proj, raster.subs, raster.flags["clipped"])
+        px = (pix[sl] % width) * SUBPIXEL
+        py = (height - 1 - pix[sl] // width) * SUBPIXEL
+        lam = screen_barycentrics(t.fx, t.fy, px, py)
+        depth[sl] = np.clip(lam[:, 0] * t.z[:, 0] + lam[:, 1] * t.z[:, 1] + lam[:, 2] * t.z[:, 2],
+                            0.0, 1.0)
+        b = np.asarray(fns["perspective_barycentrics"](lam, t.inv_w), dtype=np.float64)
+        if b.shape != lam.shape:
+            raise stages.StageError("perspective_barycentrics",
+                                    f"returned shape {b.shape}, expected {lam.shape}")
+        if mat is not None:
+            b = np.einsum("nk,nkj->nj", b, mat)
+        f = vert.faces[face[sl]]
+        bary[sl] = b
+        position[sl] = interpolate3(b, vert.world, f)
+        normal[sl] = normalize(interpolate3(b, vert.normal, f))
+        front[sl] = t.area2 > 0
+    g = GBuffer(pix, face, bary, depth, front, position, normal)
     _readonly(g.pix, g.face, g.bary, g.depth, g.front, g.position, g.normal)
     return g
 
@@ -308,14 +334,14 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
         sign = np.where(flip, -1.0, 1.0)[:, None]
         if mode == "phong" or (mode == "flat" and flat_per_pixel):
             P = g.position[sel]
-            n = (g.normal[sel] if mode == "phong" else vert.face_normal[g.face[sel]]) * sign
+            n = (g.normal[sel] if mode == "phong" else vert.face_normals(g.face[sel])) * sign
             grp = SiteGroup(sel, "pixel", P, n, shade.view_vector(P, camera.eye, forward))
         elif mode == "flat":
             # One colour per face: light each visible face (and side) once, at its centroid.
             uniq, inv = np.unique(g.face[sel] * 2 + flip, return_inverse=True)
             faces, back = uniq // 2, (uniq % 2).astype(bool)
             P = vert.world[vert.faces[faces]].mean(axis=1)
-            n = vert.face_normal[faces] * np.where(back, -1.0, 1.0)[:, None]
+            n = vert.face_normals(faces) * np.where(back, -1.0, 1.0)[:, None]
             grp = SiteGroup(sel, "face", P, n, shade.view_vector(P, camera.eye, forward),
                             index=inv)
         else:  # gouraud: light the vertices of the visible faces only
@@ -371,10 +397,10 @@ def _combine(mode, groups, g: GBuffer, vert, lights, materials, Ia, fns, specula
                 return t_front
             if grp.kind == "face":
                 return t_front[grp.index]
-            val = np.einsum("sk,skc->sc", grp.bary, t_front[grp.index])
+            val = interpolate3(grp.bary, t_front, grp.index)
             if t_back is not None:
                 f = grp.flip
-                val[f] = np.einsum("sk,skc->sc", grp.bary[f], t_back[grp.index[f]])
+                val[f] = interpolate3(grp.bary[f], t_back, grp.index[f])
             return val
 
         terms["ambient"][grp.sel] = to_pixels(np.asarray(front["ambient"]),

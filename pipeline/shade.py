@@ -128,29 +128,35 @@ SPECULAR_MODELS = {"blinn": "specular_blinn", "phong": "specular_phong"}
 #   combine:       the material's coefficients applied to those factors.
 # It computes exactly the functions above (tests check that), just without recomputing vectors.
 
-def light_factors(P, n, v, lights, specular="blinn", dtype=np.float64):
+def light_factors(P, n, v, lights, specular="blinn", dtype=np.float64, block=1 << 15):
     """Per light: dict(nl=(N,) max(0, n·l), base=(N,) specular base in [0, 1] (0 where n·l <= 0),
     log_base=(N,) its log (-inf at 0), I=(3,) or (N, 3)); None for a light of intensity 0.
-    ``specular``: "blinn" (n·h), "phong" (v·r) or "vtk" (max(1e-5, v·r))."""
+    ``specular``: "blinn" (n·h), "phong" (v·r) or "vtk" (max(1e-5, v·r)). Computed in blocks of
+    ``block`` points so the temporaries stay in cache."""
     P, n, v = (np.asarray(a, dtype=dtype) for a in (P, n, v))
+    N = len(P)
     out = []
     for light in lights:
         if light.intensity == 0 or not any(light.color):
             out.append(None)
             continue
-        l = light_vector(P, light)
-        nl_raw = dot(n, l)
-        if specular == "blinn":
-            base = dot(n, half_vector(l, v))
-        else:
-            base = dot(v, reflect(n, l))
-            if specular == "vtk":
-                base = np.maximum(base, 1e-5)
-        base = np.where(nl_raw > 0, np.clip(base, 0, 1), 0).astype(dtype)
-        with np.errstate(divide="ignore"):
-            log_base = np.where(base > TINY, np.log(np.maximum(base, TINY)), -np.inf)
-        out.append({"nl": np.maximum(nl_raw, 0), "base": base, "log_base": log_base.astype(dtype),
-                    "I": light_intensity(P, light)})
+        nl, base, log_base = np.empty(N, dtype), np.empty(N, dtype), np.empty(N, dtype)
+        for a in range(0, N, block):
+            sl = slice(a, min(a + block, N))
+            l = light_vector(P[sl], light)
+            nl_raw = dot(n[sl], l)
+            if specular == "blinn":
+                b = dot(n[sl], half_vector(l, v[sl]))
+            else:
+                b = dot(v[sl], reflect(n[sl], l))
+                if specular == "vtk":
+                    b = np.maximum(b, 1e-5)
+            b = np.where(nl_raw > 0, np.clip(b, 0, 1), 0)
+            base[sl] = b
+            with np.errstate(divide="ignore"):
+                log_base[sl] = np.where(b > TINY, np.log(np.maximum(b, TINY)), -np.inf)
+            nl[sl] = np.maximum(nl_raw, 0)
+        out.append({"nl": nl, "base": base, "log_base": log_base, "I": light_intensity(P, light)})
     return out
 
 

@@ -25,8 +25,8 @@ class VertexOut:
       a point is inside the view volume when -w <= x, y, z <= w.
     - ``faces``  (F, 3) int64 vertex indices into the concatenated arrays (mesh offsets applied).
     - ``face_mesh`` (F,) int64 index of the mesh each face belongs to.
-    - ``face_normal`` (F, 3) float64 unit geometric normals in world space, from the winding
-      (counter-clockwise = front); 0 for a zero-area face.
+    ``face_normals(ids)`` gives unit geometric normals of faces on demand (only flat shading
+    needs them, and only for visible faces).
     """
 
     world: np.ndarray
@@ -34,7 +34,13 @@ class VertexOut:
     clip: np.ndarray
     faces: np.ndarray
     face_mesh: np.ndarray
-    face_normal: np.ndarray
+
+    def face_normals(self, ids) -> np.ndarray:
+        """(N, 3) float64 world-space unit normals of faces ``ids`` from their winding
+        (counter-clockwise = front); 0 for a zero-area face."""
+        f = self.faces[ids]
+        a, b, c = self.world[f[..., 0]], self.world[f[..., 1]], self.world[f[..., 2]]
+        return normalize(np.cross(b - a, c - a))
 
 
 def normalize(v: np.ndarray) -> np.ndarray:
@@ -43,28 +49,24 @@ def normalize(v: np.ndarray) -> np.ndarray:
     return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
 
 
-def to_homogeneous(p: np.ndarray) -> np.ndarray:
-    """(N, 3) -> (N, 4) with w = 1."""
-    return np.concatenate([p, np.ones((len(p), 1), dtype=p.dtype)], axis=1)
-
-
 def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
     """Transform every mesh's vertices and normals; concatenate meshes in scene order."""
     world, normal, faces, face_mesh = [], [], [], []
     offset = 0
     for i, mesh in enumerate(meshes):
         model = mesh.transform
-        world.append((to_homogeneous(mesh.vertices) @ model.T)[:, :3])
-        normal_matrix = np.linalg.inv(model[:3, :3]).T  # inverse-transpose keeps n ⟂ surface
-        normal.append(normalize(mesh.vertex_normals @ normal_matrix.T))
+        if np.array_equal(model, np.eye(4)):   # the common case: no copy, no arithmetic
+            world.append(mesh.vertices)
+            normal.append(mesh.vertex_normals)
+        else:
+            world.append(mesh.vertices @ model[:3, :3].T + model[:3, 3])
+            normal_matrix = np.linalg.inv(model[:3, :3]).T  # inverse-transpose keeps n ⟂ surface
+            normal.append(normalize(mesh.vertex_normals @ normal_matrix.T))
         faces.append(mesh.faces + offset)
         face_mesh.append(np.full(len(mesh.faces), i, dtype=np.int64))
         offset += len(mesh.vertices)
     world = np.concatenate(world)
-    faces = np.concatenate(faces)
     view_proj = projection @ view
-    clip = to_homogeneous(world) @ view_proj.T
-    a, b, c = world[faces[:, 0]], world[faces[:, 1]], world[faces[:, 2]]
-    face_normal = normalize(np.cross(b - a, c - a))
-    return VertexOut(world=world, normal=np.concatenate(normal), clip=clip, faces=faces,
-                     face_mesh=np.concatenate(face_mesh), face_normal=face_normal)
+    clip = world @ view_proj[:, :3].T + view_proj[:, 3]       # = [world, 1] @ view_proj.T
+    return VertexOut(world=world, normal=np.concatenate(normal), clip=clip,
+                     faces=np.concatenate(faces), face_mesh=np.concatenate(face_mesh))
