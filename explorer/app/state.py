@@ -1,0 +1,224 @@
+"""Per-session state of the lesson app: one ``LessonState`` per browser session.
+
+It owns its own ``Scene`` (never shared), so the engine's stage cache — which lives on the Scene
+object — makes a shading-only change (k_a, k_d, k_s, n, I_a) re-run only the shade stage, and two
+users never see each other's settings. The state is plain Python (no Panel), so tests and the
+benchmark drive it directly, and the check answers are computed with the same code.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from pipeline import Camera, DirectionalLight, Material, PointLight, Scene, render
+
+from .lessons import Lesson, LessonError, mesh_path
+
+
+@dataclass
+class LightSpec:
+    """One light as the UI edits it. ``vector`` is the direction of travel (directional) or the
+    position (point), world space; ``on`` False keeps it in the list but out of the scene."""
+
+    type: str = "directional"
+    vector: tuple = (1.0, -1.0, -1.0)
+    color: tuple = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+    on: bool = True
+
+    def light(self):
+        """The engine light (raises ValueError on a zero direction etc.)."""
+        if self.type == "point":
+            return PointLight(position=self.vector, color=self.color, intensity=self.intensity)
+        return DirectionalLight(direction=self.vector, color=self.color, intensity=self.intensity)
+
+    @classmethod
+    def from_light(cls, light, on=True):
+        if isinstance(light, PointLight):
+            return cls("point", light.position, light.color, light.intensity, on)
+        return cls("directional", light.direction, light.color, light.intensity, on)
+
+    @classmethod
+    def from_dict(cls, d: dict):
+        vec = d["position"] if d["type"] == "point" else d["direction"]
+        return cls(d["type"], tuple(vec), tuple(d["color"]), float(d["intensity"]),
+                   bool(d.get("on", True)))
+
+
+def build_lesson_scene(scene_name: str, tessellation=None, eye=None):
+    """(Scene, Camera) for a lesson's ``scene`` value: a catalog name or ``mesh:<file>``."""
+    from explorer.scenes import build_scene
+
+    if scene_name.startswith("mesh:"):
+        return build_scene(str(mesh_path(scene_name[5:])), tessellation=tessellation, eye=eye)
+    return build_scene(scene_name, tessellation=tessellation, eye=eye)
+
+
+def orbit_eye(target, distance, azimuth, elevation):
+    """Camera position (3,) float64 world space on a sphere around ``target``: ``azimuth`` about
+    +y from +z, ``elevation`` above the xz plane, both in degrees."""
+    a, e = math.radians(azimuth), math.radians(elevation)
+    return (target[0] + distance * math.cos(e) * math.sin(a),
+            target[1] + distance * math.sin(e),
+            target[2] + distance * math.cos(e) * math.cos(a))
+
+
+def eye_to_orbit(eye, target):
+    """(distance, azimuth, elevation) of ``eye`` around ``target`` (inverse of orbit_eye)."""
+    d = np.subtract(eye, target)
+    r = float(np.linalg.norm(d))
+    return r, math.degrees(math.atan2(d[0], d[2])), math.degrees(math.asin(np.clip(d[1] / r, -1, 1)))
+
+
+@dataclass
+class LessonState:
+    """Everything one session's view depends on. Change fields, then call ``render()``.
+
+    - ``scene_name``: catalog name or ``mesh:<file>``; ``tessellation``.
+    - ``mode``, ``specular``, ``unlit``: render options.
+    - ``material``: the ``Material`` applied to every mesh (k_a, k_d, k_s, n, colours).
+    - ``lights``: list of ``LightSpec``; ``ambient``: I_a (RGB).
+    - ``distance``, ``azimuth``, ``elevation`` (degrees): camera orbit around ``target``;
+      ``fov`` vertical degrees; ``size`` square image side in pixels.
+    """
+
+    scene_name: str = "sphere"
+    tessellation: int | None = None
+    mode: str = "phong"
+    specular: str = "blinn"
+    unlit: str = "material"
+    material: Material = field(default_factory=Material)
+    lights: list = field(default_factory=list)
+    ambient: tuple = (1.0, 1.0, 1.0)
+    target: tuple = (0.0, 0.0, 0.0)
+    distance: float = 4.0
+    azimuth: float = 0.0
+    elevation: float = 0.0
+    fov: float = 30.0
+    size: int = 384
+    near: float = 0.1
+    far: float = 100.0
+    _scene: Scene | None = None
+    _scene_key: tuple | None = None
+    frame: object = None
+    render_ms: float = 0.0
+
+    # -- building ----------------------------------------------------------------------------
+    @classmethod
+    def from_lesson(cls, lesson: Lesson, **overrides) -> "LessonState":
+        """The state a lesson opens with; ``overrides`` replace setup keys (probe overrides)."""
+        setup = dict(lesson.setup)
+        setup.update(overrides)
+        return cls.from_setup(setup)
+
+    @classmethod
+    def from_setup(cls, setup: dict) -> "LessonState":
+        st = cls(scene_name=setup["scene"], tessellation=setup.get("tessellation"),
+                 mode=setup["mode"], specular=setup["specular"], unlit=setup["unlit"],
+                 ambient=tuple(setup["ambient"]), fov=float(setup["fov"]),
+                 size=int(setup["size"]))
+        scene, cam = st._build_scene(eye=setup.get("eye"))
+        st.distance, st.azimuth, st.elevation = eye_to_orbit(cam.eye, cam.target)
+        st.target, st.near, st.far = cam.target, cam.near, cam.far
+        base = scene.meshes[0].material
+        mat = dict(setup.get("material", {}))
+        for k in ("color", "specular_color"):
+            if k in mat:
+                mat[k] = tuple(mat[k])
+        st.material = replace(base, **mat)
+        if "lights" in setup:
+            st.lights = [LightSpec.from_dict(d) for d in setup["lights"]]
+        else:
+            st.lights = [LightSpec.from_light(li) for li in scene.lights]
+        return st
+
+    def _build_scene(self, eye=None):
+        try:
+            scene, cam = build_lesson_scene(self.scene_name, self.tessellation, eye)
+        except LessonError:
+            raise
+        except ValueError as exc:
+            raise LessonError(f"scene {self.scene_name!r}: {exc}") from None
+        self._scene = scene
+        self._scene_key = (self.scene_name, self.tessellation)
+        self._mesh_materials = [m.material for m in scene.meshes]
+        return scene, cam
+
+    # -- the scene and camera as the engine sees them ----------------------------------------
+    @property
+    def scene(self) -> Scene:
+        """This session's Scene, updated in place (so the stage cache stays valid)."""
+        if self._scene is None or self._scene_key != (self.scene_name, self.tessellation):
+            self._build_scene()
+        s = self._scene
+        # The overlap scene keeps one colour per mesh; the lesson's material keeps those colours
+        # unless it sets a colour itself.
+        for m, own in zip(s.meshes, self._mesh_materials):
+            mat = self.material if len(s.meshes) == 1 else replace(self.material, color=own.color)
+            if m.material != mat:
+                m.material = mat
+        lights = [li.light() for li in self.lights if li.on]
+        if s.lights != lights:
+            s.lights[:] = lights
+        ambient = tuple(float(c) for c in self.ambient)
+        if s.ambient != ambient:
+            s.ambient = ambient
+        return s
+
+    @property
+    def camera(self) -> Camera:
+        eye = orbit_eye(self.target, self.distance, self.azimuth, self.elevation)
+        up = (0.0, 1.0, 0.0) if abs(self.elevation) < 89.9 else (0.0, 0.0, -1.0)
+        return Camera.look_at(eye, self.target, up=up, fov=self.fov, near=self.near, far=self.far)
+
+    def render(self, conventions: str = "textbook", size: int | None = None):
+        """Render with the current settings; keeps ``frame`` and ``render_ms`` (textbook only)."""
+        side = int(size or self.size)
+        t0 = time.perf_counter()
+        frame = render(self.scene, self.camera, mode=self.mode, size=(side, side),
+                       specular=self.specular, unlit=self.unlit, conventions=conventions)
+        if conventions == "textbook" and size is None:
+            self.frame, self.render_ms = frame, (time.perf_counter() - t0) * 1e3
+        return frame
+
+    def reference(self):
+        """The PyVista/VTK reference of the current settings and the engine's frame rendered
+        with ``conventions="vtk"`` for a like-for-like diff: (RefResult, Frame)."""
+        from explorer.reference import reference_render
+
+        side = (self.size, self.size)
+        ref = reference_render(self.scene, self.camera, mode=self.mode, size=side)
+        # A separate Scene copy would lose the cache; the vtk frame shares this scene's cache
+        # entries for geometry (the raster key differs by tie rule, so it re-rasterizes).
+        eng = render(self.scene, self.camera, mode=self.mode, size=side, specular="phong",
+                     unlit="material", conventions="vtk")
+        return ref, eng
+
+    def params(self) -> dict:
+        """The settings as JSON-able data (shown in the page; the browser tests read it)."""
+        m = self.material
+        return {"scene": self.scene_name, "mode": self.mode, "specular": self.specular,
+                "unlit": self.unlit, "ka": m.ka, "kd": m.kd, "ks": m.ks, "n": m.n,
+                "color": list(m.color), "ambient": list(self.ambient),
+                "lights": [dict(type=li.type, vector=list(li.vector), color=list(li.color),
+                                intensity=li.intensity, on=li.on) for li in self.lights],
+                "azimuth": self.azimuth, "elevation": self.elevation,
+                "distance": self.distance, "fov": self.fov, "size": self.size}
+
+    @classmethod
+    def from_params(cls, lesson: Lesson, p: dict) -> "LessonState":
+        """Rebuild a state from ``params()`` output (the browser tests use this)."""
+        st = cls.from_lesson(lesson)
+        st.scene_name, st.mode, st.specular, st.unlit = p["scene"], p["mode"], p["specular"], \
+            p["unlit"]
+        st.material = replace(st.material, ka=p["ka"], kd=p["kd"], ks=p["ks"], n=p["n"],
+                              color=tuple(p["color"]))
+        st.ambient = tuple(p["ambient"])
+        st.lights = [LightSpec(d["type"], tuple(d["vector"]), tuple(d["color"]), d["intensity"],
+                               d["on"]) for d in p["lights"]]
+        st.azimuth, st.elevation, st.distance = p["azimuth"], p["elevation"], p["distance"]
+        st.fov, st.size = p["fov"], p["size"]
+        return st

@@ -1,0 +1,61 @@
+"""A clickable, pixel-exact image for the lesson app.
+
+``ClickImage`` shows a PNG (a ``data:`` URL made with Pillow, so the browser shows exactly the
+engine's uint8 pixels, ``image-rendering: pixelated``, at its natural size) and reports a click as
+``clicked = [x, y, t]`` in IMAGE pixels (column x, row y from the top; t a click counter from the
+browser), whatever the displayed size.
+"""
+from __future__ import annotations
+
+import base64
+import io
+
+import numpy as np
+import param
+from panel.reactive import ReactiveHTML
+
+
+def png_bytes(img: np.ndarray, compress_level: int = 1) -> bytes:
+    """PNG bytes of an (H, W, 3) uint8 RGB image (top-down)."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(img, dtype=np.uint8)).save(
+        buf, format="png", compress_level=compress_level)
+    return buf.getvalue()
+
+
+def data_url(img: np.ndarray) -> str:
+    """``data:image/png;base64,...`` of an (H, W, 3) uint8 image."""
+    return "data:image/png;base64," + base64.b64encode(png_bytes(img)).decode("ascii")
+
+
+class ClickImage(ReactiveHTML):
+    """An <img> whose clicks come back as image-pixel coordinates."""
+
+    src = param.String(default="", doc="data: URL of the PNG")
+    clicked = param.List(default=[], doc="[x, y, t]: image pixel of the last click")
+    version = param.Integer(default=0, doc="bumped with every new image (tests wait on it)")
+
+    # src and version are set by scripts, not templated attributes: a templated attribute is
+    # watched by a MutationObserver that would send every new data URL back to the server.
+    _template = """<img id="img" class="pe-img"
+      style="image-rendering: pixelated; cursor: crosshair; display: block; max-width: none"
+      onpointerdown="${script('click')}"></img>"""
+
+    _scripts = {
+        "render": "if (data.src) { img.src = data.src }; img.dataset.version = data.version",
+        "src": "img.src = data.src",
+        "version": "img.dataset.version = data.version",
+        "click": """
+          // pointer events carry fractional offsetX/Y (click events are rounded to whole CSS
+          // pixels, which misses by one when the image's box starts at a fractional position).
+          const cw = img.clientWidth || 1, ch = img.clientHeight || 1;
+          const w = img.naturalWidth || cw, h = img.naturalHeight || ch;
+          const x = Math.floor(event.offsetX * w / cw);
+          const y = Math.floor(event.offsetY * h / ch);
+          state.count = (state.count || 0) + 1;
+          data.clicked = [Math.min(Math.max(x, 0), w - 1), Math.min(Math.max(y, 0), h - 1),
+                          state.count];
+        """,
+    }
