@@ -101,21 +101,21 @@ def evaluate(test: A.GradingTest, got: dict, exp_frame) -> TestOutcome:
                 out.first_failure, out.worst = res, res.worst
         out.checks.append(res)
     if out.first_failure is not None:
-        out.mistake = _match_mistake(test, out.first_failure.buffer, got)
+        out.mistake = _match_mistake(test, got)
     return out
 
 
-def _match_mistake(test, buffer, got):
-    """The catalogued mistake (of the test's stages) whose render gives the student's buffer."""
+def _match_mistake(test, got):
+    """The catalogued mistake (of the test's stages) whose render reproduces EVERY checked
+    buffer of the student's (and the coverage), or None."""
+    names = sorted({c.buffer for c in test.checks} | {"coverage", "face"})
     for m in candidates(test.stages):
         try:
-            f = render_test(test, m.overrides)
-            b = frame_buffers(f, [buffer, "face"])
+            b = frame_buffers(render_test(test, m.overrides), names)
         except Exception:
             continue
         relevant = (b["face"] >= 0) | (got["face"] >= 0)
-        res, _ = C.compare(buffer, 1.0, b[buffer], got[buffer], relevant)
-        if res.passed:
+        if all(C.compare(n, 1.0, b[n], got[n], relevant)[0].passed for n in names):
             return m
     return None
 
@@ -321,8 +321,8 @@ def test_markdown(a, oc: TestOutcome, exp_frame, got_story, artifact_paths) -> s
             if not c.passed and c is not ff:
                 parts.append(f"`{c.buffer}`: {c.symptom}")
         if oc.mistake is not None:
-            parts.append(f"**Diagnosis — {oc.mistake.name}:** your `{ff.buffer}` is exactly what "
-                         f"this mistake produces. {oc.mistake.explanation}")
+            parts.append(f"**Diagnosis — {oc.mistake.name}:** your buffers are exactly what this "
+                         f"mistake produces. {oc.mistake.explanation}")
         if oc.worst is not None and exp_frame is not None:
             x, y = oc.worst
             story = exp_frame.explain(x, y).to_dict()
@@ -336,9 +336,8 @@ def test_markdown(a, oc: TestOutcome, exp_frame, got_story, artifact_paths) -> s
                          f", got {C.fmt(oc.got[ff.buffer][y, x])}. Everything that made it, "
                          f"expected versus yours (✗ = differs):{extra}\n\n"
                          + C.story_table(story, got_story, a.name) + note)
-        if a.name == "shading":
-            parts.append("Credit: a check earns full points when every pixel is within "
-                         "tolerance, otherwise half its points times the share of right pixels.")
+        parts.append("Credit: a check earns full points when every pixel is within "
+                     "tolerance, otherwise half its points times the share of right pixels.")
     if artifact_paths:
         parts.append("Pictures: " + ", ".join(f"`{p}`" for p in artifact_paths)
                      + " (student = yours, expected = the engine's, diff = heatmap: black "

@@ -1,0 +1,157 @@
+"""The autograder: reference solutions get full marks, planted mistakes lose points exactly on
+the tests that should catch them (with a message naming the symptom), results.json is valid."""
+import io
+import json
+import pickle
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from explorer.grader import assignments as A
+from explorer.grader import protocol
+from explorer.grader.grade import grade
+from explorer.grader.sandbox import Limits
+
+SUB = Path(__file__).parent / "submissions"
+LIMITS = Limits(test_seconds=5.0, total_seconds=60.0)
+
+
+def failing(report):
+    return {t["number"] for t in report.results["tests"] if t["score"] < t["max_score"]}
+
+
+def check_results_format(results, assignment):
+    a = A.get(assignment)
+    assert set(results) >= {"score", "max_score", "execution_time", "tests", "output"}
+    json.dumps(results)  # serialisable
+    assert results["max_score"] == a.max_score
+    assert abs(results["score"] - sum(t["score"] for t in results["tests"])) < 1e-6
+    for t, spec in zip(results["tests"], a.tests):
+        assert set(t) >= {"number", "name", "score", "max_score", "status", "output",
+                          "visibility"}
+        assert t["number"] == spec.number and t["max_score"] == spec.max_score
+        assert t["status"] in ("passed", "failed")
+        assert t["visibility"] == spec.visibility
+        assert 0 <= t["score"] <= t["max_score"]
+    assert any(t["visibility"] == "after_due_date" for t in results["tests"])
+
+
+@pytest.mark.parametrize("assignment", ["shading", "raster"])
+def test_reference_solution_gets_full_marks(assignment, tmp_path):
+    report = grade(SUB / f"{assignment}_reference.py", assignment, limits=LIMITS)
+    check_results_format(report.results, assignment)
+    assert report.results["score"] == report.results["max_score"], failing(report)
+    assert all(t["status"] == "passed" for t in report.results["tests"])
+    report.write(tmp_path / "results.json")
+    assert json.loads((tmp_path / "results.json").read_text())["score"] == A.get(
+        assignment).max_score
+    for t in A.get(assignment).tests:  # the student's image, the expected one, the heatmap
+        for name in ("student", "expected", "diff"):
+            assert (tmp_path / "artifacts" / t.number / f"{name}.png").exists()
+
+
+ALL_SHADING = {t.number for t in A.SHADING.tests}
+PLANTED = [
+    ("shading_unnormalized_h", "shading", {"1.4", "1.6", "1.8", "1.10"}, "h not normalised"),
+    ("shading_no_clamp", "shading", {"1.2", "1.3", "1.8", "1.9", "1.10"}, "max(0, n·l)"),
+    ("shading_l_away", "shading", ALL_SHADING - {"1.1"}, "l points away from the light"),
+    ("shading_swapped", "shading", {"1.4", "1.5", "1.6", "1.7", "1.8", "1.9", "1.10"},
+     "swapped"),
+    ("raster_no_perspective", "raster", {"2.3", "2.5", "2.6"}, "no perspective correction"),
+    ("raster_no_tie_rule", "raster", {"2.1", "2.2"}, "covered by both"),
+    ("raster_depth_reversed", "raster", {"2.4", "2.5", "2.6"}, "depth test reversed"),
+]
+
+
+@pytest.mark.parametrize("name,assignment,caught,words", PLANTED, ids=[p[0] for p in PLANTED])
+def test_planted_mistake_loses_points_exactly_where_expected(name, assignment, caught, words,
+                                                            tmp_path):
+    report = grade(SUB / f"{name}.py", assignment, limits=LIMITS)
+    check_results_format(report.results, assignment)
+    assert failing(report) == caught
+    for t in report.results["tests"]:
+        if t["number"] in caught:
+            out = t["output"]
+            assert t["status"] == "failed" and "Credit:" in out  # partial credit, explained
+            assert words in out, out
+            assert "**First wrong buffer:" in out and "**Worst pixel:" in out
+            assert "| expected | got |" in out  # expected versus got at that pixel
+    report.write(tmp_path / "results.json")
+    first = sorted(caught)[0]
+    assert any(p.name.endswith("-diff.png") or p.name == "diff.png"
+               for p in (tmp_path / "artifacts" / first).iterdir())
+
+
+def test_feedback_names_first_wrong_stage_in_pipeline_order():
+    report = grade(SUB / "raster_depth_reversed.py", "raster", limits=LIMITS, only=["2.4"])
+    out = report.results["tests"][0]["output"]
+    # coverage (before the depth test) is right, the visible object is the first wrong buffer
+    assert out.index("`coverage`") < out.index("`mesh`") < out.index("`depth`")
+    assert "**First wrong buffer: `mesh`**" in out
+    assert "Nothing is visible" in out
+
+
+def test_visible_only_runs_no_hidden_test():
+    report = grade(SUB / "shading_reference.py", "shading", limits=LIMITS, visible_only=True)
+    assert {t["visibility"] for t in report.results["tests"]} == {"visible"}
+
+
+def test_protocol_refuses_pickles_and_garbage():
+    good = protocol.encode({"type": "x"}, {"a": np.arange(6).reshape(2, 3)})
+    header, arrays = protocol.read_message(io.BytesIO(good))
+    assert header["type"] == "x" and arrays["a"].shape == (2, 3)
+    # an object array (would need pickle) is refused
+    buf = io.BytesIO()
+    np.save(buf, np.array([object()], dtype=object), allow_pickle=True)
+    blob = buf.getvalue()
+    head = json.dumps({"type": "x", "arrays": [["a", len(blob)]]}).encode()
+    body = struct.pack("<I", len(head)) + head + blob
+    with pytest.raises(protocol.ProtocolError):
+        protocol.read_message(io.BytesIO(struct.pack("<Q", len(body)) + body))
+    evil = pickle.dumps({"type": "x"})
+    with pytest.raises(protocol.ProtocolError):
+        protocol.read_message(io.BytesIO(struct.pack("<Q", len(evil)) + evil))
+    with pytest.raises(protocol.ProtocolError):  # oversized length: refused before allocating
+        protocol.read_message(io.BytesIO(struct.pack("<Q", 1 << 40)))
+
+
+def test_homework_init_and_self_check(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "explorer.cli", "homework", "init",
+                          str(tmp_path), "--assignment", "raster"],
+                         capture_output=True, text=True, check=True)
+    starter = tmp_path / "raster.py"
+    text = starter.read_text()
+    assert "raise NotImplementedError" in text and "def owns_edge(dx, dy):" in text
+    assert "--visible-only" in run.stdout and "explorer grade" in run.stdout
+    out = tmp_path / "results.json"
+    subprocess.run([sys.executable, "-m", "explorer.cli", "grade", str(starter),
+                    "--assignment", "raster", "--visible-only", "--out", str(out)],
+                   capture_output=True, text=True, check=True)
+    results = json.loads(out.read_text())
+    assert results["score"] == 0 and len(results["tests"]) == 4
+    assert all("Not implemented yet" in t["output"] for t in results["tests"])
+    assert (tmp_path / "results.md").exists()
+
+
+def test_gradescope_mode_reads_and_writes_standard_locations(tmp_path):
+    (tmp_path / "submission").mkdir()
+    (tmp_path / "submission" / "shading.py").write_text(
+        (SUB / "shading_no_clamp.py").read_text())
+    subprocess.run([sys.executable, "-m", "explorer.cli", "grade", "--gradescope",
+                    "--gradescope-root", str(tmp_path), "--assignment", "shading"],
+                   capture_output=True, text=True, check=True)
+    results = json.loads((tmp_path / "results" / "results.json").read_text())
+    check_results_format(results, "shading")
+    assert 0 < results["score"] < results["max_score"]
+    # nothing submitted: still a valid results.json
+    empty = tmp_path / "empty"
+    (empty / "submission").mkdir(parents=True)
+    subprocess.run([sys.executable, "-m", "explorer.cli", "grade", "--gradescope",
+                    "--gradescope-root", str(empty), "--assignment", "shading"],
+                   capture_output=True, text=True, check=True)
+    results = json.loads((empty / "results" / "results.json").read_text())
+    assert results["score"] == 0 and "No submission found" in results["output"]
