@@ -148,12 +148,12 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
     depth_test = frame._fns["depth_test"]
     current = None
     names = frame.mesh_names
-    face_mesh = frame._vert.face_mesh
+    mesh_of = frame._vert.mesh_of
     pix = y * W + x
     winner = int(frame._raster.winner[pix])
     for k, zz, c in zip(keys, z, culled):
         face = int(k // MAX_SUB)
-        entry = {"face": face, "mesh": names[int(face_mesh[face])], "depth": float(zz),
+        entry = {"face": face, "mesh": names[int(mesh_of(face))], "depth": float(zz),
                  "sub_triangle": int(k % MAX_SUB)}
         if c:
             entry["verdict"] = "culled (back face): never rasterized"
@@ -177,7 +177,7 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
         story.note = "background colour"
         return story
     face = int(g.face[i])
-    story.visible = {"face": face, "mesh": names[int(face_mesh[face])],
+    story.visible = {"face": face, "mesh": names[int(mesh_of(face))],
                      "bary": _list(g.bary[i]), "depth": float(g.depth[i]),
                      "front": bool(g.front[i]), "position": _list(g.position[i]),
                      "normal": _list(g.normal[i])}
@@ -186,7 +186,7 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
         story.note = f"{frame.mode}: unlit — colour {_fmt(terms['unlit'][i])}, no lighting"
         return story
     lights, materials, Ia = frame.scene_state
-    mat = materials[int(face_mesh[face])]
+    mat = materials[int(mesh_of(face))]
     vert, fns, opt = frame._vert, frame._fns, frame.options
     flip = opt["two_sided"] and not bool(g.front[i])
     sign = -1.0 if flip else 1.0

@@ -121,11 +121,13 @@ class Frame:
         self.terms = LazyTerms(builders)
         # The colour is always needed: compose it now, on visible pixels only.
         if "unlit" in terms:
-            lit = terms["unlit"]
-        else:
-            lit = (terms["ambient"] + _sum(terms["diffuse"], len(g.pix))
-                   + _sum(terms["specular"], len(g.pix)))
-        self._pixel_color = np.clip(lit, 0.0, 1.0)
+            lit = np.array(terms["unlit"], dtype=np.float64)
+        else:  # summed in place: no temporaries the size of the image
+            lit = np.array(terms["ambient"], dtype=np.float64)
+            for t in terms["diffuse"] + terms["specular"]:
+                if t is not None:
+                    lit += t
+        self._pixel_color = np.clip(lit, 0.0, 1.0, out=lit)
         self.color = self._image(self._pixel_color, background=self.background)
         return self
 
@@ -166,7 +168,7 @@ class Frame:
     def mesh(self):
         def make():
             img = np.full(self.width * self.height, -1, dtype=np.int64)
-            img[self._g.pix] = self._vert.face_mesh[self._g.face]
+            img[self._g.pix] = self._vert.mesh_of(self._g.face)
             return img.reshape(self.height, self.width)
         return self._lazy("mesh", make)
 
@@ -198,7 +200,10 @@ class Frame:
     @property
     def vertices(self):
         p = self._proj
-        return {"clip": self._vert.clip, "ndc": p.ndc, "window": p.window}
+        clip = self._vert.clip
+        w = clip[:, 3:4]
+        ndc = np.divide(clip[:, :3], w, out=np.zeros((len(clip), 3)), where=w > 0)
+        return {"clip": clip, "ndc": ndc, "window": p.window}
 
     @property
     def triangles(self):

@@ -27,22 +27,27 @@ class Projected:
     """Per-vertex outputs of the projection stage (V vertices; rows for vertices with w <= 0,
     which only clipped faces use, hold 0).
 
-    - ``ndc``    (V, 3) float64 normalised device coordinates, visible volume [-1, 1]^3.
-    - ``window`` (V, 3) float64 window coordinates (x, y in pixels, y up; z in [0, 1]).
-    - ``X``, ``Y`` (V,) int64 snapped window x, y in 1/256 pixel, relative to pixel centres;
-      ``fx``, ``fy`` (V,) float64 the same before rounding.
-    - ``z``      (V,) float64 window depth; ``inv_w`` (V,) float64 1 / w_clip (for perspective-
-      correct interpolation; 1 for an orthographic camera).
+    - ``window`` (V, 3) float64 window coordinates (x, y in pixels, y up; z depth in [0, 1]).
+    - ``X``, ``Y`` (V,) int64 snapped window x, y in 1/256 pixel, relative to pixel centres.
+    - ``inv_w``  (V,) float64 1 / w_clip (for perspective-correct interpolation; 1 for an
+      orthographic camera).
+    Derived on demand (not stored, to keep the working set small): ``z`` (V,) window depth (a
+    view); the unsnapped x, y (``unsnapped``); NDC (``Frame.vertices``).
     """
 
-    ndc: np.ndarray
     window: np.ndarray
     X: np.ndarray
     Y: np.ndarray
-    z: np.ndarray
     inv_w: np.ndarray
-    fx: np.ndarray
-    fy: np.ndarray
+
+    @property
+    def z(self) -> np.ndarray:
+        return self.window[:, 2]
+
+
+def unsnapped(window_xy: np.ndarray) -> np.ndarray:
+    """Window x or y (pixels) -> unsnapped sub-pixel units relative to pixel centres."""
+    return (window_xy - 0.5) * SUBPIXEL
 
 
 def project_points(clip: np.ndarray, size: tuple[int, int]):
@@ -58,8 +63,7 @@ def project_points(clip: np.ndarray, size: tuple[int, int]):
     window[..., 0] = (ndc[..., 0] + 1) * (width / 2)
     window[..., 1] = (ndc[..., 1] + 1) * (height / 2)
     window[..., 2] = (ndc[..., 2] + 1) / 2
-    fx = (window[..., 0] - 0.5) * SUBPIXEL
-    fy = (window[..., 1] - 0.5) * SUBPIXEL
+    fx, fy = unsnapped(window[..., 0]), unsnapped(window[..., 1])
     X = np.rint(fx).astype(np.int64)
     Y = np.rint(fy).astype(np.int64)
     return ndc, window, X, Y, inv_w, fx, fy
@@ -67,9 +71,8 @@ def project_points(clip: np.ndarray, size: tuple[int, int]):
 
 def run_project(clip: np.ndarray, size: tuple[int, int]) -> Projected:
     """Project all vertices once; simple faces gather from these arrays."""
-    ndc, window, X, Y, inv_w, fx, fy = project_points(clip, size)
-    return Projected(ndc=ndc, window=window, X=X, Y=Y, z=window[..., 2].copy(), inv_w=inv_w,
-                     fx=fx, fy=fy)
+    _, window, X, Y, inv_w, _, _ = project_points(clip, size)
+    return Projected(window=window, X=X, Y=Y, inv_w=inv_w)
 
 
 @dataclass

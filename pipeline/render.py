@@ -25,7 +25,7 @@ from .clip import MAX_SUB, run_clip
 from .depth import DepthBuffer, depth_test_lequal, resolve_in_order
 from .frame import Frame, StageRecord
 from .project import (SUBPIXEL, RasterTriangles, project_points, run_project, setup_triangles,
-                      signed_area2)
+                      signed_area2, unsnapped)
 from .rasterize import (TIE_RULES, owns_edge, rasterize, rasterize_bbox, screen_barycentrics)
 from .scene import MAX_IMAGE_SIDE, Camera, Scene
 from .vertex import normalize, run_vertex
@@ -33,8 +33,8 @@ from .vertex import normalize, run_vertex
 MODES = ("minimal", "zbuffer", "flat", "gouraud", "phong")
 CONVENTIONS = ("textbook", "vtk")
 #: Triangles per rasterization chunk, and the fragment budget of one chunk (bounds peak memory).
-CHUNK_TRIANGLES = 1 << 16
-CHUNK_FRAGMENTS = 1 << 21
+CHUNK_TRIANGLES = 1 << 15
+CHUNK_FRAGMENTS = 1 << 19
 #: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
 BLOCK = 1 << 15
 
@@ -97,8 +97,9 @@ def _simple_triangles(faces, proj, ids) -> RasterTriangles:
     """Gather RasterTriangles of unclipped faces ``ids`` from the per-vertex projection."""
     f = faces[ids]
     X, Y = proj.X[f], proj.Y[f]
-    return RasterTriangles(X, Y, proj.z[f], proj.inv_w[f], ids * MAX_SUB, signed_area2(X, Y),
-                           proj.fx[f], proj.fy[f])
+    wf = proj.window[f]
+    return RasterTriangles(X, Y, wf[..., 2], proj.inv_w[f], ids * MAX_SUB, signed_area2(X, Y),
+                           unsnapped(wf[..., 0]), unsnapped(wf[..., 1]))
 
 
 def _sub_triangles(clip_out, size) -> RasterTriangles:
@@ -221,8 +222,9 @@ def triangle_data(keys, faces, proj, subs, clipped_face):
     (N, 3, 3) mapping sub-triangle barycentrics to the parent's (None if none is clipped)."""
     parent = keys // MAX_SUB
     f = faces[parent]
-    X, Y, z, inv_w, fx, fy = (a[f] for a in (proj.X, proj.Y, proj.z, proj.inv_w, proj.fx,
-                                             proj.fy))
+    wf = proj.window[f]
+    X, Y, inv_w = proj.X[f], proj.Y[f], proj.inv_w[f]
+    z, fx, fy = wf[..., 2].copy(), unsnapped(wf[..., 0]), unsnapped(wf[..., 1])
     sub = clipped_face[parent]
     mat = None
     if sub.any():
@@ -293,10 +295,12 @@ def _camera_forward(camera: Camera):
 class SiteGroup:
     """Where one mesh's visible pixels are lit ("sites"), and how sites map back to pixels.
 
-    - ``sel`` (S,) int64 indices into the G-buffer of this mesh's visible pixels.
+    - ``sel`` (S,) int64 indices into the G-buffer of this mesh's visible pixels, or slice(None)
+      when this mesh is the only one on screen (then the site arrays are views, not copies).
     - ``kind``: "pixel" (phong; vtk flat), "face" (flat: one site per visible face and side),
       "vertex" (gouraud: one site per vertex of a visible face).
-    - ``P``, ``n``, ``v`` (K, 3) world-space site positions, unit normals, unit view vectors.
+    - ``P``, ``n`` (K, 3) world-space site positions and unit normals; ``v`` (K, 3) unit view
+      vectors, computed on demand from ``eye`` / ``forward`` (not stored: one fewer (K, 3)).
     - ``index``: None (pixel), (S,) site of each pixel (face), or (S, 3) sites of its face's
       vertices (vertex); ``bary`` (S, 3) the pixel's barycentrics (vertex kind).
     - ``flip`` (S,) bool: back-facing pixels lit with -n (two-sided lighting, vertex kind).
@@ -308,12 +312,21 @@ class SiteGroup:
     kind: str
     P: np.ndarray
     n: np.ndarray
-    v: np.ndarray
+    eye: tuple
+    forward: np.ndarray | None
     index: np.ndarray | None = None
     bary: np.ndarray | None = None
     flip: np.ndarray | None = None
     front: list | None = None
     back: list | None = None
+
+    def view(self, P=None) -> np.ndarray:
+        """v for the sites (or for positions ``P``, a block of them)."""
+        return shade.view_vector(self.P if P is None else P, self.eye, self.forward)
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.view()
 
 
 def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dtype,
@@ -327,35 +340,37 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
     ortho = camera.projection == "orthographic" and not local_viewer
     forward = _camera_forward(camera) if ortho else None
     groups = []
-    mesh_of_pixel = vert.face_mesh[g.face]
-    for m_id in np.unique(mesh_of_pixel):
-        sel = np.flatnonzero(mesh_of_pixel == m_id)
-        flip = (~g.front[sel]) if two_sided else np.zeros(len(sel), dtype=bool)
-        sign = np.where(flip, -1.0, 1.0)[:, None]
+    mesh_of_pixel = vert.mesh_of(g.face)
+    ids = np.unique(mesh_of_pixel)
+    for m_id in ids:
+        # One mesh on screen (the common case): a slice, so the site arrays are views.
+        sel = slice(None) if len(ids) == 1 else np.flatnonzero(mesh_of_pixel == m_id)
+        count = len(g.pix) if len(ids) == 1 else len(sel)
+        flip = (~g.front[sel]) if two_sided else np.zeros(count, dtype=bool)
         if mode == "phong" or (mode == "flat" and flat_per_pixel):
             P = g.position[sel]
-            n = (g.normal[sel] if mode == "phong" else vert.face_normals(g.face[sel])) * sign
-            grp = SiteGroup(sel, "pixel", P, n, shade.view_vector(P, camera.eye, forward))
+            n = g.normal[sel] if mode == "phong" else vert.face_normals(g.face[sel])
+            if flip.any():
+                n = n * np.where(flip, -1.0, 1.0)[:, None]
+            grp = SiteGroup(sel, "pixel", P, n, camera.eye, forward)
         elif mode == "flat":
             # One colour per face: light each visible face (and side) once, at its centroid.
             uniq, inv = np.unique(g.face[sel] * 2 + flip, return_inverse=True)
             faces, back = uniq // 2, (uniq % 2).astype(bool)
             P = vert.world[vert.faces[faces]].mean(axis=1)
             n = vert.face_normals(faces) * np.where(back, -1.0, 1.0)[:, None]
-            grp = SiteGroup(sel, "face", P, n, shade.view_vector(P, camera.eye, forward),
-                            index=inv)
+            grp = SiteGroup(sel, "face", P, n, camera.eye, forward, index=inv)
         else:  # gouraud: light the vertices of the visible faces only
             fv = vert.faces[g.face[sel]]
             uv, inv = np.unique(fv, return_inverse=True)
             P = vert.world[uv]
-            grp = SiteGroup(sel, "vertex", P, vert.normal[uv],
-                            shade.view_vector(P, camera.eye, forward),
+            grp = SiteGroup(sel, "vertex", P, vert.normal[uv], camera.eye, forward,
                             index=inv.reshape(fv.shape), bary=g.bary[sel].astype(dtype),
                             flip=flip)
         if not custom:
-            grp.front = shade.light_factors(grp.P, grp.n, grp.v, lights, spec_model, dtype)
+            grp.front = shade.light_factors(grp.P, grp.n, grp.view, lights, spec_model, dtype)
             if grp.kind == "vertex" and flip.any():
-                grp.back = shade.light_factors(grp.P, -grp.n, grp.v, lights, spec_model, dtype)
+                grp.back = shade.light_factors(grp.P, -grp.n, grp.view, lights, spec_model, dtype)
         groups.append(grp)
     return groups
 
@@ -373,13 +388,13 @@ def _combine(mode, groups, g: GBuffer, vert, lights, materials, Ia, fns, specula
         notes.append(f"{mode}: unlit, no lighting computed (colour = "
                      f"{'one colour per face' if unlit == 'face' else 'material colour'})")
         base = (output.face_palette(g.face) if unlit == "face" else
-                np.array([m.color for m in materials])[vert.face_mesh[g.face]])
+                np.array([m.color for m in materials])[vert.mesh_of(g.face)])
         terms["unlit"] = base.astype(dtype)
         return terms, notes
     if not lights:
         notes.append("no lights: only the ambient term")
     for grp in groups:
-        mat = materials[int(vert.face_mesh[g.face[grp.sel[0]]])]
+        mat = materials[int(vert.mesh_of(g.face[grp.sel][0]))]
 
         def at_sites(factors, normal):
             if factors is None:  # substituted stages: evaluate them as written
@@ -405,15 +420,20 @@ def _combine(mode, groups, g: GBuffer, vert, lights, materials, Ia, fns, specula
 
         terms["ambient"][grp.sel] = to_pixels(np.asarray(front["ambient"]),
                                               None if back is None else back["ambient"])
+        whole = isinstance(grp.sel, slice)       # this group is every visible pixel
         for key in ("diffuse", "specular"):
             for i, t in enumerate(front[key]):
                 if t is None:
                     continue
+                val = to_pixels(t, None if back is None else back[key][i])
+                if whole:
+                    terms[key][i] = val
+                    continue
                 if terms[key][i] is None:
                     terms[key][i] = np.zeros((npix, 3), dtype=dtype)
-                terms[key][i][grp.sel] = to_pixels(t, None if back is None else back[key][i])
+                terms[key][i][grp.sel] = val
         if grp.kind != "pixel":
-            notes.append(f"{mode}: lit {len(grp.P)} {grp.kind}s for {len(grp.sel)} pixels")
+            notes.append(f"{mode}: lit {len(grp.P)} {grp.kind}s for {len(grp.bary if grp.kind == 'vertex' else grp.index)} pixels")
     return terms, list(dict.fromkeys(notes))
 
 

@@ -129,34 +129,37 @@ SPECULAR_MODELS = {"blinn": "specular_blinn", "phong": "specular_phong"}
 # It computes exactly the functions above (tests check that), just without recomputing vectors.
 
 def light_factors(P, n, v, lights, specular="blinn", dtype=np.float64, block=1 << 15):
-    """Per light: dict(nl=(N,) max(0, n·l), base=(N,) specular base in [0, 1] (0 where n·l <= 0),
-    log_base=(N,) its log (-inf at 0), I=(3,) or (N, 3)); None for a light of intensity 0.
+    """Per light: dict(nl=(N,) max(0, n·l), log_base=(N,) the log of the specular base (n·h or
+    v·r clamped to [0, 1], 0 where n·l <= 0; -inf where the base is 0), I=(3,) or (N, 3));
+    None for a light of intensity 0. ``v`` (N, 3) view vectors, or a function giving them for a
+    block of positions (so they need not be stored).
     ``specular``: "blinn" (n·h), "phong" (v·r) or "vtk" (max(1e-5, v·r)). Computed in blocks of
     ``block`` points so the temporaries stay in cache."""
-    P, n, v = (np.asarray(a, dtype=dtype) for a in (P, n, v))
+    P, n = np.asarray(P, dtype=dtype), np.asarray(n, dtype=dtype)
+    v = v if callable(v) else np.asarray(v, dtype=dtype)
     N = len(P)
     out = []
     for light in lights:
         if light.intensity == 0 or not any(light.color):
             out.append(None)
             continue
-        nl, base, log_base = np.empty(N, dtype), np.empty(N, dtype), np.empty(N, dtype)
+        nl, log_base = np.empty(N, dtype), np.empty(N, dtype)
         for a in range(0, N, block):
             sl = slice(a, min(a + block, N))
             l = light_vector(P[sl], light)
+            vb = v(P[sl]) if callable(v) else v[sl]
             nl_raw = dot(n[sl], l)
             if specular == "blinn":
-                b = dot(n[sl], half_vector(l, v[sl]))
+                b = dot(n[sl], half_vector(l, vb))
             else:
-                b = dot(v[sl], reflect(n[sl], l))
+                b = dot(vb, reflect(n[sl], l))
                 if specular == "vtk":
                     b = np.maximum(b, 1e-5)
             b = np.where(nl_raw > 0, np.clip(b, 0, 1), 0)
-            base[sl] = b
             with np.errstate(divide="ignore"):
                 log_base[sl] = np.where(b > TINY, np.log(np.maximum(b, TINY)), -np.inf)
             nl[sl] = np.maximum(nl_raw, 0)
-        out.append({"nl": nl, "base": base, "log_base": log_base, "I": light_intensity(P, light)})
+        out.append({"nl": nl, "log_base": log_base, "I": light_intensity(P, light)})
     return out
 
 

@@ -24,7 +24,8 @@ class VertexOut:
     - ``clip``   (V, 4) float64 homogeneous clip coordinates (x, y, z, w), OpenGL convention:
       a point is inside the view volume when -w <= x, y, z <= w.
     - ``faces``  (F, 3) int64 vertex indices into the concatenated arrays (mesh offsets applied).
-    - ``face_mesh`` (F,) int64 index of the mesh each face belongs to.
+    - ``face_offsets`` (M + 1,) int64: faces of mesh i are ids face_offsets[i] .. [i+1] - 1;
+      ``mesh_of(ids)`` gives the mesh index of faces (computed, not stored per face).
     ``face_normals(ids)`` gives unit geometric normals of faces on demand (only flat shading
     needs them, and only for visible faces).
     """
@@ -33,7 +34,11 @@ class VertexOut:
     normal: np.ndarray
     clip: np.ndarray
     faces: np.ndarray
-    face_mesh: np.ndarray
+    face_offsets: np.ndarray
+
+    def mesh_of(self, ids) -> np.ndarray:
+        """Index of the mesh each face id belongs to (same shape as ``ids``, int64)."""
+        return np.searchsorted(self.face_offsets, ids, side="right") - 1
 
     def face_normals(self, ids) -> np.ndarray:
         """(N, 3) float64 world-space unit normals of faces ``ids`` from their winding
@@ -51,9 +56,9 @@ def normalize(v: np.ndarray) -> np.ndarray:
 
 def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
     """Transform every mesh's vertices and normals; concatenate meshes in scene order."""
-    world, normal, faces, face_mesh = [], [], [], []
+    world, normal, faces = [], [], []
     offset = 0
-    for i, mesh in enumerate(meshes):
+    for mesh in meshes:
         model = mesh.transform
         if np.array_equal(model, np.eye(4)):   # the common case: no copy, no arithmetic
             world.append(mesh.vertices)
@@ -62,11 +67,13 @@ def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
             world.append(mesh.vertices @ model[:3, :3].T + model[:3, 3])
             normal_matrix = np.linalg.inv(model[:3, :3]).T  # inverse-transpose keeps n ⟂ surface
             normal.append(normalize(mesh.vertex_normals @ normal_matrix.T))
-        faces.append(mesh.faces + offset)
-        face_mesh.append(np.full(len(mesh.faces), i, dtype=np.int64))
+        faces.append(mesh.faces + offset if offset else mesh.faces)
         offset += len(mesh.vertices)
-    world = np.concatenate(world)
+    world = world[0] if len(world) == 1 else np.concatenate(world)
     view_proj = projection @ view
     clip = world @ view_proj[:, :3].T + view_proj[:, 3]       # = [world, 1] @ view_proj.T
-    return VertexOut(world=world, normal=np.concatenate(normal), clip=clip,
-                     faces=np.concatenate(faces), face_mesh=np.concatenate(face_mesh))
+    face_offsets = np.concatenate([[0], np.cumsum([len(f) for f in faces])]).astype(np.int64)
+    # One mesh (the common case): its own read-only arrays, no copies.
+    one = len(faces) == 1
+    return VertexOut(world=world, normal=normal[0] if one else np.concatenate(normal), clip=clip,
+                     faces=faces[0] if one else np.concatenate(faces), face_offsets=face_offsets)
