@@ -6,6 +6,7 @@ import pickle
 import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,9 @@ def check_results_format(results, assignment):
 
 @pytest.mark.parametrize("assignment", ["shading", "raster"])
 def test_reference_solution_gets_full_marks(assignment, tmp_path):
+    t0 = time.perf_counter()
     report = grade(SUB / f"{assignment}_reference.py", assignment, limits=LIMITS)
+    assert time.perf_counter() - t0 < 10.0  # the speed budget (see docs/benchmarks/grader.md)
     check_results_format(report.results, assignment)
     assert report.results["score"] == report.results["max_score"], failing(report)
     assert all(t["status"] == "passed" for t in report.results["tests"])

@@ -27,7 +27,8 @@ def test_grade_batch_folder(tmp_path):
     assert float(rows["alice"]["score"]) == float(rows["alice"]["max_score"]) == 45
     assert 0 < float(rows["bob"]["score"]) < 45 and float(rows["bob"]["test 1.4"]) < 3
     assert 0 < float(rows["mallory"]["score"]) < 45
-    assert float(rows["empty"]["score"]) == 0
+    assert float(rows["empty"]["score"]) == 0 and "no Python file" in rows["empty"]["problems"]
+    assert "1.2 crash" in rows["mallory"]["problems"] and rows["alice"]["problems"] == ""
     for student in rows:
         results = json.loads((out / student / "results.json").read_text())
         assert "tests" in results and "score" in results

@@ -51,13 +51,16 @@ def _grade_one(student, path, assignment, limits, visible_only):
     if sub is None:
         msg = (f"no Python file found in `{Path(path).name}` (expected `"
                f"{assignment}.py` or exactly one .py file)")
-        return student, failed_results(assignment, msg), {}, msg, time.monotonic() - t0
+        return student, failed_results(assignment, msg), {}, msg, time.monotonic() - t0, msg
     try:
         report = grade(sub, assignment, limits=limits, visible_only=visible_only)
     except Exception as exc:  # never lose a student's row
         msg = f"the grader failed on this submission: {type(exc).__name__}: {exc}"
-        return student, failed_results(assignment, msg), {}, msg, time.monotonic() - t0
-    return student, report.results, report.artifacts, report.markdown, time.monotonic() - t0
+        return student, failed_results(assignment, msg), {}, msg, time.monotonic() - t0, msg
+    problems = "; ".join(f"{o.test.number} {o.status}" for o in report.outcomes
+                         if o.status != "ok")
+    return (student, report.results, report.artifacts, report.markdown, time.monotonic() - t0,
+            problems)
 
 
 def progress_line(done: int, total: int, elapsed: float, width: int = 30) -> str:
@@ -98,7 +101,8 @@ def grade_folder(folder, assignment: str, out_dir, jobs: int | None = None,
     # Everything is graded: only now write results and pictures.
     rows = []
     tests = [t for t in a.tests if not visible_only or t.visibility == "visible"]
-    for student, results, artifacts, markdown, seconds in sorted(done):
+    for student, results, artifacts, markdown, seconds, problems in sorted(done,
+                                                                          key=lambda d: d[0]):
         Report(results, artifacts, [], markdown).write(out_dir / student / "results.json")
         by_number = {t.get("number"): t for t in results.get("tests", [])}
         row = {"student": student, "score": results.get("score", 0.0),
@@ -108,10 +112,7 @@ def grade_folder(folder, assignment: str, out_dir, jobs: int | None = None,
                "seconds": round(seconds, 2)}
         for t in tests:
             row[f"test {t.number}"] = by_number.get(t.number, {}).get("score", 0.0)
-        problems = sorted({e.get("output", "").split("**")[1] for e in results.get("tests", [])
-                           if e.get("output", "").startswith("**") and e.get("score", 0) == 0
-                           and e.get("output", "").count("**") >= 2})
-        row["problems"] = "; ".join(p.rstrip(".") for p in problems)
+        row["problems"] = problems
         rows.append(row)
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "summary.csv", "w", newline="") as f:
