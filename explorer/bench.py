@@ -802,24 +802,26 @@ def plot_all(result, out_dir: Path, preset: str) -> list[str]:
                 if not sel:
                     continue
                 tr = [r["triangles"] for r in sel]
-                axes[0].plot(tr, [r["err"] for r in sel], ls, color=col, marker="o", ms=3,
+                axes[0].plot(tr, [max(r["err"], 0.01) for r in sel], ls, color=col, marker="o", ms=3,
                              label=f"{mode} {size}")
-                axes[1].plot(tr, [r["interior_mean"] for r in sel], ls, color=col, marker="o",
+                axes[1].plot(tr, [max(r["interior_mean"], 0.01) for r in sel], ls, color=col, marker="o",
                              ms=3, label=f"{mode} {size}")
-                axes[2].plot(tr, [r["highlight_max"] or 0 for r in sel], ls, color=col,
+                axes[2].plot(tr, [max(r["highlight_max"] or 0, 0.01) for r in sel], ls, color=col,
                              marker="o", ms=3, label=f"{mode} {size}")
             for r_mode, col in colors.items():
                 sel = sorted([r for r in refs if r["mode"] == r_mode and r["size"] == size],
                              key=lambda r: r["triangles"])
                 if sel:
                     axes[1].plot([r["triangles"] for r in sel],
-                                 [r["interior_mean"] for r in sel], ls, color=col, marker="x",
+                                 [max(r["interior_mean"], 0.01) for r in sel], ls, color=col,
+                                 marker="x",
                                  alpha=0.4, lw=0.8)
         for ax, title in zip(axes, ("mean |error|, all covered pixels",
                                     "mean |error|, interior (x = PyVista)",
                                     "max |error| inside the highlight")):
             ax.set_xscale("log")
-            ax.set_yscale("symlog", linthresh=0.1)
+            ax.set_yscale("log")
+            ax.set_ylim(bottom=0.005)
             ax.set_xlabel("triangles")
             ax.set_ylabel("8-bit levels")
             ax.set_title(title)
