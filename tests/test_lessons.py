@@ -1,0 +1,183 @@
+"""Lesson files and the app's logic without a browser: every lesson parses and validates, every
+check's answer is computed from the engine and agrees with the value its author expects, broken
+lessons and hostile names give clear errors, and shading-only changes re-run only shading."""
+from __future__ import annotations
+
+import re
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from explorer.app import lessons as L
+from explorer.app.checks import compute_answer, grade, parse_number
+from explorer.app.state import LessonState
+
+NAMES = L.lesson_names()
+TOPICS = ("minimal", "z-buffer", "flat", "gouraud", "phong-shading", "lambert", "local",
+          "phong-specular", "blinn", "lobe", "multiple-lights", "ambient", "together")
+
+
+def test_a_lesson_per_lecture_topic():
+    for topic in TOPICS:
+        assert any(topic in n for n in NAMES), f"no lesson about {topic}"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_lesson_parses_and_renders(name):
+    lesson = L.load_lesson(name)
+    assert lesson.title and lesson.text
+    st = LessonState.from_lesson(lesson)
+    frame = st.render(size=64)
+    assert frame.color.shape == (64, 64, 3)
+    assert (frame.face >= 0).any(), "the lesson's scene shows nothing"
+    from explorer.visualize import buffer_names
+    names = buffer_names(st.render())
+    for b in lesson.buffers:
+        assert b in names, f"{name}: buffer {b!r} not offered"
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if L.load_lesson(n).checks])
+def test_check_answers_come_from_the_engine_and_are_right(name):
+    lesson = L.load_lesson(name)
+    for check in lesson.checks:
+        answer = compute_answer(lesson, check)
+        assert check.expected is not None
+        assert abs(answer - check.expected) <= check.tolerance, (check.question, answer)
+        ok, _ = grade(answer, check, repr(check.expected))
+        assert ok
+        ok, msg = grade(answer, check, str(check.expected + 10 * check.tolerance + 1))
+        assert not ok and msg
+
+
+def test_cosine_law_half_the_light():
+    lesson = L.load_lesson("06-lambert-cosine-law")
+    assert compute_answer(lesson, lesson.checks[0]) == pytest.approx(0.5, abs=1e-9)
+
+
+def test_parse_number():
+    assert parse_number("1/2") == 0.5 and parse_number("50%") == 0.5
+    assert parse_number(" 0,5 ") == 0.5
+    with pytest.raises(ValueError, match="not a number"):
+        parse_number("half")
+
+
+GOOD = """+++
+title = "t"
+scene = "cube"
++++
+text
+"""
+
+
+@pytest.mark.parametrize("source, message", [
+    ("no front matter", "must start with a '+++'"),
+    ("+++\ntitle = 'x'\n", "not closed"),
+    ("+++\ntitle = \n+++\n", "not valid TOML"),
+    ("+++\nscene = 'cube'\n+++\n", "needs a title"),
+    ("+++\ntitle='t'\nscene = 'teapot'\n+++\n", "scene must be one of"),
+    ("+++\ntitle='t'\nmode = 'raytrace'\n+++\n", "mode must be one of"),
+    ("+++\ntitle='t'\nwobble = 1\n+++\n", "unknown key 'wobble'"),
+    ("+++\ntitle='t'\n[material]\nks = 'shiny'\n+++\n", "material.ks must be a number"),
+    ("+++\ntitle='t'\n[[lights]]\ntype = 'point'\n+++\n", "needs a position"),
+    ("+++\ntitle='t'\nscene = 'mesh:../../etc/passwd'\n+++\n", "not a valid name"),
+    ("+++\ntitle='t'\n[[checks]]\nquestion = 'q'\n[checks.answer]\nprobe = {value='magic'}\n+++\n",
+     "value must be one of"),
+    ("+++\ntitle='t'\n[[checks]]\nquestion = 'q'\n+++\n", "needs [checks.answer]"),
+])
+def test_broken_lessons_give_clear_errors(source, message):
+    with pytest.raises(L.LessonError, match=re.escape(message)):
+        L.parse_lesson(source, "broken")
+    assert L.parse_lesson(GOOD, "good").setup["scene"] == "cube"
+
+
+@pytest.mark.parametrize("name", ["../secret", "/etc/passwd", "..", ".hidden", "a/b", "a\\b",
+                                  "x" * 200, ""])
+def test_names_cannot_leave_the_folders(name):
+    with pytest.raises(L.LessonError):
+        L.load_lesson(name)
+    with pytest.raises(L.LessonError):
+        L.mesh_path(name)
+
+
+def test_meshes_folder():
+    files = L.mesh_files()
+    assert "capsule.ply" in files
+    assert L.mesh_path("capsule.ply").parent == L.MESH_DIR.resolve()
+
+
+def test_shading_only_change_reruns_only_shading():
+    st = LessonState.from_lesson(L.load_lesson("05-phong-shading"))
+    st.render()
+    st.material = replace(st.material, ks=0.9)
+    frame = st.render()
+    ran = [r.name for r in frame.stages if r.skipped is None]
+    assert ran == ["shade", "output"], ran
+
+
+def test_sessions_have_their_own_scenes():
+    lesson = L.load_lesson("05-phong-shading")
+    a, b = LessonState.from_lesson(lesson), LessonState.from_lesson(lesson)
+    assert a.scene is not b.scene
+    a.material = replace(a.material, ks=1.0)
+    fa, fb = a.render(), b.render()
+    assert not np.array_equal(fa.rgb8(), fb.rgb8())
+    assert b.material.ks == lesson.setup["material"]["ks"]
+
+
+def test_params_roundtrip():
+    lesson = L.load_lesson("11-multiple-lights")
+    st = LessonState.from_lesson(lesson)
+    st.azimuth, st.ambient = 30.0, (0.2, 0.2, 0.2)
+    again = LessonState.from_params(lesson, st.params())
+    assert np.array_equal(st.render().rgb8(), again.render().rgb8())
+
+
+# -- the page object, without a browser -------------------------------------------------------
+def test_app_shows_a_message_for_a_broken_lesson(tmp_path, monkeypatch):
+    from explorer.app import views
+
+    (tmp_path / "01-good.md").write_text(GOOD)
+    (tmp_path / "02-broken.md").write_text("+++\ntitle = 'x'\nmode = 'raytrace'\n+++\n")
+    monkeypatch.setattr(L, "LESSON_DIR", tmp_path)
+    app = views.LessonApp("01-good")
+    assert not app.alert.visible and app.image.src.startswith("data:image/png")
+    app.lesson_select.value = "02-broken"
+    assert app.alert.visible and "mode must be one of" in app.alert.object
+    assert "could not be loaded" in app.text.object
+    app.lesson_select.value = "01-good"
+    assert not app.alert.visible
+
+
+def test_app_bad_mesh_file_gives_a_message(tmp_path, monkeypatch):
+    from explorer.app import views
+
+    (tmp_path / "broken.ply").write_text("ply\nthis is not a mesh\n")
+    monkeypatch.setattr(L, "MESH_DIR", tmp_path)
+    app = views.LessonApp("05-phong-shading")
+    app.scene_select.options = app.scene_select.options + ["mesh:broken.ply"]
+    app.scene_select.value = "mesh:broken.ply"
+    assert app.alert.visible and "broken.ply" in app.alert.object
+    assert app.state.scene_name == "sphere"  # the previous scene stays
+
+
+def test_app_controls_update_the_state_and_image():
+    from explorer.app import views
+
+    app = views.LessonApp("05-phong-shading")
+    src = app.image.src
+    app.ks.value = 0.9
+    assert app.state.material.ks == 0.9 and app.image.src != src
+    app.add_new_light()
+    assert len(app.state.lights) == 2 and len(app.light_cards) == 2
+    app.light_cards[1].type.value = "point"
+    app.light_cards[1].vector.value = "0, 2, 3"
+    assert app.state.lights[1].type == "point" and app.state.lights[1].vector == (0, 2, 3)
+    app.light_cards[1].vector.value = "oops"
+    assert app.alert.visible and "three numbers" in app.alert.object
+    app.remove_light(1)
+    assert len(app.state.lights) == 1
+    app.image.clicked = [100, 100, 1]
+    assert "pe-story" in app.inspector.object
+    app.check(0, "0.887", app.checks_box.objects[0].objects[-1])
+    assert "Correct" in app.checks_box.objects[0].objects[-1].object
