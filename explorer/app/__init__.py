@@ -17,7 +17,10 @@ _LOCK = threading.Lock()
 
 def create_app(lesson: str | None = None):
     """The servable page of one session. ``lesson``: lesson name (file stem); default: the
-    ``?lesson=`` URL argument, else the first lesson."""
+    ``?lesson=`` URL argument, else $EXPLORER_LESSON (``explorer serve --lesson``), else the
+    first lesson."""
+    import os
+
     import panel as pn
 
     from .views import LessonApp
@@ -26,7 +29,7 @@ def create_app(lesson: str | None = None):
         args = pn.state.session_args or {}
         raw = args.get("lesson", [b""])[0]
         lesson = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
-        lesson = lesson or None
+        lesson = lesson or os.environ.get("EXPLORER_LESSON") or None
     app = LessonApp(lesson)
     if pn.state.curdoc is not None:
         with _LOCK:
