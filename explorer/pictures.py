@@ -339,9 +339,23 @@ def _metric_lines(c: Comparison) -> list[str]:
 
 def _caption(c: Comparison) -> str:
     if c.conventions == "vtk":
-        return ("The engine follows VTK's conventions here, so what remains is rounding: issue 3's "
-                "bounds are colour ≤ 1 level, coverage mismatches ≤ 0.01 %, depth max ≤ 1e-4 and "
-                "median ≤ 1e-6.")
+        from .agreement import COLOUR_LEVELS, COVERAGE_SHARE, DEPTH_MAX, DEPTH_MEDIAN
+
+        m, d = c.metrics, c.depth
+        broken = [name for name, bad in (
+            ("coverage", m.coverage_mismatch > COVERAGE_SHARE * m.covered_either),
+            ("colour", m.max_abs > COLOUR_LEVELS),
+            ("depth", d.compared > 0 and not (d.max_abs <= DEPTH_MAX
+                                              and d.median_abs <= DEPTH_MEDIAN))) if bad]
+        text = ("The engine follows VTK's conventions here, so what should remain is rounding: "
+                "issue 3's bounds are colour ≤ 1 level, coverage mismatches ≤ 0.01 %, depth max "
+                "≤ 1e-4 and median ≤ 1e-6.")
+        if broken:
+            text += (f" This frame is outside the {' and '.join(broken)} bound: see "
+                     "docs/reference.md for the two known reference-side differences (VTK's "
+                     "float32 vertex transform near a 1/256 px snapping boundary; llvmpipe's "
+                     "clipping of triangles that leave the viewport).")
+        return text
     return ("The engine uses the textbook conventions and VTK uses its own, so these differences "
             "are real differences between the two models (one-sided vs two-sided lighting, "
             f"{SPECULAR_NAMES[c.specular]} vs Phong r·v specular, flat = one colour per face vs "
