@@ -26,7 +26,8 @@ from .depth import DepthBuffer, depth_test_lequal, resolve_in_order
 from .frame import Frame, StageRecord
 from .project import (SUBPIXEL, RasterTriangles, project_points, run_project, setup_triangles,
                       signed_area2, unsnapped)
-from .rasterize import (TIE_RULES, owns_edge, rasterize, rasterize_bbox, screen_barycentrics)
+from .rasterize import (TIE_RULES, edge_function, owns_edge, rasterize, rasterize_bbox,
+                        screen_barycentrics)
 from .scene import MAX_IMAGE_SIDE, Camera, Scene
 from .vertex import normalize, run_vertex
 
@@ -254,7 +255,20 @@ def interpolate3(b: np.ndarray, values: np.ndarray, f: np.ndarray) -> np.ndarray
 
 
 def _interpolate(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
-    """Stage "interpolate": the G-buffer of the visible fragments (see GBuffer)."""
+    """Stage "interpolate": the G-buffer of the visible fragments (see GBuffer). The plane
+    set-up below is the fast path; with a substituted ``perspective_barycentrics`` the readable
+    per-pixel path runs instead (tests check that the two agree)."""
+    if fns["perspective_barycentrics"] is not stages.DEFAULTS["perspective_barycentrics"]:
+        g = _interpolate_per_pixel(raster, vert, proj, size, fns)
+    else:
+        g = _interpolate_planes(raster, vert, proj, size)
+    _readonly(g.pix, g.face, g.bary, g.depth, g.front, g.position, g.normal)
+    return g
+
+
+def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
+    """Readable: for each visible pixel, the screen barycentrics lam from the triangle's edge
+    functions, then b = perspective_barycentrics(lam, 1/w), then attributes = sum b_k a_k."""
     width, height = size
     pix = np.flatnonzero(raster.winner >= 0)
     n = len(pix)
@@ -280,9 +294,72 @@ def _interpolate(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
         position[sl] = interpolate3(b, vert.world, f)
         normal[sl] = normalize(interpolate3(b, vert.normal, f))
         front[sl] = t.area2 > 0
-    g = GBuffer(pix, face, bary, depth, front, position, normal)
-    _readonly(g.pix, g.face, g.bary, g.depth, g.front, g.position, g.normal)
-    return g
+    return GBuffer(pix, face, bary, depth, front, position, normal)
+
+
+def _interpolate_planes(raster: RasterOut, vert, proj, size) -> GBuffer:
+    """Fast: set up planes once per VISIBLE triangle, evaluate them per pixel.
+
+    On a triangle, the screen barycentrics lam_k are affine in (x, y), so are q_k = lam_k / w_k,
+    and so is any sum q_k a_k of vertex attributes. Per triangle we build 10 planes
+    (alpha + beta dx + gamma dy, with dx, dy measured from the triangle's own first vertex, which
+    keeps float64 cancellation negligible): the parent-face numerators Q_j (3), window depth (1),
+    sum Q_j P_j (3) and sum Q_j N_j (3). Per pixel: b = Q / sum Q, position = (sum Q P) / sum Q,
+    normal = normalize(sum Q N) — one row gather and a few multiply-adds.
+    """
+    width, height = size
+    pix = np.flatnonzero(raster.winner >= 0)
+    keys = raster.winner[pix]
+    face = keys // MAX_SUB
+    clipped = raster.flags["clipped"][face]
+    # The distinct visible triangles, and each pixel's index among them (no sort of pixels).
+    mark = np.zeros(len(vert.faces), dtype=bool)        # O(F + P), no sort
+    mark[face[~clipped]] = True
+    simple_faces = np.flatnonzero(mark)
+    sub_keys = np.unique(keys[clipped]) if clipped.any() else keys[:0]
+    tri = np.empty(len(pix), dtype=np.int64)
+    tri[~clipped] = np.searchsorted(simple_faces, face[~clipped])
+    tri[clipped] = len(simple_faces) + np.searchsorted(sub_keys, keys[clipped])
+    t, mat = triangle_data(np.concatenate([simple_faces * MAX_SUB, sub_keys]), vert.faces, proj,
+                           raster.subs, raster.flags["clipped"])
+    f = vert.faces[np.concatenate([simple_faces, sub_keys // MAX_SUB])]
+    n_tri = len(f)
+
+    x0, y0 = t.fx[:, 0], t.fy[:, 0]
+    area = edge_function(t.fx[:, 0], t.fy[:, 0], t.fx[:, 1], t.fy[:, 1], t.fx[:, 2], t.fy[:, 2])
+    area = np.where(area == 0, 1.0, area)
+    lam = np.empty((n_tri, 3, 3))        # [triangle, k, (alpha, beta, gamma)] of lam_k
+    for k in range(3):
+        a, b = (k + 1) % 3, (k + 2) % 3
+        lam[:, k, 0] = edge_function(t.fx[:, a], t.fy[:, a], t.fx[:, b], t.fy[:, b], x0, y0) / area
+        lam[:, k, 1] = -(t.fy[:, b] - t.fy[:, a]) / area
+        lam[:, k, 2] = (t.fx[:, b] - t.fx[:, a]) / area
+    q = lam * t.inv_w[:, :, None]                                      # q_k = lam_k / w_k
+    Q = q if mat is None else np.einsum("tkc,tkj->tjc", q, mat)        # parent numerators
+    # Layout [triangle, (alpha, beta, gamma), plane]: each coefficient row is contiguous.
+    planes = np.empty((n_tri, 3, 10))
+    planes[:, :, 0:3] = Q.transpose(0, 2, 1)
+    planes[:, :, 3] = np.einsum("tkc,tk->tc", lam, t.z)                # depth: screen-linear
+    planes[:, :, 4:7] = np.einsum("tjc,tjd->tcd", Q, vert.world[f])    # sum Q_j P_j
+    planes[:, :, 7:10] = np.einsum("tjc,tjd->tcd", Q, vert.normal[f])  # sum Q_j N_j
+    front_tri = t.area2 > 0
+
+    n = len(pix)
+    bary, position, normal = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    depth = np.empty(n)
+    for sl in blocks(n):
+        i = tri[sl]
+        dx = (pix[sl] % width) * SUBPIXEL - x0[i]
+        dy = (height - 1 - pix[sl] // width) * SUBPIXEL - y0[i]
+        c = planes[i]                                                  # (S, 3, 10) one gather
+        v = c[:, 0] + c[:, 1] * dx[:, None] + c[:, 2] * dy[:, None]
+        total = v[:, 0] + v[:, 1] + v[:, 2]
+        total = np.where(total > 0, total, 1.0)
+        bary[sl] = v[:, 0:3] / total[:, None]
+        depth[sl] = np.clip(v[:, 3], 0.0, 1.0)
+        position[sl] = v[:, 4:7] / total[:, None]
+        normal[sl] = normalize(v[:, 7:10])
+    return GBuffer(pix, face, bary, depth, front_tri[tri], position, normal)
 
 
 # ---------------------------------------------------------------------------------------------

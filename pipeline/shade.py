@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from .scene import DirectionalLight, PointLight
+from .stages_error import StageError
 from .vertex import normalize
 
 #: Bases below this are treated as 0 in x^n: avoids denormals (32x slower) and log(0).
@@ -209,6 +210,8 @@ def shade_points(P, n, v, lights, material, Ia, fns: dict, dtype=np.float64,
     P, n, v = (np.asarray(a, dtype=dtype) for a in (P, n, v))
     m = material
     amb = np.asarray(fns["ambient"](m.ka, m.color, Ia), dtype=dtype)
+    if amb.shape not in ((3,), P.shape):
+        raise StageError("ambient", f"returned shape {amb.shape}, expected (3,) or {P.shape}")
     out = {"ambient": np.broadcast_to(amb, P.shape).copy(), "diffuse": [], "specular": []}
     for i, light in enumerate(lights):
         if light.intensity == 0 or not any(light.color):
@@ -218,13 +221,12 @@ def shade_points(P, n, v, lights, material, Ia, fns: dict, dtype=np.float64,
             continue
         l = np.asarray(fns["light_vector"](P, light), dtype=dtype)
         if l.shape != P.shape:
-            raise ValueError(f"light_vector returned shape {l.shape}, expected {P.shape}")
+            raise StageError("light_vector", f"returned shape {l.shape}, expected {P.shape}")
         I = light_intensity(P, light)
-        for key, fn, args in (("diffuse", fns["diffuse"], (n, l, m.kd, m.color, I)),
-                              ("specular", fns[specular],
-                               (n, l, v, m.ks, m.specular_color, I, m.n))):
-            term = np.asarray(fn(*args), dtype=dtype)
+        for key, name, args in (("diffuse", "diffuse", (n, l, m.kd, m.color, I)),
+                                ("specular", specular, (n, l, v, m.ks, m.specular_color, I, m.n))):
+            term = np.asarray(fns[name](*args), dtype=dtype)
             if term.shape != P.shape:
-                raise ValueError(f"{key} stage returned shape {term.shape}, expected {P.shape}")
+                raise StageError(name, f"returned shape {term.shape}, expected {P.shape}")
             out[key].append(term)
     return out

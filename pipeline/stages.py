@@ -18,6 +18,7 @@ Shading stages (shade.py):
 from __future__ import annotations
 
 from . import depth, rasterize, shade
+from .stages_error import StageError
 
 RASTER_STAGES = ("edge_function", "owns_edge", "perspective_barycentrics", "depth_test")
 SHADING_STAGES = ("light_vector", "ambient", "diffuse", "specular_blinn", "specular_phong")
@@ -33,14 +34,6 @@ DEFAULTS = {
     "specular_blinn": shade.specular_blinn,
     "specular_phong": shade.specular_phong,
 }
-
-
-class StageError(ValueError):
-    """A substituted stage raised, or returned something of the wrong shape, dtype or value."""
-
-    def __init__(self, stage: str, message: str):
-        super().__init__(f"stage '{stage}': {message}")
-        self.stage = stage
 
 
 def resolve(overrides: dict | None) -> dict:

@@ -285,3 +285,28 @@ def test_culling_and_offscreen_never_reach_the_rasterizer():
     side.meshes[0].transform = translation((10, 0, 0))
     c = render(side, cam2, "phong", (32, 32))
     assert c.triangles["offscreen"].all() and c.stage("rasterize").counts["rasterized"] == 0
+
+
+@pytest.mark.parametrize("scene_name", ["overlap", "torus", "near-plane"])
+def test_plane_interpolation_equals_the_per_pixel_path(scene_name):
+    # The fast path sets up attribute planes per visible triangle; the readable path (used when
+    # perspective_barycentrics is substituted) computes b per pixel. Same G-buffer, clipped
+    # sub-triangles included.
+    from pipeline import rasterize as rz
+
+    if scene_name == "near-plane":
+        floor = Mesh([[-30, -1, 20], [30, -1, 20], [0, -1, -60]], [[0, 1, 2]],
+                     normals=[[0, 1, 0], [0.3, 0.95, 0], [0, 0.95, 0.3]])
+        scene, cam = Scene([floor], [DirectionalLight()]), Camera.look_at((0, 0, 5), (0, 0, 0))
+    else:
+        scene, cam = build_scene(scene_name)
+    fast = render(scene, cam, "phong", (96, 80), cache=False)
+    slow = render(scene, cam, "phong", (96, 80), cache=False,
+                  overrides={"perspective_barycentrics": rz.perspective_barycentrics})
+    if scene_name == "near-plane":
+        assert fast.triangles["clipped"].all()
+    np.testing.assert_array_equal(fast.face, slow.face)
+    np.testing.assert_array_equal(fast.front, slow.front)
+    for name in ("bary", "depth", "position", "normal", "color"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), atol=1e-10,
+                                   err_msg=name)
