@@ -178,7 +178,10 @@ class LessonApp:
                                  width=260)
         self.size = W.Select(label="image size (px)", options=SIZES, width=100,
                              css_classes=["pe-size"])
-        # shading-only: live; geometry: on release
+        # shading-only: live; geometry: on release. The shading sliders skip Panel's 50 ms
+        # server-side debounce (changes arriving while a render runs are still merged).
+        for w in (self.ka, self.kd, self.ks, self.ambient, self.n._slider):
+            w._priority_changes = ["value", "value_throttled"]
         for w in (self.ka, self.kd, self.ks, self.n, self.ambient):
             w.param.watch(self._on_shading, "value")
             w.param.watch(lambda e: self.settled(), "value_throttled")

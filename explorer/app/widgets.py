@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import io
+import os
 
 import numpy as np
 import param
@@ -25,9 +26,24 @@ def png_bytes(img: np.ndarray, compress_level: int = 1) -> bytes:
     return buf.getvalue()
 
 
-def data_url(img: np.ndarray) -> str:
-    """``data:image/png;base64,...`` of an (H, W, 3) uint8 image."""
-    return "data:image/png;base64," + base64.b64encode(png_bytes(img)).decode("ascii")
+def bmp_bytes(img: np.ndarray) -> bytes:
+    """Uncompressed 24-bit BMP bytes of an (H, W, 3) uint8 RGB image (top-down)."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(img, dtype=np.uint8)).save(buf, format="bmp")
+    return buf.getvalue()
+
+
+#: Image format of the data URLs: "png" (Pillow, compress_level=1) or "bmp" (uncompressed).
+IMAGE_FORMAT = os.environ.get("EXPLORER_IMAGE_FORMAT", "png")
+
+
+def data_url(img: np.ndarray, fmt: str | None = None) -> str:
+    """``data:image/png;base64,...`` (or bmp) of an (H, W, 3) uint8 image: lossless either way."""
+    fmt = fmt or IMAGE_FORMAT
+    data = bmp_bytes(img) if fmt == "bmp" else png_bytes(img)
+    return f"data:image/{fmt};base64," + base64.b64encode(data).decode("ascii")
 
 
 class ClickImage(ReactiveHTML):
