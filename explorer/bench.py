@@ -87,7 +87,7 @@ PRESETS = {
         headline=dict(tess=112, size=(512, 512), repeats=5, big_tess=354, big_size=(1024, 768)),
         scaling=dict(tess=(16, 32, 64, 112, 160, 224), size=(512, 512), tess_px=64,
                      sizes=((128, 128), (256, 256), (512, 512), (1024, 768)), repeats=3),
-        skips=dict(scenes=("sphere", "torus", "overlap", "ant"), size=(512, 512), repeats=3),
+        skips=dict(scenes=("sphere", "torus", "overlap", "ant"), size=(512, 512), repeats=5),
         depth=dict(ratios=(1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7), size=(128, 128)),
     ),
     "full": dict(
@@ -566,6 +566,14 @@ def _disable_frustum_rejection():
     return ctx()
 
 
+def _saved(t, with_key, without_key, **extra):
+    """{with_ms, without_ms (medians), saved_ms = median of the PAIRED differences (repeat i of
+    both, measured back to back: slow drifts of a shared machine cancel)}."""
+    w, wo = t[with_key][1], t[without_key][1]
+    return {"with_ms": statistics.median(w), "without_ms": statistics.median(wo),
+            "saved_ms": statistics.median([b - a for a, b in zip(w, wo)])} | extra
+
+
 def _skips(cfg, specular, progress, log):
     from .scenes import build_scene
 
@@ -606,10 +614,8 @@ def _skips(cfg, specular, progress, log):
 
         t = interleaved({"full": full, "mat": mat_update, "light": light_update}, reps, 1)
         r["full_ms"] = t["full"][0]
-        r["cache_material"] = {"with_ms": t["mat"][0], "without_ms": t["full"][0],
-                               "saved_ms": t["full"][0] - t["mat"][0]}
-        r["cache_light"] = {"with_ms": t["light"][0], "without_ms": t["full"][0],
-                            "saved_ms": t["full"][0] - t["light"][0]}
+        r["cache_material"] = _saved(t, "mat", "full")
+        r["cache_light"] = _saved(t, "light", "full")
         scene.lights[:] = lights[0]
         for m, mat in zip(scene.meshes, mats[0]):
             m.material = mat
@@ -633,22 +639,19 @@ def _skips(cfg, specular, progress, log):
             return f
 
         t = interleaved({"ks0": with_ks(0.0), "ks_tiny": with_ks(1e-12)}, reps, 1)
-        r["zero_specular"] = {"with_ms": t["ks0"][0], "without_ms": t["ks_tiny"][0],
-                              "saved_ms": t["ks_tiny"][0] - t["ks0"][0]}
+        r["zero_specular"] = _saved(t, "ks0", "ks_tiny")
         for m, mat in zip(scene.meshes, mats[0]):
             m.material = mat
         t = interleaved({"l0": with_extra(extra0), "l_tiny": with_extra(extra_tiny)}, reps, 1)
-        r["zero_light"] = {"with_ms": t["l0"][0], "without_ms": t["l_tiny"][0],
-                           "saved_ms": t["l_tiny"][0] - t["l0"][0]}
+        r["zero_light"] = _saved(t, "l0", "l_tiny")
         scene.lights[:] = lights[0]
 
         # 3. back-face culling (on vs off; the image of a closed mesh is unchanged)
         t = interleaved({"cull": lambda: full(cull_backfaces=True), "nocull": full}, reps, 1)
         a, b = full(cull_backfaces=True), full()
-        r["backface_culling"] = {"with_ms": t["cull"][0], "without_ms": t["nocull"][0],
-                                 "saved_ms": t["nocull"][0] - t["cull"][0],
-                                 "culled": a.stage("rasterize").counts.get("culled", 0),
-                                 "pixels_changed": int((a.rgb8() != b.rgb8()).any(axis=2).sum())}
+        r["backface_culling"] = _saved(
+            t, "cull", "nocull", culled=a.stage("rasterize").counts.get("culled", 0),
+            pixels_changed=int((a.rgb8() != b.rgb8()).any(axis=2).sum()))
 
         # 4. off-screen rejection: zoomed-in camera (fov 8 deg: most faces off-screen), frustum
         # rejection on vs off (then only the rasterizer's bounding-box test rejects them).
@@ -660,10 +663,9 @@ def _skips(cfg, specular, progress, log):
                 return zf()
         t = interleaved({"on": zf, "off": zf_off}, reps, 1)
         fr = zf()
-        r["offscreen_rejection"] = {"with_ms": t["on"][0], "without_ms": t["off"][0],
-                                    "saved_ms": t["off"][0] - t["on"][0],
-                                    "rejected": fr.stage("clip").counts.get("offscreen", 0),
-                                    "camera": "fov 8 deg (zoomed in)"}
+        r["offscreen_rejection"] = _saved(
+            t, "on", "off", rejected=fr.stage("clip").counts.get("offscreen", 0),
+            camera="fov 8 deg (zoomed in)")
 
         # 5. shading only visible pixels (deferred): the counterfactual (shading every fragment,
         # forward shading) is estimated from this frame: per-pixel cost of interpolate + lighting
@@ -965,8 +967,8 @@ def markdown(result) -> str:
         lines.append("")
     sk = result.get("skips")
     if sk:
-        lines += ["## The price of every skip (phong, float32, median ms; saved = without − "
-                  "with)", "",
+        lines += ["## The price of every skip (phong, float32, ms; saved = median of the paired "
+                  "differences without − with)", "",
                   "| scene | triangles | full frame | cache: material | cache: light | k_s = 0 "
                   "| light of intensity 0 | back-face culling | off-screen rejection (fov 8°) | "
                   "deferred shading (est.) |", "|---|---|---|---|---|---|---|---|---|---|"]
