@@ -120,6 +120,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.changes < 1:
         ap.error("--changes must be >= 1")
+    load = os.getloadavg()
     eng = engine_only(args.size)
     times = browser_latency(args.size, args.changes)
     med = statistics.median(times)
@@ -132,6 +133,7 @@ Command: `python -m explorer.bench_app --changes {args.changes} --size {args.siz
 
 - date: {now}
 - machine: {os.cpu_count()} cores, {platform.machine()}, Python {platform.python_version()},
+  load average before the run {load[0]:.2f} (other work on the machine slows every number),
   Chromium from Debian (`/usr/bin/chromium`), headless, driven by Playwright
 - lesson `{LESSON}` (UV sphere, Phong shading, one light) at {args.size}x{args.size}
 - change: one key press on the k_s slider (shading-only: the engine re-runs the shade stage only)
@@ -142,12 +144,14 @@ Command: `python -m explorer.bench_app --changes {args.changes} --size {args.siz
 | browser, key press to visible image | **{med:.1f} ms** | {q[0]:.1f} ms | {q[-1]:.1f} ms | {len(times)} |
 | engine only (render + PNG encode), same run | {eng_med:.1f} ms | | | {len(eng)} |
 
-Target: <= 90 ms for shading-only changes (Panel's own debounce of browser-to-server changes
-takes 50 ms of it). Result: **{'met' if med <= 90 else 'NOT met'}** (median {med:.1f} ms).
+Target: <= 90 ms for shading-only changes. Panel debounces browser-to-server changes by 50 ms
+on the server; the app's shading sliders opt out of it (``_priority_changes``: changes that
+arrive while a render runs are still merged), so that budget goes to the render instead.
+Result: **{'met' if med <= 90 else 'NOT met'}** (median {med:.1f} ms).
 Browser / engine-only ratio in this run: {med / eng_med:.2f}.
 
-Where the rest goes (see /work/shared/panel-facts.md): Panel's 50 ms debounce, serialising the
-PNG data URL and the websocket, DOM update, PNG decode and the next frame.
+Where the rest goes: the Python side of the update (status, Bokeh serialisation of the ~130 kB
+data URL), the websocket, the DOM update, PNG decode and the next animation frame.
 """
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -38,6 +38,7 @@ STYLE = """<style>
   font-family:monospace;white-space:nowrap}
 .pe-table th {background:#f0f0f0}
 .pe-visible {background:#e6f4e6}
+.pe-h {font-size:13px;font-weight:600;margin:8px 0 2px}
 </style>"""
 
 
@@ -48,7 +49,7 @@ def story_html(story) -> str:
     if story.rgb8 is not None:
         out.append(f" — colour {_swatch(story.color)} {fmt(story.color)} → rgb8 "
                    f"<span class='pe-rgb8'>{story.rgb8}</span>")
-    out.append("<h4 style='margin:6px 0 2px'>Fragments (draw order)</h4>")
+    out.append("<h4 class='pe-h'>Fragments (draw order)</h4>")
     if not story.fragments:
         out.append("<p>No fragment reached this pixel: background.</p>")
     else:
@@ -59,7 +60,7 @@ def story_html(story) -> str:
         out.append(_table(["face", "mesh", "depth", "depth test"], rows, "pe-fragments"))
     v = story.visible
     if v:
-        out.append("<h4 style='margin:6px 0 2px'>Visible fragment</h4>")
+        out.append("<h4 class='pe-h'>Visible fragment</h4>")
         out.append(_table(["face", "mesh", "bary", "depth", "side", "position (world)",
                            "normal (world)"],
                           [[f"<span class='pe-face'>{v['face']}</span>", html.escape(v["mesh"]),
@@ -70,7 +71,7 @@ def story_html(story) -> str:
         out.append(f"<p><i>{html.escape(story.note)}</i></p>")
     for s in story.sites:
         weight = f", weight {s['weight']:.4f}" if "weight" in s else ""
-        out.append(f"<h4 style='margin:6px 0 2px'>Shading site: {html.escape(str(s['site']))}"
+        out.append(f"<h4 class='pe-h'>Shading site: {html.escape(str(s['site']))}"
                    f"{weight}</h4>")
         out.append(f"<div>P {fmt(s['P'])} &nbsp; n {fmt(s['n'])} &nbsp; v {fmt(s['v'])} &nbsp; "
                    f"ambient k<sub>a</sub>I<sub>a</sub>C {fmt(s['ambient'])}</div>")
@@ -85,7 +86,7 @@ def story_html(story) -> str:
         else:
             out.append("<p>No light is on: only the ambient term.</p>")
     if story.terms:
-        out.append("<h4 style='margin:6px 0 2px'>Terms at this pixel (as the engine computed "
+        out.append("<h4 class='pe-h'>Terms at this pixel (as the engine computed "
                    "them)</h4>")
         out.append(_table(["term", "RGB"], [[html.escape(k), f"<span class='pe-term' "
                                              f"data-term='{html.escape(k)}'>{fmt(t)}</span>"]

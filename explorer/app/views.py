@@ -53,10 +53,6 @@ def _rgb(hexstr: str) -> tuple:
     return tuple(int(h[i:i + 2], 16) / 255 for i in (0, 2, 4))
 
 
-def _nearest_stop(n: float) -> float:
-    return min(N_STOPS, key=lambda s: abs(np.log(max(s, 1e-3)) - np.log(max(n, 1e-3))))
-
-
 def _vec_text(v) -> str:
     return ", ".join(f"{c:g}" for c in v)
 
@@ -213,7 +209,7 @@ class LessonApp:
         self.inspector = pn.pane.HTML("<i>Click a pixel of either image to see its story.</i>",
                                       css_classes=["pe-inspector"], sizing_mode="stretch_width")
         self.timings = pn.pane.HTML("", css_classes=["pe-timings"])
-        self.lobe = pn.pane.PNG(None, css_classes=["pe-lobe"], width=520)
+        self.lobe = pn.pane.PNG(None, css_classes=["pe-lobe"], width=760)
         self.show_ref = W.Checkbox(label="render the PyVista reference (30–70 ms per update)",
                                    value=False, css_classes=["pe-show-ref"])
         self.show_ref.param.watch(lambda e: self.update_reference(), "value")
@@ -236,9 +232,8 @@ class LessonApp:
                                "#### Check yourself", self.checks_box, width=440)
         images = pn.Column(
             pn.Row(pn.Column("**Final image** (click a pixel)", self.image),
-                   pn.Column(pn.Row(self.buffer_select, self.range_lo, self.range_hi,
-                                    pn.Column(pn.Spacer(height=18), self.auto_range)),
-                             self.buffer_image, self.buffer_note)),
+                   pn.Column(pn.Row(self.buffer_select, self.range_lo, self.range_hi),
+                             self.auto_range, self.buffer_image, self.buffer_note)),
             self.status)
         reference = pn.Column(
             self.show_ref,
@@ -306,7 +301,10 @@ class LessonApp:
             self.scene_select.value = st.scene_name
             self.mode.value, self.specular.value, self.unlit.value = st.mode, st.specular, st.unlit
             self.ka.value, self.kd.value, self.ks.value = m.ka, m.kd, m.ks
-            self.n.value = _nearest_stop(m.n)
+            stops = sorted(set(N_STOPS) | {float(m.n)})  # the lesson's own n is a stop
+            if stops != list(self.n.options):
+                self.n.options = stops
+            self.n.value = float(m.n)
             self.color.value = _hex(m.color)
             self.ambient.value = float(np.mean(st.ambient))
             self.azimuth.value = round(st.azimuth)
@@ -320,12 +318,11 @@ class LessonApp:
             names = buffer_names_for(st)
             first = [b for b in self.lesson.buffers if b in names] or ["color"]
             self.buffer_select.options = first + [b for b in names if b not in first]
-            self.buffer_select.value = first[1] if len(first) > 1 else first[0]
+            # the buffer view shows the lesson's first buffer other than the final colour
+            self.buffer_select.value = next((b for b in first if b != "color"), "color")
             self.auto_range.value = True
         finally:
             self.syncing = False
-        # the n slider holds the nearest stop: take it, so the page shows the state
-        self.state.material = replace(m, n=float(self.n.value))
 
     def _rebuild_lights(self):
         self.light_cards = [LightCard(self, i, s) for i, s in enumerate(self.state.lights)]
@@ -549,7 +546,8 @@ class LessonApp:
 
     def update_lobe(self):
         try:
-            self.lobe.object = lobe_png(self.state.material.n, self.state.specular)
+            self.lobe.object = lobe_png(self.state.material.n, self.state.specular,
+                                        width_px=760, height_px=300)
         except Exception as exc:  # matplotlib trouble must not break the page
             log.exception("lobe failed")
             self.lobe.object = None

@@ -1,6 +1,6 @@
 """A clickable, pixel-exact image for the lesson app.
 
-``ClickImage`` shows a PNG (a ``data:`` URL made with Pillow, so the browser shows exactly the
+``ClickImage`` shows a PNG (a ``data:`` URL, lossless, so the browser shows exactly the
 engine's uint8 pixels, ``image-rendering: pixelated``, at its natural size) and reports a click as
 ``clicked = [x, y, t]`` in IMAGE pixels (column x, row y from the top; t a click counter from the
 browser), whatever the displayed size.
@@ -10,20 +10,33 @@ from __future__ import annotations
 import base64
 import io
 import os
+import struct
+import zlib
 
 import numpy as np
 import param
 from panel.reactive import ReactiveHTML
 
 
-def png_bytes(img: np.ndarray, compress_level: int = 1) -> bytes:
-    """PNG bytes of an (H, W, 3) uint8 RGB image (top-down)."""
-    from PIL import Image
+def png_bytes(img: np.ndarray, level: int = 1) -> bytes:
+    """PNG bytes of an (H, W, 3) uint8 RGB image (top-down), written directly: every row with
+    filter type 0 (none) and one zlib stream at ``level``. Lossless like any PNG, and about twice
+    as fast as Pillow's ``compress_level=1`` (which tries the adaptive row filters): ~8 ms for
+    512x512 instead of ~17 ms — the largest part of a shading-only update after the render."""
+    img = np.ascontiguousarray(img, dtype=np.uint8)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"png_bytes needs an (H, W, 3) uint8 image, got {img.shape}")
+    h, w, _ = img.shape
+    raw = np.zeros((h, w * 3 + 1), dtype=np.uint8)  # column 0: the filter byte (0 = none)
+    raw[:, 1:] = img.reshape(h, w * 3)
+    data = zlib.compress(raw.tobytes(), level)
 
-    buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(img, dtype=np.uint8)).save(
-        buf, format="png", compress_level=compress_level)
-    return buf.getvalue()
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return (struct.pack(">I", len(body)) + kind + body
+                + struct.pack(">I", zlib.crc32(kind + body)))
+
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", data) + chunk(b"IEND", b""))
 
 
 def bmp_bytes(img: np.ndarray) -> bytes:
@@ -35,7 +48,8 @@ def bmp_bytes(img: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-#: Image format of the data URLs: "png" (Pillow, compress_level=1) or "bmp" (uncompressed).
+#: Image format of the data URLs: "png" (``png_bytes``) or "bmp" (uncompressed, 1 MB at 512x512:
+#: measured no faster end to end).
 IMAGE_FORMAT = os.environ.get("EXPLORER_IMAGE_FORMAT", "png")
 
 
