@@ -181,3 +181,22 @@ def test_app_controls_update_the_state_and_image():
     assert "pe-story" in app.inspector.object
     app.check(0, "0.887", app.checks_box.objects[0].objects[-1])
     assert "Correct" in app.checks_box.objects[0].objects[-1].object
+
+
+def test_app_mesh_upload_good_and_bad():
+    from explorer.app import views
+
+    app = views.LessonApp("05-phong-shading")
+    before = app.image.src
+    app.upload.filename = "evil.ply"
+    app.upload.value = b"ply\nformat ascii 1.0\nelement vertex 9999999\nend_header\n1 2\n"
+    assert app.alert.visible and "evil.ply" in app.alert.object
+    assert app.state.scene_name == "sphere" and app.image.src == before
+    app.upload.filename = "../../etc/passwd"
+    app.upload.value = b"root:x:0:0"
+    assert app.alert.visible and "use a .ply" in app.alert.object
+    app.upload.filename = "capsule.ply"
+    app.upload.value = (L.MESH_DIR / "capsule.ply").read_bytes()
+    assert not app.alert.visible, app.alert.object
+    assert app.state.scene_name == "upload" and app.image.src != before
+    assert (app.state.frame.face >= 0).any()

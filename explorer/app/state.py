@@ -57,6 +57,42 @@ def build_lesson_scene(scene_name: str, tessellation=None, eye=None):
     return build_scene(scene_name, tessellation=tessellation, eye=eye)
 
 
+#: Uploaded mesh files: at most this many bytes and triangles (the server must stay responsive).
+MAX_UPLOAD_BYTES = 20_000_000
+MAX_UPLOAD_FACES = 1_000_000
+UPLOAD_SUFFIXES = (".ply", ".obj", ".stl", ".off")
+
+
+def mesh_from_upload(filename: str, data: bytes):
+    """A ``Mesh`` from the bytes of an uploaded file (never written to disk; the name only picks
+    the format). Normalised to the unit sphere. Raises LessonError with a clear message."""
+    import io
+    from pathlib import PurePath
+
+    import trimesh
+
+    from explorer.scenes import normalized
+    from pipeline import Mesh
+
+    suffix = PurePath(str(filename)).suffix.lower()
+    if suffix not in UPLOAD_SUFFIXES:
+        raise LessonError(f"upload {filename!r}: use a {', '.join(UPLOAD_SUFFIXES)} file")
+    if not data:
+        raise LessonError(f"upload {filename!r}: the file is empty")
+    if len(data) > MAX_UPLOAD_BYTES:
+        raise LessonError(f"upload {filename!r}: larger than {MAX_UPLOAD_BYTES // 10**6} MB")
+    try:
+        tm = trimesh.load(io.BytesIO(data), file_type=suffix[1:], process=False)
+        mesh = Mesh.from_trimesh(tm, name=PurePath(str(filename)).stem[:40] or "upload")
+    except Exception as exc:  # trimesh and the Mesh checks raise many kinds
+        raise LessonError(f"cannot read {filename!r} as a {suffix[1:].upper()} mesh: "
+                          f"{exc}") from None
+    if len(mesh.faces) > MAX_UPLOAD_FACES:
+        raise LessonError(f"upload {filename!r}: {len(mesh.faces)} triangles, at most "
+                          f"{MAX_UPLOAD_FACES} allowed")
+    return normalized(mesh)
+
+
 def orbit_eye(target, distance, azimuth, elevation):
     """Camera position (3,) float64 world space on a sphere around ``target``: ``azimuth`` about
     +y from +z, ``elevation`` above the xz plane, both in degrees."""
@@ -101,6 +137,7 @@ class LessonState:
     size: int = 384
     near: float = 0.1
     far: float = 100.0
+    upload: object = None  # the uploaded Mesh, shown when scene_name == "upload"
     _scene: Scene | None = None
     _scene_key: tuple | None = None
     frame: object = None
@@ -137,13 +174,21 @@ class LessonState:
 
     def _build_scene(self, eye=None):
         try:
-            scene, cam = build_lesson_scene(self.scene_name, self.tessellation, eye)
+            if self.scene_name == "upload":
+                if self.upload is None:
+                    raise LessonError("no mesh has been uploaded")
+                from explorer.scenes import _lit
+                mesh = self.upload
+                mesh.material = Material()
+                scene, cam = _lit([mesh], None, eye if eye is not None else (0.0, 0.0, 4.0))
+            else:
+                scene, cam = build_lesson_scene(self.scene_name, self.tessellation, eye)
         except LessonError:
             raise
         except ValueError as exc:
             raise LessonError(f"scene {self.scene_name!r}: {exc}") from None
         self._scene = scene
-        self._scene_key = (self.scene_name, self.tessellation)
+        self._scene_key = (self.scene_name, self.tessellation, id(self.upload))
         self._mesh_materials = [m.material for m in scene.meshes]
         return scene, cam
 
@@ -151,7 +196,8 @@ class LessonState:
     @property
     def scene(self) -> Scene:
         """This session's Scene, updated in place (so the stage cache stays valid)."""
-        if self._scene is None or self._scene_key != (self.scene_name, self.tessellation):
+        if self._scene is None or self._scene_key != (self.scene_name, self.tessellation,
+                                                       id(self.upload)):
             self._build_scene()
         s = self._scene
         # The overlap scene keeps one colour per mesh; the lesson's material keeps those colours

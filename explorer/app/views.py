@@ -31,7 +31,7 @@ from . import checks as checks_mod
 from .inspector import story_html
 from .lessons import LessonError, lesson_names, load_lesson, mesh_files
 from .lobe import lobe_png
-from .state import LessonState, LightSpec
+from .state import UPLOAD_SUFFIXES, LessonState, LightSpec, mesh_from_upload
 from .widgets import ClickImage, data_url
 
 log = logging.getLogger("explorer.app")
@@ -145,6 +145,9 @@ class LessonApp:
         self.lesson_select.param.watch(lambda e: self.open_lesson(e.new), "value")
         self.scene_select = W.Select(label="Scene", options=list(SCENES) + [
             f"mesh:{m}" for m in mesh_files()], width=140, css_classes=["pe-scene"])
+        self.upload = W.FileInput(accept=",".join(UPLOAD_SUFFIXES), multiple=False,
+                                  css_classes=["pe-upload"], width=300)
+        self.upload.param.watch(self._on_upload, "value")
         self.mode = W.Select(label="Mode", options=["minimal", "zbuffer", "flat", "gouraud",
                                                     "phong"], width=100, css_classes=["pe-mode"])
         self.specular = W.Select(label="Specular model", options={"Blinn-Phong (n·h)": "blinn",
@@ -223,6 +226,8 @@ class LessonApp:
         controls = [
             self.lesson_select,
             pn.Row(self.scene_select, self.mode),
+            pn.pane.Markdown("or load your own mesh (PLY, OBJ, STL, OFF):", margin=(0, 10)),
+            self.upload,
             pn.Row(self.specular, self.unlit),
             "### Material", self.ka, self.kd, self.ks, self.n, self.color,
             "### Light", self.ambient, self.add_light, self.lights_box,
@@ -412,7 +417,11 @@ class LessonApp:
         old = (st.scene_name, st.mode)
         st.mode, st.specular, st.unlit = self.mode.value, self.specular.value, self.unlit.value
         st.size = int(self.size.value)
-        if self.scene_select.value != st.scene_name:
+        if self.scene_select.value == "upload" and st.upload is None:
+            self.syncing = True
+            self.scene_select.value = st.scene_name
+            self.syncing = False
+        elif self.scene_select.value != st.scene_name:
             previous = st.scene_name
             st.scene_name = self.scene_select.value
             try:
@@ -433,6 +442,31 @@ class LessonApp:
             self.syncing = False
         self.update()
         self.settled()
+
+    def _on_upload(self, event):
+        if self.syncing or not self.upload.value:
+            return
+        try:
+            mesh = mesh_from_upload(self.upload.filename or "", self.upload.value)
+        except LessonError as exc:
+            self.message(str(exc))
+            return
+        st = self.state
+        previous = (st.upload, st.scene_name)
+        st.upload, st.scene_name = mesh, "upload"
+        try:
+            st.scene
+        except (LessonError, ValueError) as exc:
+            st.upload, st.scene_name = previous
+            self.message(f"cannot show that mesh: {exc}")
+            return
+        self.message(None)
+        self.syncing = True
+        if "upload" not in self.scene_select.options:
+            self.scene_select.options = self.scene_select.options + ["upload"]
+        self.scene_select.value = "upload"
+        self.syncing = False
+        self._on_option(None)
 
     def _on_click(self, event):
         if not event.new or self.state.frame is None:
