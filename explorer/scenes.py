@@ -62,7 +62,7 @@ def cube_mesh(size=1.0) -> Mesh:
 
 def uv_sphere(radius=1.0, tessellation=32) -> Mesh:
     """UV sphere: ``tessellation`` latitude bands and 2x that many longitude segments, with exact
-    analytic normals (P / radius). About 4 * tessellation^2 triangles."""
+    analytic normals (P / radius). About 8 * tessellation^2 triangles (112 -> 98,560)."""
     import trimesh
 
     tm = trimesh.creation.uv_sphere(radius=radius, count=[int(tessellation), 2 * int(tessellation)])

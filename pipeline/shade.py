@@ -48,12 +48,17 @@ def light_vector(P: np.ndarray, light) -> np.ndarray:
 
 def light_intensity(P: np.ndarray, light) -> np.ndarray:
     """I_i reaching each point, (N, 3) or (3,): colour * intensity, divided by
-    a0 + a1 d + a2 d^2 for a point light at distance d."""
+    a0 + a1 d + a2 d^2 for a point light at distance d (0 where that is 0: the light is at the
+    point itself, where l is undefined and taken as 0)."""
     rgb = light.rgb.astype(P.dtype)
     if isinstance(light, PointLight) and light.attenuation != (1.0, 0.0, 0.0):
         a0, a1, a2 = light.attenuation
         d = np.linalg.norm(np.asarray(light.position, dtype=P.dtype) - P, axis=1)
-        return rgb / (a0 + a1 * d + a2 * d * d)[:, None]
+        att = a0 + a1 * d + a2 * d * d
+        # With a0 = 0 a light exactly at the point would be infinitely bright; there l = 0 too
+        # (light_vector), so it contributes nothing — say so with 0 rather than 0 * inf = NaN.
+        scale = np.divide(1.0, att, out=np.zeros_like(att), where=att > 0)
+        return rgb * scale[:, None]
     return rgb
 
 

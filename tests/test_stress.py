@@ -116,11 +116,7 @@ def lights(draw, mesh=None):
                 pos = mesh.vertices[draw(st.integers(0, len(mesh.vertices) - 1))]  # at a vertex
             else:
                 pos = draw(st.tuples(*(st.floats(-4, 4),) * 3))
-            # TEMPORARY: no a0 = 0 attenuation for a light at a vertex until the engine bug of
-            # test_regression_attenuated_point_light_at_the_surface_point is fixed; then drop
-            # this condition.
-            att = draw(st.sampled_from([(1.0, 0.0, 0.0), (0.5, 0.2, 0.1)] +
-                                       ([] if at_vertex else [(0.0, 0.0, 1.0)])))
+            att = draw(st.sampled_from([(1.0, 0.0, 0.0), (0.5, 0.2, 0.1), (0.0, 0.0, 1.0)]))
             out.append(PointLight(position=pos, color=color, intensity=intensity,
                                   attenuation=att))
     return out
@@ -571,8 +567,6 @@ def test_bench_depth_and_analytic_never_nan():
 
 # ---------------------------------------------------------------------------------------------
 # Regressions: minimal reproductions of failures the stress suite found.
-@pytest.mark.xfail(strict=True, reason="engine bug: a point light with a0 = 0 attenuation exactly "
-                                       "at a lit point gives I = inf, then 0 * inf = NaN")
 @pytest.mark.parametrize("mode", ["gouraud", "phong"])
 def test_regression_attenuated_point_light_at_the_surface_point(mode):
     """gouraud: the light at a vertex; phong: the light at the surface point of the centre pixel
