@@ -261,3 +261,35 @@ def test_bad_lesson_name_gives_a_message(app_page):
               and "no lesson" in alert.locator("p").first.inner_text())
     assert "passwd" not in page.page.locator(".pe-lesson-text h1").inner_text()
     page.check_clean()
+
+
+def test_check_question_is_verified_by_the_engine(app_page):
+    page = app_page
+    page.open("06-lambert-cosine-law")
+    page.page.locator(".pe-check-input-0 input").fill("1/2")
+    page.page.locator(".pe-check-button-0 button").click()
+    verdict = page.page.locator(".pe-check-result-0 .pe-verdict")
+    verdict.wait_for(timeout=20000)
+    assert verdict.get_attribute("data-ok") == "1" and "0.5" in verdict.inner_text()
+    page.page.locator(".pe-check-input-0 input").fill("0.7")
+    page.page.locator(".pe-check-button-0 button").click()
+    page.wait(lambda: verdict.get_attribute("data-ok") == "0")
+    page.check_clean()
+
+
+def test_every_slider_moves_without_error(app_page):
+    page = app_page
+    page.open("11-multiple-lights")
+    handles = page.page.locator(".noUi-handle")
+    count = handles.count()
+    assert count >= 10  # k_a, k_d, k_s, n, I_a, 3 light intensities, 4 camera sliders
+    for i in range(count):
+        v0, p0 = page.status()
+        handles.nth(i).focus()
+        handles.nth(i).press("ArrowRight")
+        page.wait(lambda: page.status()[0] > v0 and page.params() != p0)
+    page.check_clean()
+    # the pixel story follows the latest image
+    page.click_pixel(".pe-final img", 192, 192)
+    page.page.locator(".pe-story[data-x='192']").wait_for(timeout=20000)
+    page.check_clean()
