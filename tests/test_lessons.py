@@ -200,3 +200,15 @@ def test_app_mesh_upload_good_and_bad():
     assert not app.alert.visible, app.alert.object
     assert app.state.scene_name == "upload" and app.image.src != before
     assert (app.state.frame.face >= 0).any()
+
+
+@pytest.mark.reference
+def test_reference_does_not_evict_the_main_cache():
+    st = LessonState.from_lesson(L.load_lesson("05-phong-shading"))
+    st.size = 96
+    st.render()
+    ref, eng = st.reference()
+    assert ref.color.shape == (96, 96, 3) and eng.options["conventions"] == "vtk"
+    st.material = replace(st.material, ks=0.8)
+    ran = [r.name for r in st.render().stages if r.skipped is None]
+    assert ran == ["shade", "output"], ran

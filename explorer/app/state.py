@@ -139,6 +139,7 @@ class LessonState:
     far: float = 100.0
     upload: object = None  # the uploaded Mesh, shown when scene_name == "upload"
     _scene: Scene | None = None
+    _ref_scene: Scene | None = None
     _scene_key: tuple | None = None
     frame: object = None
     render_ms: float = 0.0
@@ -236,10 +237,19 @@ class LessonState:
         from explorer.reference import reference_render
 
         side = (self.size, self.size)
-        ref = reference_render(self.scene, self.camera, mode=self.mode, size=side)
-        # A separate Scene copy would lose the cache; the vtk frame shares this scene's cache
-        # entries for geometry (the raster key differs by tie rule, so it re-rasterizes).
-        eng = render(self.scene, self.camera, mode=self.mode, size=side, specular="phong",
+        s = self.scene
+        ref = reference_render(s, self.camera, mode=self.mode, size=side)
+        # The stage cache keeps one entry per stage, so rendering the vtk-conventions frame
+        # from the main Scene would evict the textbook frame's entries (and the next slider
+        # move would re-rasterize). A second Scene holding the same meshes has its own cache.
+        twin = self._ref_scene
+        if twin is None or twin.meshes != s.meshes:
+            twin = self._ref_scene = Scene(meshes=list(s.meshes), lights=list(s.lights),
+                                           ambient=s.ambient, background=s.background)
+        if twin.lights != s.lights:
+            twin.lights[:] = list(s.lights)
+        twin.ambient, twin.background = s.ambient, s.background
+        eng = render(twin, self.camera, mode=self.mode, size=side, specular="phong",
                      unlit="material", conventions="vtk")
         return ref, eng
 
