@@ -38,6 +38,9 @@ CHUNK_TRIANGLES = 1 << 15
 CHUNK_FRAGMENTS = 1 << 19
 #: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
 BLOCK = 1 << 15
+#: Interpolate by per-triangle planes only when the visible triangles cover at least this many
+#: pixels each on average (else per pixel: cheaper, and memory independent of triangle count).
+PLANES_MIN_PIXELS_PER_TRIANGLE = 4
 
 
 # ---------------------------------------------------------------------------------------------
@@ -255,22 +258,31 @@ def interpolate3(b: np.ndarray, values: np.ndarray, f: np.ndarray) -> np.ndarray
 
 
 def _interpolate(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
-    """Stage "interpolate": the G-buffer of the visible fragments (see GBuffer). The plane
-    set-up below is the fast path; with a substituted ``perspective_barycentrics`` the readable
-    per-pixel path runs instead (tests check that the two agree)."""
-    if fns["perspective_barycentrics"] is not stages.DEFAULTS["perspective_barycentrics"]:
-        g = _interpolate_per_pixel(raster, vert, proj, size, fns)
+    """Stage "interpolate": the G-buffer of the visible fragments (see GBuffer).
+
+    Two paths, same result (tests check it): planes set up once per visible triangle and
+    evaluated per pixel (fast when triangles cover several pixels each), or per-pixel
+    barycentrics (for tiny triangles, where a per-triangle set-up would cost more than it saves
+    and its memory grows with the triangle count; and always when ``perspective_barycentrics``
+    is substituted, so the student's function decides every pixel)."""
+    pix = np.flatnonzero(raster.winner >= 0)
+    face = raster.winner[pix] // MAX_SUB
+    mark = np.zeros(len(vert.faces), dtype=bool)        # the visible faces: O(F + P), no sort
+    mark[face] = True
+    custom = fns["perspective_barycentrics"] is not stages.DEFAULTS["perspective_barycentrics"]
+    if custom or np.count_nonzero(mark) * PLANES_MIN_PIXELS_PER_TRIANGLE > len(pix):
+        g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
     else:
-        g = _interpolate_planes(raster, vert, proj, size)
+        g = _interpolate_planes(raster, vert, proj, size, pix, mark)
     _readonly(g.pix, g.face, g.bary, g.depth, g.front, g.position, g.normal)
     return g
 
 
-def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
+def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns, pix) -> GBuffer:
     """Readable: for each visible pixel, the screen barycentrics lam from the triangle's edge
-    functions, then b = perspective_barycentrics(lam, 1/w), then attributes = sum b_k a_k."""
+    functions, then b = perspective_barycentrics(lam, 1/w), then attributes = sum b_k a_k.
+    Block by block, so memory stays bounded whatever the triangle count."""
     width, height = size
-    pix = np.flatnonzero(raster.winner >= 0)
     n = len(pix)
     face = raster.winner[pix] // MAX_SUB
     bary, position, normal = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
@@ -297,7 +309,7 @@ def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
     return GBuffer(pix, face, bary, depth, front, position, normal)
 
 
-def _interpolate_planes(raster: RasterOut, vert, proj, size) -> GBuffer:
+def _interpolate_planes(raster: RasterOut, vert, proj, size, pix, mark) -> GBuffer:
     """Fast: set up planes once per VISIBLE triangle, evaluate them per pixel.
 
     On a triangle, the screen barycentrics lam_k are affine in (x, y), so are q_k = lam_k / w_k,
@@ -308,14 +320,11 @@ def _interpolate_planes(raster: RasterOut, vert, proj, size) -> GBuffer:
     normal = normalize(sum Q N) — one row gather and a few multiply-adds.
     """
     width, height = size
-    pix = np.flatnonzero(raster.winner >= 0)
     keys = raster.winner[pix]
     face = keys // MAX_SUB
     clipped = raster.flags["clipped"][face]
     # The distinct visible triangles, and each pixel's index among them (no sort of pixels).
-    mark = np.zeros(len(vert.faces), dtype=bool)        # O(F + P), no sort
-    mark[face[~clipped]] = True
-    simple_faces = np.flatnonzero(mark)
+    simple_faces = np.flatnonzero(mark & ~raster.flags["clipped"])
     sub_keys = np.unique(keys[clipped]) if clipped.any() else keys[:0]
     tri = np.empty(len(pix), dtype=np.int64)
     tri[~clipped] = np.searchsorted(simple_faces, face[~clipped])

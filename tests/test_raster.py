@@ -288,12 +288,16 @@ def test_culling_and_offscreen_never_reach_the_rasterizer():
 
 
 @pytest.mark.parametrize("scene_name", ["overlap", "torus", "near-plane"])
-def test_plane_interpolation_equals_the_per_pixel_path(scene_name):
+def test_plane_interpolation_equals_the_per_pixel_path(scene_name, monkeypatch):
     # The fast path sets up attribute planes per visible triangle; the readable path (used when
     # perspective_barycentrics is substituted) computes b per pixel. Same G-buffer, clipped
     # sub-triangles included.
+    import sys
+
     from pipeline import rasterize as rz
 
+    # Force the plane path whatever the triangle size (normally chosen for >= 4 px/triangle).
+    monkeypatch.setattr(sys.modules["pipeline.render"], "PLANES_MIN_PIXELS_PER_TRIANGLE", 0)
     if scene_name == "near-plane":
         floor = Mesh([[-30, -1, 20], [30, -1, 20], [0, -1, -60]], [[0, 1, 2]],
                      normals=[[0, 1, 0], [0.3, 0.95, 0], [0, 0.95, 0.3]])
