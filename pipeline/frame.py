@@ -210,6 +210,7 @@ class Frame:
         def make():
             fl = dict(self._raster.flags)
             fl["no_pixel_centre"] = fl.pop("outside")
+            fl.pop("back")
             vis = np.zeros(len(self._vert.faces), dtype=bool)
             vis[self._g.face] = True
             fl["visible"] = vis

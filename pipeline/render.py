@@ -40,7 +40,8 @@ CHUNK_FRAGMENTS = 1 << 19
 BLOCK = 1 << 15
 #: Interpolate by per-triangle planes only when the visible triangles cover at least this many
 #: pixels each on average (else per pixel: cheaper, and memory independent of triangle count).
-PLANES_MIN_PIXELS_PER_TRIANGLE = 4
+#: Measured 2026-12-13 at 512x512: planes 38 vs 55 ms at 60 px/triangle, 65 vs 59 ms at 5.
+PLANES_MIN_PIXELS_PER_TRIANGLE = 8
 
 
 # ---------------------------------------------------------------------------------------------
@@ -84,7 +85,8 @@ class RasterOut:
 
     - ``winner`` (H*W,) int64 draw key of the visible fragment, -1 background (top-down order).
     - ``coverage`` (H*W,) int64 fragments per pixel before the depth test.
-    - ``flags`` dict of (F,) bool per face: culled, clipped, degenerate, offscreen.
+    - ``flags`` dict of (F,) bool per face: culled, clipped, degenerate, offscreen, outside (no
+      pixel centre), back (clockwise on screen).
     - ``subs`` RasterTriangles of the clipped faces' sub-triangles (keys sorted).
     - ``counts`` dict of numbers for the stage records; ``ms`` per stage.
     """
@@ -130,7 +132,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     """Stages 4 and 5, interleaved chunk by chunk so fragments never all exist at once."""
     width, height = size
     nf = len(vert.faces)
-    flags = {k: np.zeros(nf, dtype=bool) for k in ("culled", "degenerate", "outside")}
+    flags = {k: np.zeros(nf, dtype=bool) for k in ("culled", "degenerate", "outside", "back")}
     flags["clipped"] = clip_out.clipped
     flags["offscreen"] = clip_out.offscreen.copy()
     key_bits = max(1, int(nf * MAX_SUB - 1).bit_length())
@@ -143,6 +145,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     def draw(tris: RasterTriangles):
         keep, degenerate, culled, outside, box = setup_triangles(tris, size, cull)
         parent = tris.key // MAX_SUB
+        flags["back"][parent[tris.area2 < 0]] = True       # clockwise on screen
         flags["degenerate"][parent[degenerate]] = True
         flags["culled"][parent[culled]] = True
         flags["outside"][parent[outside & ~culled & ~degenerate]] = True
@@ -286,26 +289,35 @@ def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns, pix) -> GBu
     n = len(pix)
     face = raster.winner[pix] // MAX_SUB
     bary, position, normal = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-    depth, front = np.empty(n), np.empty(n, dtype=bool)
+    depth = np.empty(n)
+    clipped = raster.flags["clipped"]
     for sl in blocks(n):
-        keys = raster.winner[pix[sl]]
-        t, mat = triangle_data(keys, vert.faces, proj, raster.subs, raster.flags["clipped"])
+        fa = face[sl]
+        f = vert.faces[fa]
+        if clipped[fa].any():   # sub-triangles: their own vertices and a barycentric map
+            t, mat = triangle_data(raster.winner[pix[sl]], vert.faces, proj, raster.subs,
+                                   clipped)
+            fx, fy, z, inv_w = t.fx, t.fy, t.z, t.inv_w
+        else:                   # the common case: gather only what is needed
+            wf = proj.window[f]
+            fx, fy, z, inv_w = unsnapped(wf[..., 0]), unsnapped(wf[..., 1]), wf[..., 2], \
+                proj.inv_w[f]
+            mat = None
         px = (pix[sl] % width) * SUBPIXEL
         py = (height - 1 - pix[sl] // width) * SUBPIXEL
-        lam = screen_barycentrics(t.fx, t.fy, px, py)
-        depth[sl] = np.clip(lam[:, 0] * t.z[:, 0] + lam[:, 1] * t.z[:, 1] + lam[:, 2] * t.z[:, 2],
+        lam = screen_barycentrics(fx, fy, px, py)
+        depth[sl] = np.clip(lam[:, 0] * z[:, 0] + lam[:, 1] * z[:, 1] + lam[:, 2] * z[:, 2],
                             0.0, 1.0)
-        b = np.asarray(fns["perspective_barycentrics"](lam, t.inv_w), dtype=np.float64)
+        b = np.asarray(fns["perspective_barycentrics"](lam, inv_w), dtype=np.float64)
         if b.shape != lam.shape:
             raise stages.StageError("perspective_barycentrics",
                                     f"returned shape {b.shape}, expected {lam.shape}")
         if mat is not None:
             b = np.einsum("nk,nkj->nj", b, mat)
-        f = vert.faces[face[sl]]
         bary[sl] = b
         position[sl] = interpolate3(b, vert.world, f)
         normal[sl] = normalize(interpolate3(b, vert.normal, f))
-        front[sl] = t.area2 > 0
+    front = ~raster.flags["back"][face]
     return GBuffer(pix, face, bary, depth, front, position, normal)
 
 
@@ -327,7 +339,8 @@ def _interpolate_planes(raster: RasterOut, vert, proj, size, pix, mark) -> GBuff
     simple_faces = np.flatnonzero(mark & ~raster.flags["clipped"])
     sub_keys = np.unique(keys[clipped]) if clipped.any() else keys[:0]
     tri = np.empty(len(pix), dtype=np.int64)
-    tri[~clipped] = np.searchsorted(simple_faces, face[~clipped])
+    slot = np.cumsum(mark & ~raster.flags["clipped"]) - 1          # face id -> its plane row
+    tri[~clipped] = slot[face[~clipped]]
     tri[clipped] = len(simple_faces) + np.searchsorted(sub_keys, keys[clipped])
     t, mat = triangle_data(np.concatenate([simple_faces * MAX_SUB, sub_keys]), vert.faces, proj,
                            raster.subs, raster.flags["clipped"])
@@ -348,15 +361,20 @@ def _interpolate_planes(raster: RasterOut, vert, proj, size, pix, mark) -> GBuff
     # Layout [triangle, (alpha, beta, gamma), plane]: each coefficient row is contiguous.
     planes = np.empty((n_tri, 3, 10))
     planes[:, :, 0:3] = Q.transpose(0, 2, 1)
-    planes[:, :, 3] = np.einsum("tkc,tk->tc", lam, t.z)                # depth: screen-linear
-    planes[:, :, 4:7] = np.einsum("tjc,tjd->tcd", Q, vert.world[f])    # sum Q_j P_j
-    planes[:, :, 7:10] = np.einsum("tjc,tjd->tcd", Q, vert.normal[f])  # sum Q_j N_j
-    front_tri = t.area2 > 0
+    planes[:, :, 3] = (lam * t.z[:, :, None]).sum(axis=1)             # depth: screen-linear
+    for j in range(3):                                                  # sum_j Q_j P_j, Q_j N_j
+        Qj = Q[:, j, :, None]                                           # (T, 3 coefs, 1)
+        P_j, N_j = vert.world[f[:, j]][:, None, :], vert.normal[f[:, j]][:, None, :]
+        if j == 0:
+            planes[:, :, 4:7], planes[:, :, 7:10] = Qj * P_j, Qj * N_j
+        else:
+            planes[:, :, 4:7] += Qj * P_j
+            planes[:, :, 7:10] += Qj * N_j
 
     n = len(pix)
     bary, position, normal = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     depth = np.empty(n)
-    for sl in blocks(n):
+    for sl in blocks(n, BLOCK // 4):     # the (S, 3, 10) gather is 240 bytes a pixel
         i = tri[sl]
         dx = (pix[sl] % width) * SUBPIXEL - x0[i]
         dy = (height - 1 - pix[sl] // width) * SUBPIXEL - y0[i]
@@ -368,7 +386,7 @@ def _interpolate_planes(raster: RasterOut, vert, proj, size, pix, mark) -> GBuff
         depth[sl] = np.clip(v[:, 3], 0.0, 1.0)
         position[sl] = v[:, 4:7] / total[:, None]
         normal[sl] = normalize(v[:, 7:10])
-    return GBuffer(pix, face, bary, depth, front_tri[tri], position, normal)
+    return GBuffer(pix, face, bary, depth, ~raster.flags["back"][face], position, normal)
 
 
 # ---------------------------------------------------------------------------------------------

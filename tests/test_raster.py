@@ -296,7 +296,7 @@ def test_plane_interpolation_equals_the_per_pixel_path(scene_name, monkeypatch):
 
     from pipeline import rasterize as rz
 
-    # Force the plane path whatever the triangle size (normally chosen for >= 4 px/triangle).
+    # Force the plane path whatever the triangle size (normally chosen for >= 8 px/triangle).
     monkeypatch.setattr(sys.modules["pipeline.render"], "PLANES_MIN_PIXELS_PER_TRIANGLE", 0)
     if scene_name == "near-plane":
         floor = Mesh([[-30, -1, 20], [30, -1, 20], [0, -1, -60]], [[0, 1, 2]],
