@@ -279,18 +279,6 @@ def _reference_row(scene, cam, mode, size, t, ntri, cfg, truth_1, truth_aa, log)
 # ---------------------------------------------------------------------------------------------
 # PyVista steady-state frame: mesh uploaded once, then render() + screenshot() per frame.
 
-@contextlib.contextmanager
-def _env(name, value):
-    old = os.environ.get(name)
-    if old is None:
-        os.environ[name] = value
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop(name, None)
-
-
 class PyVistaFrame:
     """A PyVista off-screen plotter showing one engine ``Scene`` (one actor per mesh, world-space
     vertices and normals, exact material, the scene's lights as VTK scene lights, point lights
@@ -303,7 +291,10 @@ class PyVistaFrame:
         from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
 
         w, h = size
-        with _env("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow"):
+        from .reference import _env  # headless EGL unless the user chose a window class
+
+        with _env("VTK_DEFAULT_OPENGL_WINDOW",
+                  os.environ.get("VTK_DEFAULT_OPENGL_WINDOW") or "vtkEGLRenderWindow"):
             self.pl = pl = pv.Plotter(off_screen=True, window_size=(w, h), lighting="none")
         pl.ren_win.SetMultiSamples(0)
         pl.renderer.SetUseFXAA(False)

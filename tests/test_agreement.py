@@ -43,29 +43,18 @@ def _translate(t, m=None):
 
 
 def _rotate(axis, degrees):
-    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
-    i, j = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}[axis]
-    m = np.eye(4)
-    m[i, i], m[i, j], m[j, i], m[j, j] = c, -s, s, c
-    return m
+    from explorer.scenes import rotation
+
+    return rotation(axis, degrees)
 
 
 def _cube(size, material, transform):
-    """24-vertex cube (a flat normal per side), counter-clockwise seen from outside."""
-    h = size / 2
-    verts, faces, normals = [], [], []
-    for axis in range(3):
-        for sign in (1, -1):
-            n = np.zeros(3)
-            n[axis] = sign
-            u = np.zeros(3)
-            u[(axis + 1) % 3] = 1
-            w = np.cross(n, u)
-            base = len(verts)
-            verts += [h * (n + a * u + b * w) for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-            normals += [n] * 4
-            faces += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
-    return Mesh(verts, faces, normals=normals, material=material, transform=transform)
+    """The catalog's 24-vertex cube (a flat normal per side) with a material and placement."""
+    from explorer.scenes import cube_mesh
+
+    m = cube_mesh(size)
+    m.material, m.transform = material, transform
+    return m
 
 
 def _ground(n=8, half=6.0, y=-1.0, material=None):
