@@ -46,6 +46,7 @@ Every error raises ``LessonError`` naming the file and the problem; the app show
 """
 from __future__ import annotations
 
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -54,8 +55,10 @@ from pathlib import Path
 from pipeline import MODES
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
-LESSON_DIR = PROJECT_ROOT / "lessons"
-MESH_DIR = PROJECT_ROOT / "meshes"
+#: The only folders the app reads lessons and mesh files from ($EXPLORER_LESSON_DIR and
+#: $EXPLORER_MESH_DIR override them, e.g. for a non-editable install).
+LESSON_DIR = Path(os.environ.get("EXPLORER_LESSON_DIR") or PROJECT_ROOT / "lessons")
+MESH_DIR = Path(os.environ.get("EXPLORER_MESH_DIR") or PROJECT_ROOT / "meshes")
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".off", ".glb", ".gltf")
 
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,80}$")

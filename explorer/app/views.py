@@ -179,8 +179,11 @@ class LessonApp:
                              css_classes=["pe-size"])
         # shading-only: live; geometry: on release. The shading sliders skip Panel's 50 ms
         # server-side debounce (changes arriving while a render runs are still merged).
-        for w in (self.ka, self.kd, self.ks, self.ambient, self.n._slider):
-            w._priority_changes = ["value", "value_throttled"]
+        # (``_priority_changes`` and DiscreteSlider's inner ``_slider`` are Panel internals,
+        # checked with Panel 1.9; without them the app still works, 50 ms slower.)
+        for w in (self.ka, self.kd, self.ks, self.ambient, getattr(self.n, "_slider", None)):
+            if w is not None:
+                w._priority_changes = ["value", "value_throttled"]
         for w in (self.ka, self.kd, self.ks, self.n, self.ambient):
             w.param.watch(self._on_shading, "value")
             w.param.watch(lambda e: self.settled(), "value_throttled")
