@@ -124,7 +124,10 @@ def key_light() -> DirectionalLight:
     return DirectionalLight(direction=(1.0, -1.0, -1.0))
 
 
-def _lit(meshes, lights, eye, target=(0, 0, 0), fov=30.0, near=0.1, far=100.0, ambient=(1, 1, 1)):
+def lit_scene(meshes, lights=None, eye=(0, 0, 4), target=(0, 0, 0), fov=30.0, near=0.1, far=100.0,
+              ambient=(1, 1, 1)):
+    """(Scene, Camera) around ``meshes``: meshes with the default Material get the catalog's,
+    ``lights`` default to the key light, the camera looks from ``eye`` at ``target``."""
     for m in meshes:
         if m.material == Material():
             m.material = DEFAULT_MATERIAL
@@ -190,7 +193,7 @@ def build_scene(name: str, lights=None, tessellation: int | None = None, eye=Non
     if material is not None:
         for m in meshes:
             m.material = material
-    return _lit(meshes, lights, eye if eye is not None else e)
+    return lit_scene(meshes, lights, eye if eye is not None else e)
 
 
 def parse_light(spec: str):

@@ -71,6 +71,7 @@ class Frame:
     """Result of ``render``. Buffers (all top-down, H x W):
 
     - ``color``    (H, W, 3) float64 linear RGB in [0, 1]; background = scene.background.
+      (Read-only, like every buffer: copy before editing.)
     - ``depth``    (H, W) float64 window depth in [0, 1] (0 = near plane); 1.0 where nothing drawn.
     - ``face``     (H, W) int64 id of the visible triangle in the scene's concatenated faces
       (mesh 0's faces first); -1 background.
@@ -128,7 +129,6 @@ class Frame:
                 if t is not None:
                     lit += t
         self._pixel_color = np.clip(lit, 0.0, 1.0, out=lit)
-        self.color = self._image(self._pixel_color, background=self.background)
         return self
 
     # -- full-image buffers ------------------------------------------------------------------
@@ -151,6 +151,11 @@ class Frame:
             arr.flags.writeable = False
             self._memo[name] = arr
         return self._memo[name]
+
+    @property
+    def color(self):
+        return self._lazy("color", lambda: self._image(self._pixel_color,
+                                                       background=self.background))
 
     @property
     def depth(self):
@@ -220,8 +225,14 @@ class Frame:
         return self._memo["triangles"]
 
     def rgb8(self) -> np.ndarray:
-        """(H, W, 3) uint8: the colour clamped and rounded half up (not truncated)."""
-        return output.to_rgb8(self.color)
+        """(H, W, 3) uint8: the colour clamped and rounded half up (not truncated). Built from
+        the visible pixels directly (no float image); read-only, computed once."""
+        def make():
+            img = np.empty((self.width * self.height, 3), dtype=np.uint8)
+            img[:] = output.to_rgb8(self.background)
+            img[self._g.pix] = output.to_rgb8(self._pixel_color)
+            return img.reshape(self.height, self.width, 3)
+        return self._lazy("rgb8", make)
 
     def stage(self, name: str) -> StageRecord:
         for r in self.stages:

@@ -220,3 +220,14 @@ def test_cli_render_writes_pngs_and_reports_bad_input(tmp_path):
     r = subprocess.run([sys.executable, "-m", "explorer.cli", "render", str(bad),
                         "--out", str(tmp_path / "x.png")], capture_output=True, text=True)
     assert r.returncode == 2 and "bad.obj" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_rgb8_from_visible_pixels_equals_quantised_colour():
+    from pipeline.output import to_rgb8
+
+    scene, cam = build_scene("overlap")
+    scene.background = (0.2, 0.5, 1.0)
+    for mode in ("minimal", "gouraud", "phong"):
+        f = render(scene, cam, mode, (64, 48))
+        np.testing.assert_array_equal(f.rgb8(), to_rgb8(f.color))
+        assert not f.rgb8().flags.writeable and not f.color.flags.writeable

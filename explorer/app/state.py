@@ -178,10 +178,10 @@ class LessonState:
             if self.scene_name == "upload":
                 if self.upload is None:
                     raise LessonError("no mesh has been uploaded")
-                from explorer.scenes import _lit
+                from explorer.scenes import lit_scene
                 mesh = self.upload
                 mesh.material = Material()
-                scene, cam = _lit([mesh], None, eye if eye is not None else (0.0, 0.0, 4.0))
+                scene, cam = lit_scene([mesh], None, eye if eye is not None else (0.0, 0.0, 4.0))
             else:
                 scene, cam = build_lesson_scene(self.scene_name, self.tessellation, eye)
         except LessonError:
