@@ -6,7 +6,7 @@
 set -eu
 cd "$(dirname "$0")/.."
 if [ "${1:-}" = "--test" ]; then
-    python -m pip install --quiet --disable-pip-version-check -e ".[test]"
+    python -m pip install --quiet --disable-pip-version-check -c scripts/constraints.txt -e ".[test]"
     need=""
     [ -x /usr/bin/chromium ] || need="$need chromium"
     for lib in libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6; do
@@ -18,5 +18,5 @@ if [ "${1:-}" = "--test" ]; then
         DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $need >/dev/null
     fi
 else
-    python -m pip install --quiet --disable-pip-version-check -e .
+    python -m pip install --quiet --disable-pip-version-check -c scripts/constraints.txt -e .
 fi
