@@ -104,9 +104,13 @@ class RasterTriangles:
         return len(self.key)
 
     def take(self, idx) -> "RasterTriangles":
-        return RasterTriangles(self.X[idx], self.Y[idx], self.z[idx], self.inv_w[idx],
-                               self.key[idx], self.area2[idx], self.fx[idx], self.fy[idx],
-                               None if self.bary is None else self.bary[idx])
+        if isinstance(idx, slice):
+            pick = (lambda a: a[idx])
+        else:  # np.take: ~4x faster than fancy indexing for row gathers
+            pick = (lambda a: np.take(a, idx, axis=0))
+        return RasterTriangles(pick(self.X), pick(self.Y), pick(self.z), pick(self.inv_w),
+                               pick(self.key), pick(self.area2), pick(self.fx), pick(self.fy),
+                               None if self.bary is None else pick(self.bary))
 
 
 def min3(A: np.ndarray) -> np.ndarray:

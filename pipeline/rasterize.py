@@ -119,12 +119,14 @@ def rasterize(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-lef
     j0 = np.maximum(-((-np.minimum(np.minimum(Y[0], Y[1]), Y[2])) >> SUBPIXEL_BITS), 0)
     j1 = np.minimum(np.maximum(np.maximum(Y[0], Y[1]), Y[2]) >> SUBPIXEL_BITS, height - 1)
     rows = np.maximum(j1 - j0 + 1, 0)
+    # One repeat builds the pair -> triangle index; everything per pair is then a take (np.take
+    # is several times faster than np.repeat or fancy indexing here).
     t = np.repeat(np.arange(len(tris)), rows)                           # triangle of each pair
-    j = np.arange(len(t)) - np.repeat(np.cumsum(rows) - rows - j0, rows)
+    j = np.arange(len(t)) - (np.cumsum(rows) - rows - j0).take(t)
     Yp = (j * SUBPIXEL).astype(np.float64)
 
-    ar = np.repeat(a, rows, axis=1)                                     # (3, P)
-    s = np.repeat(c, rows, axis=1) - np.repeat(dx.astype(np.float64), rows, axis=1) * Yp
+    ar = np.take(a, t, axis=1)                                          # (3, P)
+    s = np.take(c, t, axis=1) - np.take(dx.astype(np.float64), t, axis=1) * Yp
     with np.errstate(divide="ignore", invalid="ignore"):
         q = s / ar
     lo_k = np.where(ar > 0, np.ceil(q), -np.inf)
@@ -136,18 +138,19 @@ def rasterize(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-lef
     length = np.where(empty, 0, hi - lo + 1).astype(np.int64)
     lo = lo.astype(np.int64)
 
-    # Emit the pixels of every span: one repeat, no loop.
+    # Emit the pixels of every span: one repeat for the fragment -> pair index, no loop.
     n = int(length.sum())
     start = np.cumsum(length) - length
-    i = np.arange(n, dtype=np.int64) - np.repeat(start - lo, length)
+    pr = np.repeat(np.arange(len(t)), length)                           # pair of each fragment
+    i = np.arange(n, dtype=np.int64) - (start - lo).take(pr)
     row_base = (height - 1 - j) * width                             # top-down row of GL row j
-    tri = np.repeat(t, length)
-    pix = np.repeat(row_base, length) + i
+    tri = t.take(pr)
+    pix = row_base.take(pr) + i
     # Depth: the plane's value at X = 0 on each row, plus its x-slope per pixel.
     z0, zx, zy = depth_planes(tris)
     z_at_origin = z0 - zx * tris.fx[:, 0] - zy * tris.fy[:, 0]
-    z_row = np.repeat(z_at_origin, rows) + np.repeat(zy, rows) * Yp
-    z = np.repeat(z_row, length) + np.repeat(np.repeat(zx * SUBPIXEL, rows), length) * i
+    z_row = z_at_origin.take(t) + zy.take(t) * Yp
+    z = z_row.take(pr) + (zx * SUBPIXEL).take(tri) * i
     return Fragments(pix=pix, tri=tri, z=np.clip(z, 0.0, 1.0))
 
 

@@ -156,7 +156,10 @@ def light_factors(P, n, v, lights, specular="blinn", dtype=np.float64, block=1 <
             vb = v(P[sl]) if callable(v) else v[sl]
             nl_raw = dot(n[sl], l)
             if specular == "blinn":
-                b = dot(n[sl], half_vector(l, vb))
+                # n·h without forming h: |l + v| = sqrt(2 + 2 l·v) for unit l and v (l = 0, a
+                # light at the point, is gated off below; a visible point is never at the eye).
+                lv = np.maximum(2 + 2 * dot(l, vb), 1e-300)
+                b = (nl_raw + dot(n[sl], vb)) / np.sqrt(lv)
             else:
                 b = dot(vb, reflect(n[sl], l))
                 if specular == "vtk":

@@ -49,9 +49,11 @@ class VertexOut:
 
 
 def normalize(v: np.ndarray) -> np.ndarray:
-    """Unit vectors along the last axis; zero-length vectors stay 0 (never NaN)."""
-    length = np.sqrt(np.einsum("...i,...i->...", v, v))[..., None]
-    return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
+    """Unit vectors along the last axis; zero-length vectors stay 0 (never NaN).
+    One reciprocal per vector, then a multiply (cheaper than a masked 3-wide division)."""
+    length = np.sqrt(np.einsum("...i,...i->...", v, v))
+    inv = np.divide(1.0, length, out=np.zeros_like(length), where=length > 0)
+    return v * inv[..., None]
 
 
 def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
