@@ -193,8 +193,11 @@ def perspective_barycentrics(lam: np.ndarray, inv_w: np.ndarray) -> np.ndarray:
     of the three vertices. lam_k / w_k is affine in screen space, so the true (eye-space)
     barycentrics are b_k = (lam_k / w_k) / sum_m (lam_m / w_m)."""
     q = lam * inv_w
-    total = q.sum(axis=1, keepdims=True)
-    return np.divide(q, total, out=np.full_like(q, 1 / 3), where=total > 0)
+    total = q[:, 0] + q[:, 1] + q[:, 2]          # (three adds beat a short-axis sum)
+    inv = np.divide(1.0, total, out=np.zeros_like(total), where=total > 0)
+    b = q * inv[:, None]
+    b[total <= 0] = 1 / 3                        # degenerate: any weights summing to 1
+    return b
 
 
 def screen_barycentrics(fx: np.ndarray, fy: np.ndarray, px, py) -> np.ndarray:
@@ -204,8 +207,8 @@ def screen_barycentrics(fx: np.ndarray, fy: np.ndarray, px, py) -> np.ndarray:
     snapped triangle covers but the unsnapped one just misses gets a tiny negative weight."""
     lam = np.empty((len(px), 3))
     area = edge_function(fx[:, 0], fy[:, 0], fx[:, 1], fy[:, 1], fx[:, 2], fy[:, 2])
-    area = np.where(area == 0, 1.0, area)
+    inv_area = 1.0 / np.where(area == 0, 1.0, area)
     for k in range(3):
         a, b = (k + 1) % 3, (k + 2) % 3
-        lam[:, k] = edge_function(fx[:, a], fy[:, a], fx[:, b], fy[:, b], px, py) / area
+        lam[:, k] = edge_function(fx[:, a], fy[:, a], fx[:, b], fy[:, b], px, py) * inv_area
     return lam
