@@ -10,7 +10,8 @@ on (meshes and their versions, camera, size, options, lights, materials...). Whe
 unchanged the stored output is reused and the stage record says ``skipped='cached: ...'``. So a
 k_s slider re-runs shading and output only; moving a light re-runs shading only (the G-buffer —
 visible face, position and normal per pixel — is kept: deferred shading). The cache lives on the
-Scene object (one entry per stage), so separate scenes (e.g. separate app sessions) never share.
+Scene object (the last two keys per stage), so separate scenes (e.g. separate app sessions) never
+share.
 """
 from __future__ import annotations
 
@@ -46,22 +47,29 @@ PLANES_MIN_PIXELS_PER_TRIANGLE = 8
 
 # ---------------------------------------------------------------------------------------------
 class StageCache:
-    """Stage outputs with the keys they were computed from (one entry per stage name)."""
+    """Stage outputs with the keys they were computed from: the last ``keep`` keys per stage
+    (2: switching back and forth — minimal vs zbuffer, textbook vs vtk conventions, two
+    cameras — finds both cached)."""
 
-    def __init__(self):
-        self.entries: dict = {}
+    def __init__(self, keep: int = 2):
+        self.keep = keep
+        self.entries: dict = {}           # stage name -> list of (key, value), newest last
 
     def run(self, name, key, compute, records, counts=None):
-        hit = self.entries.get(name)
-        if hit is not None and hit[0] == key:
-            records.append(StageRecord(name, 0.0, counts(hit[1]) if counts else {},
-                                       "cached: its inputs did not change since the last render"))
-            return hit[1]
+        slot = self.entries.setdefault(name, [])
+        for i, (k, value) in enumerate(slot):
+            if k == key:
+                slot.append(slot.pop(i))  # most recently used last
+                records.append(StageRecord(name, 0.0, counts(value) if counts else {},
+                                           "cached: its inputs did not change since the last "
+                                           "render"))
+                return value
         t0 = time.perf_counter()
         value = compute()
         ms = (time.perf_counter() - t0) * 1e3
         records.append(StageRecord(name, ms, counts(value) if counts else {}, None))
-        self.entries[name] = (key, value)
+        slot.append((key, value))
+        del slot[:-self.keep]
         return value
 
 

@@ -231,3 +231,16 @@ def test_rgb8_from_visible_pixels_equals_quantised_colour():
         f = render(scene, cam, mode, (64, 48))
         np.testing.assert_array_equal(f.rgb8(), to_rgb8(f.color))
         assert not f.rgb8().flags.writeable and not f.color.flags.writeable
+
+
+def test_switching_back_and_forth_finds_both_in_the_cache():
+    scene, cam = build_scene("sphere", tessellation=12)
+    render(scene, cam, "minimal", (48, 48))
+    render(scene, cam, "zbuffer", (48, 48))
+    again = records(render(scene, cam, "minimal", (48, 48)))
+    assert again["rasterize"].skipped and "cached" in again["rasterize"].skipped
+    scene, cam = build_scene("sphere", tessellation=12)     # two keys per stage: a fresh scene
+    render(scene, cam, "phong", (48, 48))
+    render(scene, cam, "phong", (48, 48), conventions="vtk")
+    back = records(render(scene, cam, "phong", (48, 48)))
+    assert back["rasterize"].skipped and back["interpolate"].skipped

@@ -239,9 +239,9 @@ class LessonState:
         side = (self.size, self.size)
         s = self.scene
         ref = reference_render(s, self.camera, mode=self.mode, size=side)
-        # The stage cache keeps one entry per stage, so rendering the vtk-conventions frame
-        # from the main Scene would evict the textbook frame's entries (and the next slider
-        # move would re-rasterize). A second Scene holding the same meshes has its own cache.
+        # The stage cache keeps the last two keys per stage; rendering the vtk-conventions frame
+        # from the main Scene would compete with the user's own switches (mode, camera) for
+        # those slots. A second Scene holding the same meshes has its own cache.
         twin = self._ref_scene
         if twin is None or twin.meshes != s.meshes:
             twin = self._ref_scene = Scene(meshes=list(s.meshes), lights=list(s.lights),
