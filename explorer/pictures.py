@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import math
-import textwrap
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path

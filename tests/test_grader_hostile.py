@@ -1,6 +1,5 @@
 """Hostile and broken submissions are contained: each costs only the tests it affects, with a
 clear message, and the grader always produces a valid results.json."""
-import os
 from pathlib import Path
 
 import pytest

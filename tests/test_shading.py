@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from explorer.scenes import build_scene, quad_mesh, uv_sphere
+from explorer.scenes import build_scene, quad_mesh
 from pipeline import Camera, DirectionalLight, Material, Mesh, PointLight, Scene, render, shade
 from pipeline.stages import DEFAULTS
 

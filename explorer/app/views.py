@@ -18,7 +18,6 @@ from __future__ import annotations
 import html
 import json
 import logging
-import traceback
 from dataclasses import replace
 
 import numpy as np

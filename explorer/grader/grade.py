@@ -169,7 +169,6 @@ def grade(submission, assignment: str, *, limits: Limits | None = None, visible_
     for t in tests:
         jobs.append({"number": t.number, "stages": t.stages, "scene": A.build(t.scene),
                      "render": t.render_kwargs(), "buffers": _buffer_spec(t)})
-    by_number = {t.number: t for t in tests}
     outcomes: dict = {}
     expected_frames: dict = {}
 

@@ -12,8 +12,7 @@ from typing import Callable
 
 import numpy as np
 
-from pipeline import depth, rasterize, shade
-from pipeline.vertex import normalize
+from pipeline import rasterize, shade
 
 
 @dataclass(frozen=True)
