@@ -47,6 +47,8 @@ def add_scene_options(p: argparse.ArgumentParser, default_size="512x512") -> Non
     p.add_argument("--eye", type=parse_vec, help="camera position x,y,z (world space); the "
                                                  "camera looks at the origin")
     p.add_argument("--fov", type=float, default=30.0, help="vertical field of view, degrees")
+    p.add_argument("--ortho", type=float, metavar="HEIGHT",
+                   help="orthographic camera instead: height of the view in world units")
     p.add_argument("--tessellation", type=int, help="sphere bands / torus segments / "
                                                     "icosphere subdivisions")
     p.add_argument("--ka", type=float), p.add_argument("--kd", type=float)
@@ -66,7 +68,12 @@ def scene_from_args(args):
     lights = [parse_light(s) for s in args.light] if args.light else None
     scene, cam = build_scene(args.scene, lights=lights, tessellation=args.tessellation,
                              eye=args.eye)
-    cam = Camera.look_at(cam.eye, cam.target, cam.up, fov=args.fov, near=cam.near, far=cam.far)
+    if getattr(args, "ortho", None) is not None:
+        cam = Camera.orthographic(cam.eye, cam.target, cam.up, height=args.ortho, near=cam.near,
+                                  far=cam.far)
+    else:
+        cam = Camera.look_at(cam.eye, cam.target, cam.up, fov=args.fov, near=cam.near,
+                             far=cam.far)
     changes = {k: v for k, v in (("ka", args.ka), ("kd", args.kd), ("ks", args.ks),
                                  ("n", args.shininess)) if v is not None}
     if changes:

@@ -212,6 +212,12 @@ def test_cli_render_writes_pngs_and_reports_bad_input(tmp_path):
                            capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
         assert Image.open(out).size == (40, 30)
+    out = tmp_path / "ortho.png"
+    r = subprocess.run([sys.executable, "-m", "explorer.cli", "render", "sphere", "--ortho", "3",
+                        "--size", "32x32", "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    img = np.asarray(Image.open(out))
+    assert (img[16, 16] > 0).any() and (img[0, 0] == 0).all()   # sphere centred, background
     r = subprocess.run([sys.executable, "-m", "explorer.cli", "render", "no-such-scene",
                         "--out", str(tmp_path / "x.png")], capture_output=True, text=True)
     assert r.returncode == 2 and "unknown scene" in r.stderr and "Traceback" not in r.stderr
