@@ -237,10 +237,12 @@ class LessonApp:
         ]
         lesson_col = pn.Column(self.text, "#### Try this", self.prompts,
                                "#### Check yourself", self.checks_box, width=440)
+        # FlexBoxes wrap on narrow screens (a laptop or a projector) instead of clipping.
         images = pn.Column(
-            pn.Row(pn.Column("**Final image** (click a pixel)", self.image),
-                   pn.Column(pn.Row(self.buffer_select, self.range_lo, self.range_hi),
-                             self.auto_range, self.buffer_image, self.buffer_note)),
+            pn.FlexBox(pn.Column("**Final image** (click a pixel)", self.image),
+                       pn.Column(pn.Row(self.buffer_select, self.range_lo, self.range_hi),
+                                 self.auto_range, self.buffer_image, self.buffer_note),
+                       flex_wrap="wrap"),
             self.status)
         reference = pn.Column(
             self.show_ref,
@@ -255,7 +257,7 @@ class LessonApp:
             pn.Column(self.lobe, name="Specular lobe"),
             dynamic=False, css_classes=["pe-tabs"], sizing_mode="stretch_width")
         self.tabs.param.watch(lambda e: self._on_tab(), "active")
-        main = pn.Column(self.alert, pn.Row(lesson_col, images), self.tabs,
+        main = pn.Column(self.alert, pn.FlexBox(lesson_col, images, flex_wrap="wrap"), self.tabs,
                          sizing_mode="stretch_width")
         self.layout = pn.template.BootstrapTemplate(
             title="Pipeline explorer — lessons", sidebar=controls, main=[main],
