@@ -31,18 +31,14 @@ class Projected:
     - ``X``, ``Y`` (V,) int64 snapped window x, y in 1/256 pixel, relative to pixel centres.
     - ``inv_w``  (V,) float64 1 / w_clip (for perspective-correct interpolation; 1 for an
       orthographic camera).
-    Derived on demand (not stored, to keep the working set small): ``z`` (V,) window depth (a
-    view); the unsnapped x, y (``unsnapped``); NDC (``Frame.vertices``).
+    Derived on demand (not stored, to keep the working set small): the depth is
+    ``window[:, 2]``, the unsnapped x, y come from ``unsnapped``, NDC from ``Frame.vertices``.
     """
 
     window: np.ndarray
     X: np.ndarray
     Y: np.ndarray
     inv_w: np.ndarray
-
-    @property
-    def z(self) -> np.ndarray:
-        return self.window[:, 2]
 
 
 def unsnapped(window_xy: np.ndarray) -> np.ndarray:
