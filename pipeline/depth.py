@@ -42,12 +42,28 @@ class DepthBuffer:
 
     def add(self, pix: np.ndarray, z: np.ndarray, draw_key: np.ndarray) -> None:
         """``pix`` (N,) int64 pixel index; ``z`` (N,) float64 in [0, 1]; ``draw_key`` (N,) int64."""
+        self.add_packed(pix, self.pack(z, draw_key))
+
+    def pack(self, z: np.ndarray, draw_key: np.ndarray) -> np.ndarray:
+        """The (N,) int64 key that ``add_packed`` resolves: quantised depth in the high bits and
+        the (flipped) draw key in the low bits — or the draw key alone without a z test. Pure
+        arithmetic, so it can run in a worker thread."""
+        if not self.z_test:
+            return draw_key
+        zq = (z * self.depth_scale).astype(np.int64)
+        zq <<= self.key_bits
+        zq |= (draw_key ^ self.flip) if self.flip else draw_key
+        return zq
+
+    def add_packed(self, pix: np.ndarray, key: np.ndarray) -> None:
+        """Merge fragments (keys from ``pack``) into the buffer: keep the smallest key per pixel
+        (z test) or the largest draw key (minimal: last drawn). Order-independent, so pieces
+        may arrive in any order."""
         self.coverage += np.bincount(pix, minlength=len(self.coverage))
         if self.z_test:
-            zq = (z * self.depth_scale).astype(np.int64)
-            np.minimum.at(self.best, pix, (zq << self.key_bits) | (draw_key ^ self.flip))
+            np.minimum.at(self.best, pix, key)
         else:
-            np.maximum.at(self.best, pix, draw_key)
+            np.maximum.at(self.best, pix, key)
 
     def winners(self) -> np.ndarray:
         """(P,) int64 draw key of the visible fragment per pixel, -1 where nothing was drawn."""

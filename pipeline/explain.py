@@ -84,10 +84,11 @@ def _list(a):
 
 def _fragments_at(frame, px, py):
     """All raster triangles covering snapped point (px, py): (keys, z, culled) in draw order."""
-    from .render import _simple_triangles  # the same gathering the render used
+    from .render import _simple_triangles, _window_cm  # the same gathering the render used
 
     vert, proj, raster, fns = frame._vert, frame._proj, frame._raster, frame._fns
-    tris = [_simple_triangles(vert.faces, proj, frame._clip.simple), raster.subs]
+    tris = [_simple_triangles(np.ascontiguousarray(vert.faces.T), proj, _window_cm(proj),
+                              frame._clip.simple), raster.subs]
     found = []
     for t in tris:
         if len(t) == 0:

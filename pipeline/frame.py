@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import output
+from .shade import ScaledColor
 
 
 @dataclass
@@ -123,11 +124,17 @@ class Frame:
         # The colour is always needed: compose it now, on visible pixels only.
         if "unlit" in terms:
             lit = np.array(terms["unlit"], dtype=np.float64)
-        else:  # summed in place: no temporaries the size of the image
-            lit = np.array(terms["ambient"], dtype=np.float64)
+        else:  # summed channel by channel, in place: (3, P) rows, no (P, 3) temporaries
+            lit = np.array(np.asarray(terms["ambient"]).T, dtype=np.float64)
             for t in terms["diffuse"] + terms["specular"]:
-                if t is not None:
-                    lit += t
+                if t is None:
+                    continue
+                if isinstance(t, ScaledColor):
+                    for c in range(3):
+                        lit[c] += t.scale * float(t.rgb[c])
+                else:
+                    lit += np.asarray(t).T
+            lit = lit.T
         self._pixel_color = np.clip(lit, 0.0, 1.0, out=lit)
         return self
 

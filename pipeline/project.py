@@ -76,7 +76,10 @@ class RasterTriangles:
     """Triangles ready for the rasterizer, T of them, in draw order.
 
     - ``X``, ``Y`` (T, 3) int64 snapped window coordinates (see module docstring).
-    - ``z`` (T, 3) float64 window depth; ``inv_w`` (T, 3) float64 1 / w_clip.
+    - ``z`` (T, 3) float64 window depth; ``inv_w`` (T, 3) float64 1 / w_clip, or None where
+      nobody needs it (the faces drawn by the fast path: interpolation reads the per-vertex
+      array).
+    (T, 3) arrays may be C-ordered or component-major (see ``component_major``).
     - ``fx``, ``fy`` (T, 3) float64 the UNSNAPPED window x, y in the same sub-pixel units.
       Coverage uses the snapped X, Y (exact ties); depth and barycentrics are interpolated over
       the unsnapped positions, as llvmpipe does, so snapping never shifts an attribute.
@@ -100,13 +103,28 @@ class RasterTriangles:
         return len(self.key)
 
     def take(self, idx) -> "RasterTriangles":
-        if isinstance(idx, slice):
-            pick = (lambda a: a[idx])
-        else:  # np.take: ~4x faster than fancy indexing for row gathers
-            pick = (lambda a: np.take(a, idx, axis=0))
-        return RasterTriangles(pick(self.X), pick(self.Y), pick(self.z), pick(self.inv_w),
-                               pick(self.key), pick(self.area2), pick(self.fx), pick(self.fy),
-                               None if self.bary is None else pick(self.bary))
+        """The triangles ``idx`` (a slice or an index array), keeping each array's layout."""
+        return RasterTriangles(*(None if a is None else take_rows(a, idx) for a in (
+            self.X, self.Y, self.z, self.inv_w, self.key, self.area2, self.fx, self.fy,
+            self.bary)))
+
+
+def take_rows(a: np.ndarray, idx) -> np.ndarray:
+    """a[idx] along the first axis, keeping a component-major layout: a (T, 3) array that is the
+    transposed view of (3, T) storage (``component_major``) stays one, so its columns stay
+    contiguous. ``np.take`` is ~4x faster than fancy indexing for gathers."""
+    if isinstance(idx, slice):
+        return a[idx]
+    if a.ndim == 2 and not a.flags.c_contiguous and a.T.flags.c_contiguous:
+        return np.stack([row.take(idx) for row in a.T]).T
+    return np.take(a, idx, axis=0)
+
+
+def component_major(per_vertex: np.ndarray, faces_cm: np.ndarray) -> np.ndarray:
+    """Per-vertex values (V,) gathered for faces (3, T) -> (T, 3) view of (3, T) storage: column
+    k (vertex k of every triangle) is one contiguous array, which makes every per-triangle
+    operation on columns a contiguous, vectorised loop (2-4x faster than strided columns)."""
+    return per_vertex.take(faces_cm).T
 
 
 def min3(A: np.ndarray) -> np.ndarray:

@@ -21,9 +21,15 @@ A shared edge runs in opposite directions in its two triangles, so exactly one o
 An owned edge tests E >= 0; a non-owned one E >= 1 (the same as E > 0 for integers).
 
 Two implementations, same answers:
-- ``rasterize`` (fast): for every row a triangle spans, solve the three edge inequalities for the
-  covered x-interval exactly (integer floor division), then emit the run of pixels. No Python loop
-  over triangles or pixels.
+- ``rasterize`` (fast), two strategies chosen per triangle by its bounding box (no Python loop
+  over triangles or pixels in either):
+  - ``rasterize_stamps``, small triangles (bounding box of at most STAMP x STAMP pixel centres,
+    inside the image; ~90% of a 100k-triangle sphere at 512x512): every triangle of one box shape
+    is tested at all centres of its box at once, as a (rows, columns, triangles) grid of int32
+    edge functions. Triangles are the long, contiguous inner axis, so NumPy's inner loops are
+    long; the values are small exact integers, so int32 is exact and twice as fast as int64.
+  - ``rasterize_spans``, the rest: for every row a triangle spans, solve the three edge
+    inequalities for the covered x-interval exactly, then emit the run of pixels.
 - ``rasterize_bbox`` (readable): evaluate ``edge_function`` at every pixel centre of each bounding
   box. Used when a user (or a student's homework) substitutes ``edge_function`` or ``owns_edge``,
   and in tests as the check on the fast one.
@@ -34,10 +40,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .project import SUBPIXEL, SUBPIXEL_BITS, RasterTriangles
+from .project import SUBPIXEL, SUBPIXEL_BITS, RasterTriangles, max3, min3
 
 TIE_RULES = ("top-left", "bottom-left")
-_INF = np.iinfo(np.int64).max // 4
+#: Largest bounding box (in pixel centres per side) rasterized by stamps; bigger triangles go to
+#: spans. At 6 the stamp grid holds at most 36 candidates per triangle; spans win beyond that
+#: because a big triangle covers few of its box's centres... (measured: see docs/performance.md).
+STAMP = 6
 
 
 @dataclass
@@ -96,6 +105,128 @@ def depth_planes(tris: RasterTriangles):
 
 
 def rasterize(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left") -> Fragments:
+    """Exact rasterization of non-degenerate triangles: small ones by stamps, the others by spans
+    (see the module docstring). Fragments come grouped by strategy and box shape, not in draw
+    order: the depth stage does not depend on fragment order."""
+    parts = rasterize_parts(tris, size, rule)
+    if len(parts) == 1:
+        return parts[0]
+    return Fragments(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("pix", "tri", "z")))
+
+
+def bounding_boxes(tris: RasterTriangles):
+    """(i0, i1, j0, j1) (T,) int64: first and last pixel column and row (GL rows, y up) whose
+    centre lies in each triangle's bounding box — not clipped to the image."""
+    i0 = -((-min3(tris.X)) >> SUBPIXEL_BITS)      # >> floors, like // 256
+    i1 = max3(tris.X) >> SUBPIXEL_BITS
+    j0 = -((-min3(tris.Y)) >> SUBPIXEL_BITS)
+    j1 = max3(tris.Y) >> SUBPIXEL_BITS
+    return i0, i1, j0, j1
+
+
+def rasterize_parts(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left"):
+    """``rasterize`` as a list of Fragments (one per strategy), to skip the concatenation."""
+    width, height = size
+    i0, i1, j0, j1 = bounding_boxes(tris)
+    bw, bh = i1 - i0 + 1, j1 - j0 + 1
+    small = ((bw <= STAMP) & (bh <= STAMP) & (i0 >= 0) & (j0 >= 0) & (i1 < width)
+             & (j1 < height))
+    parts = []
+    if small.any():
+        ids = np.flatnonzero(small & (bw > 0) & (bh > 0))   # an empty box covers nothing
+        parts.append(rasterize_stamps(tris, size, rule, ids, i0, j0, bw, bh))
+    if not small.all():
+        big = np.flatnonzero(~small)
+        f = rasterize_spans(tris.take(big), size, rule)
+        parts.append(Fragments(f.pix, big.take(f.tri), f.z))
+    return parts or [Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))]
+
+
+def _ccw_edges(X: np.ndarray, Y: np.ndarray, area2: np.ndarray, rule: str):
+    """Per edge k = 0, 1, 2 of the counter-clockwise triangles (vertex k -> k + 1): the start
+    vertex (x, y), the direction (dx, dy) and the tie-rule threshold (0 owned, 1 not), each (T,)
+    int64. Clockwise triangles have vertices 1 and 2 swapped (np.where: no copies of X, Y)."""
+    cw = area2 < 0
+    xs = (X[:, 0], np.where(cw, X[:, 2], X[:, 1]), np.where(cw, X[:, 1], X[:, 2]))
+    ys = (Y[:, 0], np.where(cw, Y[:, 2], Y[:, 1]), np.where(cw, Y[:, 1], Y[:, 2]))
+    edges = []
+    for k in range(3):
+        b = (k + 1) % 3
+        dx, dy = xs[b] - xs[k], ys[b] - ys[k]
+        edges.append((xs[k], ys[k], dx, dy, np.where(owns_edge(dx, dy, rule), 0, 1)))
+    return edges
+
+
+def _depth_at_origin(tris: RasterTriangles):
+    """The depth plane of each triangle as z(X, Y) = zO + zx X + zy Y in sub-pixel units (X, Y
+    measured from pixel (0, 0)): returns (zO, zx, zy), (T,) float64. Both strategies evaluate it
+    with the same expression, so a fragment's depth is bit-identical whichever made it."""
+    z0, zx, zy = depth_planes(tris)
+    return z0 - zx * tris.fx[:, 0] - zy * tris.fy[:, 0], zx, zy
+
+
+def _fragment_depth(zO, zx, zy, t, i, j):
+    """Depth of fragments at column i, GL row j of triangle t (all (N,) arrays)."""
+    return np.clip((zO.take(t) + zy.take(t) * (j * SUBPIXEL).astype(np.float64))
+                   + (zx * SUBPIXEL).take(t) * i, 0.0, 1.0)
+
+
+def rasterize_stamps(tris: RasterTriangles, size, rule, ids, i0, j0, bw, bh) -> Fragments:
+    """Stamp rasterization of the triangles ``ids`` (their boxes lie inside the image and hold at
+    most STAMP x STAMP pixel centres; ``i0``, ``j0``, ``bw``, ``bh`` (T,) are every triangle's
+    box origin and size in pixels).
+
+    The triangles are grouped by box shape (bw, bh); for one group the edge function of edge k
+    at pixel (i0 + di, j0 + dj) is
+
+        E_k = base_k + dj B_k + di A_k,   B_k = 256 dx_k,  A_k = -256 dy_k,
+
+    with base_k = E_k at the box origin minus the tie-rule threshold, so "inside" is E_k >= 0 for
+    all three edges. |E_k| < 2 (256 (STAMP + 1))^2 < 2^31: int32 is exact.
+    """
+    width, height = size
+    if len(ids) == 0:
+        return Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    shape = (bw.take(ids) - 1) * STAMP + (bh.take(ids) - 1)     # box shape class, 0..STAMP^2-1
+    order = np.argsort(shape, kind="stable")
+    ids = ids.take(order)
+    counts = np.bincount(shape.take(order), minlength=STAMP * STAMP)
+    sub = tris.take(ids)
+    oi, oj = i0.take(ids), j0.take(ids)
+    OX, OY = oi * SUBPIXEL, oj * SUBPIXEL                      # the box origin's centre
+    consts = []                                                # (base, A, B) per edge, int32
+    for x, y, dx, dy, thr in _ccw_edges(sub.X, sub.Y, sub.area2, rule):
+        base = dx * (OY - y) - dy * (OX - x) - thr
+        consts.append((base.astype(np.int32), (-SUBPIXEL * dy).astype(np.int32),
+                       (SUBPIXEL * dx).astype(np.int32)))
+    col_parts, row_parts, tri_parts = [], [], []
+    start = 0
+    for c in np.flatnonzero(counts):
+        w, h = int(c) // STAMP + 1, int(c) % STAMP + 1
+        n = int(counts[c])
+        sl = slice(start, start + n)
+        dj = np.arange(h, dtype=np.int32)[:, None]
+        di = np.arange(w, dtype=np.int32)[:, None]
+        inside = np.ones((h, w, n), dtype=bool)
+        for base, A, B in consts:
+            row = base[sl] + dj * B[sl]                        # (h, n): E at column di = 0
+            e = row[:, None, :] + (di * A[sl])[None, :, :]     # (h, w, n)
+            inside &= e >= 0
+        f = np.flatnonzero(inside)
+        cell, t = np.divmod(f, n)                              # cell = dj * w + di
+        t += start
+        dj_f, di_f = np.divmod(cell, w)
+        col_parts.append(oi.take(t) + di_f)
+        row_parts.append(oj.take(t) + dj_f)
+        tri_parts.append(t)
+        start += n
+    t, col, row = (np.concatenate(p) for p in (tri_parts, col_parts, row_parts))
+    zO, zx, zy = _depth_at_origin(sub)
+    return Fragments(pix=(height - 1 - row) * width + col, tri=ids.take(t),
+                     z=_fragment_depth(zO, zx, zy, t, col, row))
+
+
+def rasterize_spans(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left") -> Fragments:
     """Exact span rasterization of non-degenerate triangles (see module docstring).
 
     For each (triangle, row) pair the three inequalities E_k >= threshold_k are solved for the
@@ -146,10 +277,10 @@ def rasterize(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-lef
     row_base = (height - 1 - j) * width                             # top-down row of GL row j
     tri = t.take(pr)
     pix = row_base.take(pr) + i
-    # Depth: the plane's value at X = 0 on each row, plus its x-slope per pixel.
-    z0, zx, zy = depth_planes(tris)
-    z_at_origin = z0 - zx * tris.fx[:, 0] - zy * tris.fy[:, 0]
-    z_row = z_at_origin.take(t) + zy.take(t) * Yp
+    # Depth: the plane at each row's start (per pair), then its x-slope per pixel — the same
+    # expression as ``_fragment_depth``, so both strategies give bit-identical depths.
+    zO, zx, zy = _depth_at_origin(tris)
+    z_row = zO.take(t) + zy.take(t) * Yp
     z = z_row.take(pr) + (zx * SUBPIXEL).take(tri) * i
     return Fragments(pix=pix, tri=tri, z=np.clip(z, 0.0, 1.0))
 

@@ -22,13 +22,13 @@ from functools import partial
 
 import numpy as np
 
-from . import output, shade, stages
+from . import output, parallel, shade, stages
 from .clip import MAX_SUB, run_clip
 from .depth import DepthBuffer, depth_test_lequal, resolve_in_order
 from .frame import Frame, StageRecord
-from .project import (SUBPIXEL, RasterTriangles, project_points, run_project, setup_triangles,
-                      signed_area2, unsnapped)
-from .rasterize import (TIE_RULES, edge_function, owns_edge, rasterize, rasterize_bbox,
+from .project import (SUBPIXEL, RasterTriangles, component_major, project_points, run_project,
+                      setup_triangles, signed_area2, unsnapped)
+from .rasterize import (TIE_RULES, edge_function, owns_edge, rasterize_bbox, rasterize_parts,
                         screen_barycentrics)
 from .scene import MAX_IMAGE_SIDE, Camera, Scene
 from .vertex import normalize, run_vertex
@@ -36,7 +36,7 @@ from .vertex import normalize, run_vertex
 MODES = ("minimal", "zbuffer", "flat", "gouraud", "phong")
 CONVENTIONS = ("textbook", "vtk")
 #: Triangles per rasterization chunk, and the fragment budget of one chunk (bounds peak memory).
-CHUNK_TRIANGLES = 1 << 15
+CHUNK_TRIANGLES = 1 << 14
 CHUNK_FRAGMENTS = 1 << 19
 #: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
 BLOCK = 1 << 15
@@ -108,13 +108,21 @@ class RasterOut:
     ms: dict = field(default_factory=dict)
 
 
-def _simple_triangles(faces, proj, ids) -> RasterTriangles:
-    """Gather RasterTriangles of unclipped faces ``ids`` from the per-vertex projection."""
-    f = rows(faces, ids)
-    X, Y = proj.X.take(f), proj.Y.take(f)
-    wf = rows(proj.window, f)
-    return RasterTriangles(X, Y, wf[..., 2], proj.inv_w.take(f), ids * MAX_SUB, signed_area2(X, Y),
-                           unsnapped(wf[..., 0]), unsnapped(wf[..., 1]))
+def _simple_triangles(faces_cm, proj, window_cm, ids) -> RasterTriangles:
+    """RasterTriangles of unclipped faces ``ids``, gathered component-major from the per-vertex
+    projection (``window_cm``: (fx, fy, z) per vertex, (V,) each, from ``_window_cm``)."""
+    f = faces_cm.take(ids, axis=1) if not isinstance(ids, slice) else faces_cm[:, ids]
+    X, Y = component_major(proj.X, f), component_major(proj.Y, f)
+    fx, fy, z = (component_major(a, f) for a in window_cm)
+    key = (ids * MAX_SUB if not isinstance(ids, slice)
+           else np.arange(ids.start, ids.stop, dtype=np.int64) * MAX_SUB)
+    return RasterTriangles(X, Y, z, None, key, signed_area2(X, Y), fx, fy)
+
+
+def _window_cm(proj):
+    """Per-vertex unsnapped x, y (sub-pixel units) and depth, each (V,) contiguous."""
+    return (unsnapped(proj.window[:, 0]), unsnapped(proj.window[:, 1]),
+            np.ascontiguousarray(proj.window[:, 2]))
 
 
 def _sub_triangles(clip_out, size) -> RasterTriangles:
@@ -151,40 +159,66 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     counts = {"triangles_in": nf, "rasterized": 0, "fragments": 0, "chunks": 0}
     ms = {"rasterize": 0.0, "depth": 0.0}
 
-    def draw(tris: RasterTriangles):
+    def prepare(tris: RasterTriangles):
+        """Set-up of one batch: classify, drop what cannot cover a pixel, split by budget."""
         keep, degenerate, culled, outside, box = setup_triangles(tris, size, cull)
         parent = tris.key // MAX_SUB
-        flags["back"][parent[tris.area2 < 0]] = True       # clockwise on screen
-        flags["degenerate"][parent[degenerate]] = True
-        flags["culled"][parent[culled]] = True
-        flags["outside"][parent[outside & ~culled & ~degenerate]] = True
+        marks = {"back": parent[tris.area2 < 0], "degenerate": parent[degenerate],
+                 "culled": parent[culled], "outside": parent[outside & ~culled & ~degenerate]}
         kept = np.flatnonzero(keep)
         tris = tris.take(kept)
-        # Expected fragments ~ bounding-box area / 2: split so one chunk stays within budget.
-        for a, b in _chunks(len(tris), box[kept] // 2, CHUNK_TRIANGLES, CHUNK_FRAGMENTS):
-            part = tris.take(slice(a, b))
+        # Expected fragments ~ bounding-box area / 2: split so one piece stays within budget.
+        pieces = [tris.take(slice(a, b)) for a, b in
+                  _chunks(len(tris), box[kept] // 2, CHUNK_TRIANGLES, CHUNK_FRAGMENTS)]
+        return marks, pieces
+
+    def fast_piece(part: RasterTriangles):
+        """Rasterize one piece and pack its depth keys (runs in a worker thread)."""
+        frags = rasterize_parts(part, size, tie_rule)
+        return [(f.pix, buf.pack(f.z, part.key.take(f.tri))) for f in frags], len(part)
+
+    def batches():
+        simple = clip_out.simple
+        faces_cm = np.ascontiguousarray(vert.faces.T)
+        window_cm = _window_cm(proj)
+        every = len(simple) == nf          # nothing clipped or off-screen: ids are slices
+        for a in range(0, len(simple), CHUNK_TRIANGLES):
+            ids = (slice(a, min(a + CHUNK_TRIANGLES, nf)) if every
+                   else simple[a:a + CHUNK_TRIANGLES])
+            yield _simple_triangles(faces_cm, proj, window_cm, ids)
+        if len(subs):
+            yield subs
+
+    def pieces():
+        for tris in batches():
+            marks, parts = prepare(tris)
+            for name, ids in marks.items():
+                flags[name][ids] = True
+            yield from parts
+
+    if readable:
+        for part in pieces():
             t0 = time.perf_counter()
-            if readable:
-                frags = rasterize_bbox(part, size, tie_rule, fns["edge_function"],
-                                       fns["owns_edge"])
-            else:
-                frags = rasterize(part, size, tie_rule)
-            t1 = time.perf_counter()
-            if readable:
-                all_frags.append((frags.pix, frags.z, part.key[frags.tri]))
-            else:
-                buf.add(frags.pix, frags.z, part.key[frags.tri])
-            ms["rasterize"] += (t1 - t0) * 1e3
-            ms["depth"] += (time.perf_counter() - t1) * 1e3
+            frags = rasterize_bbox(part, size, tie_rule, fns["edge_function"], fns["owns_edge"])
+            ms["rasterize"] += (time.perf_counter() - t0) * 1e3
+            all_frags.append((frags.pix, frags.z, part.key[frags.tri]))
             counts["rasterized"] += len(part)
             counts["fragments"] += len(frags.pix)
             counts["chunks"] += 1
-
-    simple = clip_out.simple
-    for a in range(0, len(simple), CHUNK_TRIANGLES):
-        draw(_simple_triangles(vert.faces, proj, simple[a:a + CHUNK_TRIANGLES]))
-    if len(subs):
-        draw(subs)
+    else:
+        # Pieces are rasterized in worker threads while this thread merges finished ones into
+        # the depth buffer (the merge is order-independent: see depth.py). The stage records
+        # split the wall time: depth = the merges, rasterize = the rest.
+        t_start = time.perf_counter()
+        for packed, n_tris in parallel.imap_ordered(fast_piece, pieces()):
+            t1 = time.perf_counter()
+            for pix, key in packed:
+                buf.add_packed(pix, key)
+                counts["fragments"] += len(pix)
+            ms["depth"] += (time.perf_counter() - t1) * 1e3
+            counts["rasterized"] += n_tris
+            counts["chunks"] += 1
+        ms["rasterize"] = (time.perf_counter() - t_start) * 1e3 - ms["depth"]
 
     if readable:
         t0 = time.perf_counter()
@@ -212,24 +246,48 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
 
 
 # ---------------------------------------------------------------------------------------------
-@dataclass
 class GBuffer:
     """The visible fragment of every covered pixel (P of them), the input of deferred shading.
 
     - ``pix`` (P,) int64 top-down pixel index; ``face`` (P,) int64 scene face id;
-    - ``bary`` (P, 3) float64 perspective-correct barycentrics in the ORIGINAL face;
-    - ``depth`` (P,) float64 window depth; ``front`` (P,) bool front-facing on screen;
-    - ``position``, ``normal`` (P, 3) float64 world space (normal interpolated, unit, 0 if the
-      interpolated normal vanishes).
+      ``front`` (P,) bool front-facing on screen;
+    - ``position``, ``normal`` (P, 3) world space (normal interpolated, unit, 0 if the
+      interpolated normal vanishes), in the shading precision (float64 or float32). The fast
+      path stores them component-major, (3, P), and these are transposed views of that storage;
+      ``position_cm`` / ``normal_cm`` give the (3, P) arrays themselves.
+    - ``bary`` (P, 3) float64 perspective-correct barycentrics in the ORIGINAL face and
+      ``depth`` (P,) float64 window depth: shading needs neither, so the fast path computes them
+      only when first read (the Frame's bary / depth buffers, ``explain``).
     """
 
-    pix: np.ndarray
-    face: np.ndarray
-    bary: np.ndarray
-    depth: np.ndarray
-    front: np.ndarray
-    position: np.ndarray
-    normal: np.ndarray
+    def __init__(self, pix, face, front, position, normal, bary=None, depth=None, lazy=None):
+        self.pix, self.face, self.front = pix, face, front
+        self.position, self.normal = position, normal
+        self._bary, self._depth, self._lazy = bary, depth, lazy
+        _readonly(pix, face, front, position, normal)
+
+    def _fill(self):
+        if self._bary is None:
+            self._bary, self._depth = self._lazy()
+            _readonly(self._bary, self._depth)
+
+    @property
+    def bary(self) -> np.ndarray:
+        self._fill()
+        return self._bary
+
+    @property
+    def depth(self) -> np.ndarray:
+        self._fill()
+        return self._depth
+
+    @property
+    def position_cm(self) -> np.ndarray:
+        return np.ascontiguousarray(self.position.T)
+
+    @property
+    def normal_cm(self) -> np.ndarray:
+        return np.ascontiguousarray(self.normal.T)
 
 
 def triangle_data(keys, faces, proj, subs, clipped_face):
@@ -275,7 +333,7 @@ def interpolate3(b: np.ndarray, values: np.ndarray, f: np.ndarray) -> np.ndarray
     return out
 
 
-def _interpolate(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
+def _interpolate(raster: RasterOut, vert, proj, size, fns, dtype=np.float64) -> GBuffer:
     """Stage "interpolate": the G-buffer of the visible fragments (see GBuffer).
 
     Two paths, same result (tests check it): planes set up once per visible triangle and
@@ -288,12 +346,11 @@ def _interpolate(raster: RasterOut, vert, proj, size, fns) -> GBuffer:
     mark = np.zeros(len(vert.faces), dtype=bool)        # the visible faces: O(F + P), no sort
     mark[face] = True
     custom = fns["perspective_barycentrics"] is not stages.DEFAULTS["perspective_barycentrics"]
-    if custom or np.count_nonzero(mark) * PLANES_MIN_PIXELS_PER_TRIANGLE > len(pix):
-        g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
-    else:
-        g = _interpolate_planes(raster, vert, proj, size, pix, mark)
-    _readonly(g.pix, g.face, g.bary, g.depth, g.front, g.position, g.normal)
-    return g
+    if custom:
+        return _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
+    if np.count_nonzero(mark) * PLANES_MIN_PIXELS_PER_TRIANGLE > len(pix):
+        return _interpolate_fast(raster, vert, proj, size, fns, pix, dtype)
+    return _interpolate_planes(raster, vert, proj, size, pix, mark)
 
 
 def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns, pix) -> GBuffer:
@@ -333,7 +390,88 @@ def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns, pix) -> GBu
         position[sl] = interpolate3(b, vert.world, f)
         normal[sl] = normalize(interpolate3(b, vert.normal, f))
     front = ~raster.flags["back"][face]
-    return GBuffer(pix, face, bary, depth, front, position, normal)
+    return GBuffer(pix, face, front, position, normal, bary, depth)
+
+
+def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> GBuffer:
+    """Fast per-pixel interpolation of position and normal, component-major, in ``dtype``.
+
+    The same mathematics as ``_interpolate_per_pixel``, arranged for speed:
+    - every array is one component of one quantity, (B,), never (B, 3): NumPy's inner loops
+      then run over the block instead of over three components;
+    - vertex positions are taken relative to the pixel centre, so the edge functions are small
+      numbers (no cancellation in float32): with d_k = vertex_k - pixel,
+      lam_0 ~ d_1 x d_2, lam_1 ~ d_2 x d_0, lam_2 ~ d_0 x d_1 (2-D cross products; the common
+      factor, the triangle's area, cancels in b = q / sum q, q_k = lam_k / w_k — sign included);
+    - barycentrics and depth are not needed for shading: they are computed (float64, by the
+      readable path) only if someone reads them.
+    Pixels of clipped faces (sub-triangles) go through the readable path.
+    """
+    width, height = size
+    n = len(pix)
+    face = raster.winner[pix] // MAX_SUB
+    position = np.empty((3, n), dtype)
+    normal = np.empty((3, n), dtype)
+    clipped_px = raster.flags["clipped"].take(face)
+    simple = np.flatnonzero(~clipped_px) if clipped_px.any() else None
+    sel = np.arange(n) if simple is None else simple
+    # Per vertex, component-major, in dtype: window x, y relative to pixel centres (pixels),
+    # 1/w, world position and normal.
+    wx = (proj.window[:, 0] - 0.5).astype(dtype)
+    wy = (proj.window[:, 1] - 0.5).astype(dtype)
+    inv_w = proj.inv_w.astype(dtype)
+    P = [np.ascontiguousarray(vert.world[:, c], dtype=dtype) for c in range(3)]
+    N = [np.ascontiguousarray(vert.normal[:, c], dtype=dtype) for c in range(3)]
+    faces_cm = [np.ascontiguousarray(vert.faces[:, k]) for k in range(3)]
+    for sl in blocks(len(sel)):
+        idx = sel[sl]
+        dst = sl if simple is None else idx       # all pixels simple: write slices, no scatter
+        p = pix.take(idx)
+        fa = face.take(idx)
+        fk = [faces_cm[k].take(fa) for k in range(3)]
+        col = (p % width).astype(dtype)
+        row = (height - 1 - p // width).astype(dtype)
+        dx = [wx.take(f) - col for f in fk]
+        dy = [wy.take(f) - row for f in fk]
+        q = [dx[1] * dy[2] - dy[1] * dx[2], dx[2] * dy[0] - dy[2] * dx[0],
+             dx[0] * dy[1] - dy[0] * dx[1]]
+        for k in range(3):
+            q[k] *= inv_w.take(fk[k])
+        total = q[0] + q[1] + q[2]
+        ok = total != 0
+        inv = np.divide(1.0, total, out=np.zeros_like(total), where=ok)
+        for k in range(3):
+            q[k] *= inv
+            if not ok.all():                      # a degenerate triangle: any weights summing to 1
+                q[k][~ok] = 1 / 3
+
+        def interp(a):
+            v = a.take(fk[0]) * q[0]
+            v += a.take(fk[1]) * q[1]
+            v += a.take(fk[2]) * q[2]
+            return v
+
+        for c in range(3):
+            position[c, dst] = interp(P[c])
+        nx, ny, nz = (interp(N[c]) for c in range(3))
+        length = np.sqrt(nx * nx + ny * ny + nz * nz)
+        inv = np.divide(1.0, length, out=np.zeros_like(length), where=length > 0)
+        for c, v in enumerate((nx, ny, nz)):
+            np.multiply(v, inv, out=normal[c, dst] if simple is None else v)
+            if simple is not None:
+                normal[c, dst] = v
+    if simple is not None:      # the clipped faces' pixels: readable path, then copied in
+        other = np.flatnonzero(clipped_px)
+        g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix[other])
+        position[:, other] = g.position.T
+        normal[:, other] = g.normal.T
+
+    def bary_depth():
+        g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
+        return g.bary, g.depth
+
+    return GBuffer(pix, face, ~raster.flags["back"].take(face), position.T, normal.T,
+                   lazy=bary_depth)
 
 
 def _interpolate_planes(raster: RasterOut, vert, proj, size, pix, mark) -> GBuffer:
@@ -402,7 +540,7 @@ def _interpolate_planes(raster: RasterOut, vert, proj, size, pix, mark) -> GBuff
         depth[sl] = np.clip(v[:, 3], 0.0, 1.0)
         position[sl] = v[:, 4:7] / total[:, None]
         normal[sl] = normalize(v[:, 7:10])
-    return GBuffer(pix, face, bary, depth, ~raster.flags["back"][face], position, normal)
+    return GBuffer(pix, face, ~raster.flags["back"][face], position, normal, bary, depth)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -460,8 +598,10 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
     ortho = camera.projection == "orthographic" and not local_viewer
     forward = _camera_forward(camera) if ortho else None
     groups = []
-    mesh_of_pixel = vert.mesh_of(g.face)
-    ids = np.unique(mesh_of_pixel)
+    n_meshes = len(vert.face_offsets) - 1
+    mesh_of_pixel = vert.mesh_of(g.face) if n_meshes > 1 else None
+    ids = ([0] if len(g.pix) else []) if n_meshes == 1 else np.flatnonzero(
+        np.bincount(mesh_of_pixel, minlength=n_meshes))     # the meshes on screen (no sort)
     for m_id in ids:
         # One mesh on screen (the common case): a slice, so the site arrays are views.
         sel = slice(None) if len(ids) == 1 else np.flatnonzero(mesh_of_pixel == m_id)
@@ -470,8 +610,8 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
         if mode == "phong" or (mode == "flat" and flat_per_pixel):
             P = g.position[sel]
             n = g.normal[sel] if mode == "phong" else vert.face_normals(g.face[sel])
-            if flip.any():
-                n = n * np.where(flip, -1.0, 1.0)[:, None]
+            if flip.any():   # flip component-major: (3, N) rows times the sign
+                n = (np.ascontiguousarray(n.T) * np.where(flip, -1.0, 1.0).astype(n.dtype)).T
             grp = SiteGroup(sel, "pixel", P, n, camera.eye, forward)
         elif mode == "flat":
             # One colour per face: light each visible face (and side) once, at its centroid.
@@ -488,9 +628,11 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
                             index=inv.reshape(fv.shape), bary=g.bary[sel].astype(dtype),
                             flip=flip)
         if not custom:
-            grp.front = shade.light_factors(grp.P, grp.n, grp.view, lights, spec_model, dtype)
+            grp.front = shade.light_factors(grp.P, grp.n, camera.eye, forward, lights,
+                                            spec_model, dtype)
             if grp.kind == "vertex" and flip.any():
-                grp.back = shade.light_factors(grp.P, -grp.n, grp.view, lights, spec_model, dtype)
+                grp.back = shade.light_factors(grp.P, -grp.n, camera.eye, forward, lights,
+                                               spec_model, dtype)
         groups.append(grp)
     return groups
 
@@ -671,8 +813,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     else:
         records.append(StageRecord("depth", 0.0, depth_counts, rec.skipped))
 
-    g = store.run("interpolate", raster_key,
-                  lambda: _interpolate(raster, vert, proj, size, fns), records,
+    g = store.run("interpolate", raster_key + (precision,),
+                  lambda: _interpolate(raster, vert, proj, size, fns, dtype), records,
                   lambda g: {"visible_pixels": len(g.pix)})
 
     lights = tuple(scene.lights)

@@ -134,46 +134,112 @@ SPECULAR_MODELS = {"blinn": "specular_blinn", "phong": "specular_phong"}
 #   combine:       the material's coefficients applied to those factors.
 # It computes exactly the functions above (tests check that), just without recomputing vectors.
 
-def light_factors(P, n, v, lights, specular="blinn", dtype=np.float64, block=1 << 15):
+class ScaledColor:
+    """A term of the form scale (N,) x colour (3,): value[p] = scale[p] * rgb.
+
+    Every fast-path term is one: k_d max(0, n·l) times C I, k_s spec times C_s I (a point light's
+    attenuation is part of the scale). Storing the scalar field and the colour is a third of the
+    memory and work of an (N, 3) array; the (N, 3) values are built only when asked for —
+    ``np.asarray(term)``, ``term[i]``, or any NumPy operation on it."""
+
+    def __init__(self, scale: np.ndarray, rgb: np.ndarray):
+        self.scale = scale                      # (N,) float
+        self.rgb = np.asarray(rgb, dtype=scale.dtype)   # (3,)
+        self.shape = (len(scale), 3)
+        self.dtype = scale.dtype
+
+    def __len__(self):
+        return len(self.scale)
+
+    def __array__(self, dtype=None, copy=None):
+        out = self.scale[:, None] * self.rgb
+        return out if dtype is None else out.astype(dtype)
+
+    def __getitem__(self, idx):
+        sc = self.scale[idx]
+        return sc * self.rgb if np.ndim(sc) == 0 else sc[..., None] * self.rgb
+
+
+def light_factors(P, n, eye, forward, lights, specular="blinn", dtype=np.float64,
+                  block=1 << 15):
     """Per light: dict(nl=(N,) max(0, n·l), log_base=(N,) the log of the specular base (n·h or
-    v·r clamped to [0, 1], 0 where n·l <= 0; -inf where the base is 0), I=(3,) or (N, 3));
-    None for a light of intensity 0. ``v`` (N, 3) view vectors, or a function giving them for a
-    block of positions (so they need not be stored).
-    ``specular``: "blinn" (n·h), "phong" (v·r) or "vtk" (max(1e-5, v·r)). Computed in blocks of
-    ``block`` points so the temporaries stay in cache."""
+    v·r clamped to [0, 1], 0 where n·l <= 0; -inf where the base is 0), rgb=(3,) colour *
+    intensity, att=(N,) or None the point light's attenuation factor); None for a light of
+    intensity 0.
+
+    ``P``, ``n`` (N, 3) positions and unit normals (transposed views of (3, N) storage are the
+    fast case); v = normalize(eye - P), or -forward when ``forward`` is given (orthographic).
+    ``specular``: "blinn" (n·h), "phong" (v·r) or "vtk" (max(1e-5, v·r)).
+
+    The same quantities as the stage functions above, computed without forming vectors that only
+    feed a dot product, one component at a time, in blocks of ``block`` points (cache-sized):
+    - n·h = (n·l + n·v) / |l + v| with |l + v| = sqrt(2 + 2 l·v) for unit l and v;
+    - v·r = 2 (n·l)(n·v) - l·v, since r = 2 (n·l) n - l.
+    """
     P, n = np.asarray(P, dtype=dtype), np.asarray(n, dtype=dtype)
-    v = v if callable(v) else np.asarray(v, dtype=dtype)
     N = len(P)
+    eye = np.asarray(eye, dtype=dtype)
     out = []
     for light in lights:
         if light.intensity == 0 or not any(light.color):
             out.append(None)
             continue
         nl, log_base = np.empty(N, dtype), np.empty(N, dtype)
+        point = isinstance(light, PointLight)
+        L = np.asarray(light.position if point else light.direction, dtype=dtype)
+        if not point:
+            L = -L / np.linalg.norm(L)           # l = -direction, the same at every point
         for a in range(0, N, block):
             sl = slice(a, min(a + block, N))
-            l = light_vector(P[sl], light)
-            vb = v(P[sl]) if callable(v) else v[sl]
-            nl_raw = dot(n[sl], l)
-            if specular == "blinn":
-                # n·h without forming h: |l + v| = sqrt(2 + 2 l·v) for unit l and v (l = 0, a
-                # light at the point, is gated off below; a visible point is never at the eye).
-                lv = np.maximum(2 + 2 * dot(l, vb), 1e-300)
-                b = (nl_raw + dot(n[sl], vb)) / np.sqrt(lv)
+            Pc, nc = P[sl].T, n[sl].T            # (3, B): contiguous for component-major input
+            if point:
+                l = [L[c] - Pc[c] for c in range(3)]
+                _normalize_cm(l)
             else:
-                b = dot(vb, reflect(n[sl], l))
+                l = L
+            if forward is None:
+                v = [eye[c] - Pc[c] for c in range(3)]
+                _normalize_cm(v)
+            else:
+                v = -np.asarray(forward, dtype=dtype)
+            nl_raw = nc[0] * l[0] + nc[1] * l[1] + nc[2] * l[2]
+            nv = nc[0] * v[0] + nc[1] * v[1] + nc[2] * v[2]
+            lv = l[0] * v[0] + l[1] * v[1] + l[2] * v[2]
+            if specular == "blinn":
+                # l = 0 (a light at the point) is gated off below; a visible point is never at
+                # the eye, so v is never 0.
+                b = (nl_raw + nv) / np.sqrt(np.maximum(2 + 2 * lv, 1e-300))
+            else:
+                b = 2 * nl_raw * nv - lv
                 if specular == "vtk":
-                    b = np.maximum(b, 1e-5)
-            b = np.where(nl_raw > 0, np.clip(b, 0, 1), 0)
+                    np.maximum(b, 1e-5, out=b)
+            np.clip(b, 0, 1, out=b)
+            b[nl_raw <= 0] = 0
             with np.errstate(divide="ignore"):
-                log_base[sl] = np.where(b > TINY, np.log(np.maximum(b, TINY)), -np.inf)
-            nl[sl] = np.maximum(nl_raw, 0)
-        out.append({"nl": nl, "log_base": log_base, "I": light_intensity(P, light)})
+                np.log(b, out=log_base[sl])      # log(0) = -inf: exp(n * -inf) = 0 for n > 0
+            log_base[sl][b <= TINY] = -np.inf    # no denormal bases (32x slower in exp)
+            np.maximum(nl_raw, 0, out=nl[sl])
+        att = None
+        if point and light.attenuation != (1.0, 0.0, 0.0):
+            I = light_intensity(P, light)       # (N, 3) = rgb * attenuation factor
+            rgb = light.rgb.astype(dtype)
+            k = int(np.argmax(rgb))
+            att = (I[:, k] / rgb[k]).astype(dtype)
+        out.append({"nl": nl, "log_base": log_base, "rgb": light.rgb.astype(dtype), "att": att})
     return out
 
 
+def _normalize_cm(vec) -> None:
+    """Normalise a component-major vector [x, y, z] of (B,) arrays in place (0 stays 0)."""
+    length = np.sqrt(vec[0] * vec[0] + vec[1] * vec[1] + vec[2] * vec[2])
+    inv = np.divide(1.0, length, out=np.zeros_like(length), where=length > 0)
+    for c in range(3):
+        vec[c] *= inv
+
+
 def combine(factors, material, Ia, count: int, dtype=np.float64, notes=None):
-    """Apply a material to ``light_factors``: same result dict as ``shade_points``."""
+    """Apply a material to ``light_factors``: the same result dict as ``shade_points``, with the
+    per-light terms as ``ScaledColor`` (scale (N,) x colour (3,))."""
     notes = [] if notes is None else notes
     m = material
     out = {"ambient": np.broadcast_to(ambient(m.ka, m.color, Ia).astype(dtype), (count, 3)),
@@ -187,16 +253,26 @@ def combine(factors, material, Ia, count: int, dtype=np.float64, notes=None):
             out["diffuse"].append(None)
             out["specular"].append(None)
             continue
-        I = np.asarray(f["I"], dtype=dtype)
-        out["diffuse"].append(None if m.kd == 0 else (m.kd * f["nl"])[:, None] * (C * I))
+        att = f["att"]
+        if m.kd == 0:
+            out["diffuse"].append(None)
+        else:
+            scale = dtype(m.kd) * f["nl"]
+            if att is not None:
+                scale *= att
+            out["diffuse"].append(ScaledColor(scale, C * f["rgb"]))
         if m.ks == 0:
             out["specular"].append(None)
             continue
         if m.n == 0:  # 0^0 = 1: uniform highlight wherever the light reaches
-            s = (f["nl"] > 0).astype(dtype)
+            scale = (f["nl"] > 0).astype(dtype)
         else:
-            s = np.exp(dtype(m.n) * f["log_base"])
-        out["specular"].append((m.ks * s)[:, None] * (Cs * I))
+            scale = np.multiply(f["log_base"], dtype(m.n))
+            np.exp(scale, out=scale)
+        scale *= dtype(m.ks)
+        if att is not None:
+            scale *= att
+        out["specular"].append(ScaledColor(scale, Cs * f["rgb"]))
     if m.kd == 0 and factors:
         notes.append("diffuse not computed: k_d = 0")
     if m.ks == 0 and factors:

@@ -117,17 +117,25 @@ def test_factored_fast_path_equals_the_term_functions(specular):
     rng = np.random.default_rng(5)
     P = rng.normal(size=(500, 3))
     n = shade.normalize(rng.normal(size=(500, 3)))
-    v = shade.normalize(rng.normal(size=(500, 3)))
+    n[:5] = 0                                   # vanished normals: no light, no NaN
+    eye = np.array([0.3, -0.2, 5.0])
+    forward = shade.normalize(np.array([[0.2, 0.1, -1.0]]))[0]
     lights = [PointLight((1, 2, 3), color=(1, 0.5, 0.2), attenuation=(1, 0.1, 0.05)),
               DirectionalLight((0, -1, 0), intensity=0.7), PointLight((0, 0, 0), intensity=0)]
     fns = dict(DEFAULTS)
     fns["specular_vtk"] = shade.specular_vtk
-    for mat in (Material(ka=0.2, kd=0.5, ks=0.8, n=20), Material(ks=0.5, n=0),
-                Material(kd=0, ks=0, n=1e6)):
+    cases = [(Material(ka=0.2, kd=0.5, ks=0.8, n=20), None), (Material(ks=0.5, n=0), None),
+             (Material(kd=0, ks=0, n=1e6), None), (Material(ka=0.1, kd=0.6, ks=0.9, n=7), forward)]
+    for mat, fwd in cases:
+        v = shade.view_vector(P, eye, fwd)
         slow = shade.shade_points(P, n, v, lights, mat, (0.3, 0.3, 0.3), fns,
                                   specular="specular_" + specular)
-        fast = shade.combine(shade.light_factors(P, n, v, lights, specular), mat,
+        # (component-major input, as the engine passes it: transposed views of (3, N) arrays)
+        fast = shade.combine(shade.light_factors(np.ascontiguousarray(P.T).T, n, eye, fwd,
+                                                 lights, specular, block=128), mat,
                              (0.3, 0.3, 0.3), len(P))
+        assert not any(np.isnan(np.asarray(t)).any() for t in fast["diffuse"] + fast["specular"]
+                       if t is not None)
         np.testing.assert_allclose(fast["ambient"], slow["ambient"])
         for key in ("diffuse", "specular"):
             for a, b in zip(fast[key], slow[key]):
