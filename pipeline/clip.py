@@ -92,6 +92,24 @@ def _clip_polygons(pos, bary, count, plane):
     return out_pos, out_bary, out_n
 
 
+def _outcodes(clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    """(V,) uint8: bit p set when the vertex is outside plane p (plane · (x, y, z, w) < 0).
+    One plane at a time over contiguous (V,) arrays: a (V, 6) product summed along its short
+    axis is several times slower in NumPy."""
+    xyzw = [np.ascontiguousarray(clip[:, c]) for c in range(4)]
+    code = np.zeros(len(clip), dtype=np.uint8)
+    for p, plane in enumerate(planes):
+        # The planes are sparse (e.g. w + x): add only the non-zero terms.
+        value = None
+        for coef, comp in zip(plane, xyzw):
+            if coef == 0:
+                continue
+            term = comp if coef == 1 else coef * comp
+            value = term.copy() if value is None else value + term
+        code |= (value < 0).view(np.uint8) << np.uint8(p)
+    return code
+
+
 def run_clip(clip: np.ndarray, faces: np.ndarray) -> ClipOut:
     """Reject off-screen faces, pass simple faces through, clip the rest.
 
@@ -101,12 +119,10 @@ def run_clip(clip: np.ndarray, faces: np.ndarray) -> ClipOut:
     # Outcodes: bit p set when a vertex is outside plane p. A face is entirely outside a plane
     # when the AND of its vertices' codes has that bit; it needs clipping when the OR of its
     # clip-plane codes is non-zero. One byte per vertex, three gathers per face.
-    bits = (1 << np.arange(6)).astype(np.uint8)
-    frustum_code = ((clip @ FRUSTUM_PLANES.T < 0) * bits).sum(axis=1, dtype=np.uint8)
-    clip_code = ((clip @ CLIP_PLANES.T < 0) * bits).sum(axis=1, dtype=np.uint8)
-    f0, f1, f2 = faces[:, 0], faces[:, 1], faces[:, 2]
-    offscreen = (frustum_code[f0] & frustum_code[f1] & frustum_code[f2]) != 0
-    all_in = (clip_code[f0] | clip_code[f1] | clip_code[f2]) == 0
+    frustum_code, clip_code = _outcodes(clip, FRUSTUM_PLANES), _outcodes(clip, CLIP_PLANES)
+    f0, f1, f2 = (np.ascontiguousarray(faces[:, k]) for k in range(3))
+    offscreen = (frustum_code.take(f0) & frustum_code.take(f1) & frustum_code.take(f2)) != 0
+    all_in = (clip_code.take(f0) | clip_code.take(f1) | clip_code.take(f2)) == 0
     simple = np.flatnonzero(all_in & ~offscreen)
     todo = np.flatnonzero(~all_in & ~offscreen)
     clipped = np.zeros(nf, dtype=bool)

@@ -116,7 +116,10 @@ def take_rows(a: np.ndarray, idx) -> np.ndarray:
     if isinstance(idx, slice):
         return a[idx]
     if a.ndim == 2 and not a.flags.c_contiguous and a.T.flags.c_contiguous:
-        return np.stack([row.take(idx) for row in a.T]).T
+        out = np.empty((a.shape[1], len(idx)), dtype=a.dtype)
+        for row, dst in zip(a.T, out):      # mode="clip": lets take write straight into out
+            np.take(row, idx, out=dst, mode="clip")
+        return out.T
     return np.take(a, idx, axis=0)
 
 

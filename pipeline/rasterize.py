@@ -80,12 +80,14 @@ def owns_edge(dx, dy, rule: str = "top-left"):
 
 
 def counter_clockwise(tris: RasterTriangles):
-    """(X, Y) (T, 3) int64 with vertices 1 and 2 swapped where the triangle is clockwise."""
-    X, Y = tris.X.copy(), tris.Y.copy()
+    """(X, Y) (T, 3) int64 with vertices 1 and 2 swapped where the triangle is clockwise
+    (component-major: transposed views of (3, T) arrays, so columns are contiguous)."""
     cw = tris.area2 < 0
-    X[cw, 1], X[cw, 2] = tris.X[cw, 2], tris.X[cw, 1]
-    Y[cw, 1], Y[cw, 2] = tris.Y[cw, 2], tris.Y[cw, 1]
-    return X, Y
+    out = []
+    for A in (tris.X, tris.Y):
+        out.append(np.stack([A[:, 0], np.where(cw, A[:, 2], A[:, 1]),
+                             np.where(cw, A[:, 1], A[:, 2])]).T)
+    return out[0], out[1]
 
 
 def depth_planes(tris: RasterTriangles):
@@ -124,19 +126,26 @@ def bounding_boxes(tris: RasterTriangles):
     return i0, i1, j0, j1
 
 
-def rasterize_parts(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left"):
-    """``rasterize`` as a list of Fragments (one per strategy), to skip the concatenation."""
+def rasterize_parts(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left",
+                    keep: np.ndarray | None = None):
+    """``rasterize`` as a list of Fragments (one per strategy), to skip the concatenation.
+    ``keep`` (T,) bool: rasterize only these triangles (saves copying the others out)."""
     width, height = size
     i0, i1, j0, j1 = bounding_boxes(tris)
     bw, bh = i1 - i0 + 1, j1 - j0 + 1
     small = ((bw <= STAMP) & (bh <= STAMP) & (i0 >= 0) & (j0 >= 0) & (i1 < width)
              & (j1 < height))
+    small &= (bw > 0) & (bh > 0)               # an empty box covers nothing
+    other = ~small
+    if keep is not None:
+        small &= keep
+        other &= keep
     parts = []
     if small.any():
-        ids = np.flatnonzero(small & (bw > 0) & (bh > 0))   # an empty box covers nothing
+        ids = np.flatnonzero(small)
         parts.append(rasterize_stamps(tris, size, rule, ids, i0, j0, bw, bh))
-    if not small.all():
-        big = np.flatnonzero(~small)
+    if other.any():
+        big = np.flatnonzero(other)
         f = rasterize_spans(tris.take(big), size, rule)
         parts.append(Fragments(f.pix, big.take(f.tri), f.z))
     return parts or [Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))]
@@ -187,7 +196,9 @@ def rasterize_stamps(tris: RasterTriangles, size, rule, ids, i0, j0, bw, bh) -> 
     width, height = size
     if len(ids) == 0:
         return Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
-    shape = (bw.take(ids) - 1) * STAMP + (bh.take(ids) - 1)     # box shape class, 0..STAMP^2-1
+    # Box shape class 0..STAMP^2-1 as int8: NumPy sorts small integer types by radix, ~7x
+    # faster than an int64 argsort.
+    shape = ((bw.take(ids) - 1) * STAMP + (bh.take(ids) - 1)).astype(np.int8)
     order = np.argsort(shape, kind="stable")
     ids = ids.take(order)
     counts = np.bincount(shape.take(order), minlength=STAMP * STAMP)

@@ -26,18 +26,21 @@ from . import output, parallel, shade, stages
 from .clip import MAX_SUB, run_clip
 from .depth import DepthBuffer, depth_test_lequal, resolve_in_order
 from .frame import Frame, StageRecord
-from .project import (SUBPIXEL, RasterTriangles, component_major, project_points, run_project,
-                      setup_triangles, signed_area2, unsnapped)
-from .rasterize import (TIE_RULES, edge_function, owns_edge, rasterize_bbox, rasterize_parts,
-                        screen_barycentrics)
+from .project import (SUBPIXEL, RasterTriangles, component_major, min3, project_points,
+                      run_project, setup_triangles, signed_area2, unsnapped)
+from .rasterize import (TIE_RULES, bounding_boxes, depth_planes, edge_function, owns_edge,
+                        rasterize_bbox, rasterize_parts, screen_barycentrics)
 from .scene import MAX_IMAGE_SIDE, Camera, Scene
 from .vertex import normalize, run_vertex
 
 MODES = ("minimal", "zbuffer", "flat", "gouraud", "phong")
 CONVENTIONS = ("textbook", "vtk")
 #: Triangles per rasterization chunk, and the fragment budget of one chunk (bounds peak memory).
-CHUNK_TRIANGLES = 1 << 14
+CHUNK_TRIANGLES = 1 << 15
 CHUNK_FRAGMENTS = 1 << 19
+#: Draw back faces last and reject those hidden behind what their 8x8 tiles already hold (see
+#: ``_rasterize_and_resolve``). Exact: the frame is the same with it off (tests check that).
+HIERARCHICAL_Z = True
 #: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
 BLOCK = 1 << 15
 #: Interpolate by per-triangle planes only when the visible triangles cover at least this many
@@ -101,11 +104,22 @@ class RasterOut:
     """
 
     winner: np.ndarray
-    coverage: np.ndarray
+    drawn_coverage: np.ndarray
     flags: dict
     subs: RasterTriangles
     counts: dict
     ms: dict = field(default_factory=dict)
+    #: () -> (H*W,) int64 fragments of the triangles rejected by hierarchical z, or None.
+    hidden_coverage: object = None
+
+    @property
+    def coverage(self) -> np.ndarray:
+        """(H*W,) int64 fragments per pixel before the depth test, rejected triangles included
+        (their fragments are counted on first use: only the overdraw view needs them)."""
+        if self.hidden_coverage is not None:
+            self.drawn_coverage = self.drawn_coverage + self.hidden_coverage()
+            self.hidden_coverage = None
+        return self.drawn_coverage
 
 
 def _simple_triangles(faces_cm, proj, window_cm, ids) -> RasterTriangles:
@@ -156,68 +170,133 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     subs = _sub_triangles(clip_out, size)
     buf = DepthBuffer(width * height, key_bits, z_test, later_wins_ties)
     all_frags = []  # only for the readable resolve (small homework scenes)
+    hidden_parts = []  # face ids rejected by hierarchical z
     counts = {"triangles_in": nf, "rasterized": 0, "fragments": 0, "chunks": 0}
     ms = {"rasterize": 0.0, "depth": 0.0}
 
-    def prepare(tris: RasterTriangles):
-        """Set-up of one batch: classify, drop what cannot cover a pixel, split by budget."""
+    faces_cm = np.ascontiguousarray(vert.faces.T)
+    window_cm = _window_cm(proj)
+
+    def batches():
+        """The triangles to draw, as batches of at most CHUNK_TRIANGLES of equal size (so two
+        threads get equal work): id ranges of unclipped faces, then the clipped faces'
+        sub-triangles."""
+        simple = clip_out.simple
+        every = len(simple) == nf          # nothing clipped or off-screen: ids are slices
+        n_batches = -(-len(simple) // CHUNK_TRIANGLES)
+        step = max(1, -(-len(simple) // max(n_batches, 1)))
+        for a in range(0, len(simple), step):
+            yield slice(a, min(a + step, nf)) if every else simple[a:a + step]
+        if len(subs):
+            yield subs
+
+    def prepare(batch):
+        """Gather and set up one batch: classify, mark, split by fragment budget. Returns
+        (marks: flag name -> face ids, pieces: [(triangles, keep mask)])."""
+        tris = (batch if isinstance(batch, RasterTriangles)
+                else _simple_triangles(faces_cm, proj, window_cm, batch))
         keep, degenerate, culled, outside, box = setup_triangles(tris, size, cull)
         parent = tris.key // MAX_SUB
         marks = {"back": parent[tris.area2 < 0], "degenerate": parent[degenerate],
                  "culled": parent[culled], "outside": parent[outside & ~culled & ~degenerate]}
-        kept = np.flatnonzero(keep)
-        tris = tris.take(kept)
         # Expected fragments ~ bounding-box area / 2: split so one piece stays within budget.
-        pieces = [tris.take(slice(a, b)) for a, b in
-                  _chunks(len(tris), box[kept] // 2, CHUNK_TRIANGLES, CHUNK_FRAGMENTS)]
+        # Pieces are slices (views, no copies) with their ``keep`` masks.
+        pieces = [(tris.take(slice(a, b)), keep[a:b]) for a, b in
+                  _chunks(len(tris), np.where(keep, box, 0) // 2, CHUNK_TRIANGLES,
+                          CHUNK_FRAGMENTS)]
         return marks, pieces
 
-    def fast_piece(part: RasterTriangles):
-        """Rasterize one piece and pack its depth keys (runs in a worker thread)."""
-        frags = rasterize_parts(part, size, tie_rule)
-        return [(f.pix, buf.pack(f.z, part.key.take(f.tri))) for f in frags], len(part)
+    # Hierarchical z (z test only): back-facing unclipped triangles are drawn in a second pass,
+    # after everything else; one whose depth is behind all that its 8x8 tiles already hold is
+    # rejected without rasterizing it (on a closed mesh that is most of them). The result is
+    # the same — the depth test is order-independent (see depth.py) and only triangles that
+    # cannot win a pixel are rejected — and their fragments are counted in ``coverage`` lazily.
+    defer_back = z_test and HIERARCHICAL_Z
 
-    def batches():
-        simple = clip_out.simple
-        faces_cm = np.ascontiguousarray(vert.faces.T)
-        window_cm = _window_cm(proj)
-        every = len(simple) == nf          # nothing clipped or off-screen: ids are slices
-        for a in range(0, len(simple), CHUNK_TRIANGLES):
-            ids = (slice(a, min(a + CHUNK_TRIANGLES, nf)) if every
-                   else simple[a:a + CHUNK_TRIANGLES])
-            yield _simple_triangles(faces_cm, proj, window_cm, ids)
-        if len(subs):
-            yield subs
+    def fast_batch(batch):
+        """Everything for one batch up to packed depth keys (runs in a worker thread).
+        Returns (marks, [(packed fragments, n triangles)], ids of deferred back faces)."""
+        marks, pieces = prepare(batch)
+        out, deferred = [], []
+        for part, keep in pieces:
+            if defer_back and not isinstance(batch, RasterTriangles):
+                back = keep & (part.area2 < 0)
+                deferred.append(part.key[back] // MAX_SUB)
+                keep = keep & ~back
+            out.append(_fast_piece(part, keep))
+        return marks, out, deferred
 
-    def pieces():
-        for tris in batches():
-            marks, parts = prepare(tris)
-            for name, ids in marks.items():
-                flags[name][ids] = True
-            yield from parts
+    def _fast_piece(part, keep):
+        frags = rasterize_parts(part, size, tie_rule, keep)
+        return ([(f.pix, buf.pack(f.z, part.key.take(f.tri))) for f in frags],
+                int(np.count_nonzero(keep)))
 
-    if readable:
-        for part in pieces():
-            t0 = time.perf_counter()
-            frags = rasterize_bbox(part, size, tie_rule, fns["edge_function"], fns["owns_edge"])
-            ms["rasterize"] += (time.perf_counter() - t0) * 1e3
-            all_frags.append((frags.pix, frags.z, part.key[frags.tri]))
-            counts["rasterized"] += len(part)
-            counts["fragments"] += len(frags.pix)
-            counts["chunks"] += 1
-    else:
-        # Pieces are rasterized in worker threads while this thread merges finished ones into
-        # the depth buffer (the merge is order-independent: see depth.py). The stage records
-        # split the wall time: depth = the merges, rasterize = the rest.
-        t_start = time.perf_counter()
-        for packed, n_tris in parallel.imap_ordered(fast_piece, pieces()):
-            t1 = time.perf_counter()
+    def id_batches(ids):
+        for a in range(0, len(ids), CHUNK_TRIANGLES):
+            yield ids[a:a + CHUNK_TRIANGLES]
+
+    def second_pass(ids):
+        """Hierarchical-z test, then rasterize the survivors (worker thread)."""
+        part = _simple_triangles(faces_cm, proj, window_cm, ids)
+        i0, i1, j0, j1 = bounding_boxes(part)
+        np.clip(i0, 0, width - 1, out=i0)
+        np.clip(i1, 0, width - 1, out=i1)
+        np.clip(j0, 0, height - 1, out=j0)
+        np.clip(j1, 0, height - 1, out=j1)
+        _, zx, zy = depth_planes(part)
+        # A covered pixel centre lies within half a sub-pixel unit (per axis) of the unsnapped
+        # triangle, where depth >= the smallest vertex depth: bound the extrapolation by one.
+        zmin = min3(part.z) - (np.abs(zx) + np.abs(zy)) - 1e-12
+        hidden = buf.hidden(tiles, zmin, i0, i1, j0, j1, height)
+        return _fast_piece(part, ~hidden), ids[hidden]
+
+    def merge(out):
+        for packed, n_tris in out:
             for pix, key in packed:
                 buf.add_packed(pix, key)
                 counts["fragments"] += len(pix)
-            ms["depth"] += (time.perf_counter() - t1) * 1e3
             counts["rasterized"] += n_tris
             counts["chunks"] += 1
+
+    if readable:
+        for batch in batches():
+            marks, pieces = prepare(batch)
+            for name, ids in marks.items():
+                flags[name][ids] = True
+            for part, keep in pieces:
+                part = part.take(np.flatnonzero(keep))
+                t0 = time.perf_counter()
+                frags = rasterize_bbox(part, size, tie_rule, fns["edge_function"],
+                                       fns["owns_edge"])
+                ms["rasterize"] += (time.perf_counter() - t0) * 1e3
+                all_frags.append((frags.pix, frags.z, part.key[frags.tri]))
+                counts["rasterized"] += len(part)
+                counts["fragments"] += len(frags.pix)
+                counts["chunks"] += 1
+    else:
+        # Batches are gathered, set up and rasterized in worker threads while this thread merges
+        # finished ones into the flags and the depth buffer (the merge is order-independent:
+        # see depth.py). The stage records split the wall time: depth = the merges,
+        # rasterize = the rest.
+        t_start = time.perf_counter()
+        deferred = []
+        for marks, out, later in parallel.imap_ordered(fast_batch, batches()):
+            t1 = time.perf_counter()
+            for name, ids in marks.items():
+                flags[name][ids] = True
+            merge(out)
+            deferred += later
+            ms["depth"] += (time.perf_counter() - t1) * 1e3
+        back_ids = np.concatenate(deferred) if deferred else np.zeros(0, np.int64)
+        if len(back_ids):
+            t1 = time.perf_counter()
+            tiles = buf.tile_max(width, height)
+            ms["depth"] += (time.perf_counter() - t1) * 1e3
+            for out, rejected in parallel.imap_ordered(second_pass, id_batches(back_ids)):
+                t1 = time.perf_counter()
+                merge([out])
+                hidden_parts.append(rejected)
+                ms["depth"] += (time.perf_counter() - t1) * 1e3
         ms["rasterize"] = (time.perf_counter() - t_start) * 1e3 - ms["depth"]
 
     if readable:
@@ -240,9 +319,22 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     counts["culled"] = int(flags["culled"].sum())
     counts["degenerate"] = int(flags["degenerate"].sum())
     counts["no_pixel_centre"] = int(flags["outside"].sum())
-    counts["covered_pixels"] = int((coverage > 0).sum())
+    counts["covered_pixels"] = int(np.count_nonzero(winner >= 0))
     counts["readable_path"] = readable
-    return RasterOut(winner, coverage, flags, subs, counts, ms)
+    hidden = np.concatenate(hidden_parts) if hidden_parts else np.zeros(0, np.int64)
+    counts["hidden_z_rejected"] = len(hidden)
+
+    def hidden_coverage():
+        """The fragments the rejected triangles would have made, counted per pixel."""
+        extra = np.zeros(width * height, dtype=np.int64)
+        for ids in id_batches(hidden):
+            for f in rasterize_parts(_simple_triangles(faces_cm, proj, window_cm, ids), size,
+                                     tie_rule):
+                np.add.at(extra, f.pix, 1)
+        return extra
+
+    return RasterOut(winner, coverage, flags, subs, counts, ms,
+                     hidden_coverage if len(hidden) else None)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -423,7 +515,9 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
     P = [np.ascontiguousarray(vert.world[:, c], dtype=dtype) for c in range(3)]
     N = [np.ascontiguousarray(vert.normal[:, c], dtype=dtype) for c in range(3)]
     faces_cm = [np.ascontiguousarray(vert.faces[:, k]) for k in range(3)]
-    for sl in blocks(len(sel)):
+    def block(sl):
+        """One block of pixels; blocks write disjoint parts of the outputs, so they can run in
+        parallel threads."""
         idx = sel[sl]
         dst = sl if simple is None else idx       # all pixels simple: write slices, no scatter
         p = pix.take(idx)
@@ -460,6 +554,8 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
             np.multiply(v, inv, out=normal[c, dst] if simple is None else v)
             if simple is not None:
                 normal[c, dst] = v
+
+    parallel.map_ordered(block, blocks(len(sel)))
     if simple is not None:      # the clipped faces' pixels: readable path, then copied in
         other = np.flatnonzero(clipped_px)
         g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix[other])
@@ -802,7 +898,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, fns, bool(user_raster),
         later_wins_ties=vtk),
         records, lambda r: {k: r.counts[k] for k in ("rasterized", "fragments", "culled",
-                                                      "degenerate", "no_pixel_centre", "chunks",
+                                                      "degenerate", "no_pixel_centre",
+                                                      "hidden_z_rejected", "chunks",
                                                       "readable_path")})
     rec = records[n_before]
     depth_counts = {"covered_pixels": raster.counts["covered_pixels"],

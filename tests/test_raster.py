@@ -277,7 +277,9 @@ def test_culling_and_offscreen_never_reach_the_rasterizer():
     a = render(scene, cam, "phong", (96, 96), cache=False)
     b = render(scene, cam, "phong", (96, 96), cull_backfaces=True, cache=False)
     assert b.stage("rasterize").counts["culled"] > 0.4 * len(b.triangles["culled"])
-    assert b.stage("rasterize").counts["rasterized"] < 0.6 * a.stage("rasterize").counts["rasterized"]
+    ca = a.stage("rasterize").counts      # without culling, hierarchical z rejects back faces
+    assert b.stage("rasterize").counts["rasterized"] < 0.6 * (ca["rasterized"]
+                                                              + ca["hidden_z_rejected"])
     np.testing.assert_array_equal(a.face, b.face)   # culling removes only hidden faces here
     assert (b.coverage <= 1).all() and (a.coverage.max() == 2)
     # Everything to the side of the view: all off-screen.
@@ -314,3 +316,114 @@ def test_plane_interpolation_equals_the_per_pixel_path(scene_name, monkeypatch):
     for name in ("bary", "depth", "position", "normal", "color"):
         np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), atol=1e-10,
                                    err_msg=name)
+
+
+# --- the fast paths: each checked against the readable one -------------------------------------
+def _fragment_set(f):
+    order = np.lexsort((f.pix, f.tri))
+    return f.pix[order], f.tri[order], f.z[order]
+
+
+@pytest.mark.parametrize("rule", RULES)
+def test_stamp_and_span_strategies_equal_the_readable_rasterizer(rule):
+    """Small triangles (stamps), big ones and ones crossing the image border (spans), clockwise
+    and counter-clockwise, many with vertices on the pixel-centre lattice so ties decide."""
+    from pipeline import rasterize as R
+    rng = np.random.default_rng(11)
+    size = (37, 29)
+    n = 3000
+    centre = rng.integers(-2 * 256, 39 * 256, (n, 1, 2))
+    spread = np.where(rng.random((n, 1, 1)) < 0.8, 3 * 256, 12 * 256)   # mostly small
+    V = centre + rng.integers(-1, 2, (n, 3, 2)) * rng.integers(0, spread + 1, (n, 3, 2))
+    V[: n // 2] = V[: n // 2] // 256 * 256                                # on pixel centres
+    X, Y = V[..., 0], V[..., 1]
+    area = signed_area2(X, Y)
+    keep = area != 0
+    X, Y, area = X[keep], Y[keep], area[keep]
+    m = len(X)
+    tris = RasterTriangles(X, Y, rng.random((m, 3)), None, np.arange(m), area,
+                           X + rng.uniform(-0.5, 0.5, (m, 3)), Y + rng.uniform(-0.5, 0.5, (m, 3)))
+    i0, i1, j0, j1 = R.bounding_boxes(tris)
+    small = ((i1 - i0 < R.STAMP) & (j1 - j0 < R.STAMP) & (i0 >= 0) & (j0 >= 0)
+             & (i1 < size[0]) & (j1 < size[1]))
+    assert 0.3 * m < small.sum() < 0.9 * m and (area < 0).sum() > 0.3 * m   # both strategies run
+    slow = _fragment_set(rasterize_bbox(tris, size, rule))
+    fast = _fragment_set(rasterize(tris, size, rule))
+    assert len(slow[0]) > 5000
+    for a, b in zip(fast[:2], slow[:2]):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(fast[2], slow[2], atol=1e-12)
+    # Both strategies evaluate depth with the same expression: bit-identical where they overlap.
+    spans = _fragment_set(R.rasterize_spans(tris, size, rule))
+    for a, b in zip(fast, spans):
+        np.testing.assert_array_equal(a, b)
+
+
+def _buffers(frame):
+    return {"color": frame.color, "depth": frame.depth, "face": frame.face,
+            "coverage": frame.coverage, "bary": frame.bary, "normal": frame.normal,
+            "position": frame.position}
+
+
+@pytest.mark.parametrize("scene_name,conventions,share", [("sphere", "textbook", 0.35),
+                                                          ("overlap", "vtk", 0.2),
+                                                          ("torus", "textbook", 0.1)])
+def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, conventions, share):
+    """Back faces drawn last and rejected behind the tiles' depth: the same frame, exactly,
+    and the overdraw still counts the rejected triangles' fragments."""
+    import sys
+    R = sys.modules["pipeline.render"]
+    scene, cam = build_scene(scene_name)
+    on = render(scene, cam, "phong", (120, 90), conventions=conventions, cache=False)
+    monkeypatch.setattr(R, "HIERARCHICAL_Z", False)
+    off = render(scene, cam, "phong", (120, 90), conventions=conventions, cache=False)
+    assert on.stage("rasterize").counts["hidden_z_rejected"] > share * len(on.triangles["culled"])
+    assert off.stage("rasterize").counts["hidden_z_rejected"] == 0
+    for name, a in _buffers(on).items():
+        np.testing.assert_array_equal(a, _buffers(off)[name], err_msg=name)
+    assert on.coverage.max() >= 2
+    # The pixel story still lists the rejected back face under a front one.
+    y, x = np.argwhere((on.coverage == 2) & (on.face >= 0))[0]
+    frags = on.explain(x, y).to_dict()["fragments"]
+    assert len(frags) == 2
+
+
+def test_threads_give_bit_identical_frames():
+    from pipeline import parallel
+    scene, cam = build_scene("overlap")
+    old = parallel.set_threads(1)
+    try:
+        one = render(scene, cam, "phong", (160, 120), cache=False)
+        parallel.set_threads(2)
+        two = render(scene, cam, "phong", (160, 120), cache=False)
+    finally:
+        parallel.set_threads(old)
+    for name, a in _buffers(one).items():
+        np.testing.assert_array_equal(a, _buffers(two)[name], err_msg=name)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_fast_interpolation_equals_the_readable_one(precision):
+    """The component-major per-pixel interpolation (the default) against the readable per-pixel
+    path (used when perspective_barycentrics is substituted), clipped faces included."""
+    import sys
+    R = sys.modules["pipeline.render"]
+    from pipeline import stages
+    floor = Mesh([[-30, -1.2, 20], [30, -1.2, 20], [0, -1.2, -60]], [[0, 1, 2]],
+                 normals=[[0, 1, 0], [0.3, 0.95, 0], [0, 0.95, 0.3]])    # crosses the near plane
+    sphere, cam = build_scene("sphere", tessellation=40)
+    scene = Scene([floor, sphere.meshes[0]], [DirectionalLight()])
+    f = render(scene, cam, "phong", (150, 110), precision=precision, cache=False)
+    vis = f.triangles["visible"]
+    assert f.triangles["clipped"][vis].any() and (~f.triangles["clipped"][vis]).sum() > 500
+    fns = stages.resolve(None)
+    pix = np.flatnonzero(f._raster.winner >= 0)
+    dtype = np.float32 if precision == "float32" else np.float64
+    fast = R._interpolate_fast(f._raster, f._vert, f._proj, f.size, fns, pix, dtype)
+    slow = R._interpolate_per_pixel(f._raster, f._vert, f._proj, f.size, fns, pix)
+    tol = 2e-4 if precision == "float32" else 1e-11
+    assert fast.position.dtype == dtype
+    np.testing.assert_allclose(fast.position, slow.position, atol=tol * 10)
+    np.testing.assert_allclose(fast.normal, slow.normal, atol=tol)
+    np.testing.assert_array_equal(fast.bary, slow.bary)        # computed lazily, same code
+    np.testing.assert_array_equal(fast.depth, slow.depth)
