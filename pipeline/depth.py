@@ -48,7 +48,7 @@ class DepthBuffer:
     def pack(self, z: np.ndarray, draw_key: np.ndarray) -> np.ndarray:
         """The (N,) int64 key that ``add_packed`` resolves: quantised depth in the high bits and
         the (flipped) draw key in the low bits — or the draw key alone without a z test. Pure
-        arithmetic, so it can run in a worker thread."""
+        arithmetic on the fragments of one piece."""
         if not self.z_test:
             return draw_key
         zq = (z * self.depth_scale).astype(np.int64)

@@ -21,15 +21,15 @@ A shared edge runs in opposite directions in its two triangles, so exactly one o
 An owned edge tests E >= 0; a non-owned one E >= 1 (the same as E > 0 for integers).
 
 Two implementations, same answers:
-- ``rasterize`` (fast), two strategies chosen per triangle by its bounding box (no Python loop
-  over triangles or pixels in either):
-  - ``rasterize_stamps``, small triangles (bounding box of at most STAMP x STAMP pixel centres,
-    inside the image; ~90% of a 100k-triangle sphere at 512x512): every triangle of one box shape
-    is tested at all centres of its box at once, as a (rows, columns, triangles) grid of int32
-    edge functions. Triangles are the long, contiguous inner axis, so NumPy's inner loops are
-    long; the values are small exact integers, so int32 is exact and twice as fast as int64.
-  - ``rasterize_spans``, the rest: for every row a triangle spans, solve the three edge
-    inequalities for the covered x-interval exactly, then emit the run of pixels.
+- ``rasterize`` (fast): for every row a triangle spans, solve the three edge inequalities for
+  the covered x-interval exactly, then emit the run of pixels. No Python loop over triangles or
+  pixels. Two arrangements of the same arithmetic, chosen per triangle by its height:
+  - ``rasterize_rows`` (triangles spanning at most ROWS_MAX pixel rows: nearly all of a fine
+    mesh): triangles sorted by their number of rows, most first, so "the triangles that have a
+    k-th row" is a prefix of the sorted arrays. The loop runs over k (at most ROWS_MAX
+    iterations), every step on contiguous slices: no per-(triangle, row) gathers at all.
+  - ``rasterize_spans`` (taller triangles): all (triangle, row) pairs at once, per-triangle
+    values gathered to the pairs.
 - ``rasterize_bbox`` (readable): evaluate ``edge_function`` at every pixel centre of each bounding
   box. Used when a user (or a student's homework) substitutes ``edge_function`` or ``owns_edge``,
   and in tests as the check on the fast one.
@@ -43,10 +43,9 @@ import numpy as np
 from .project import SUBPIXEL, SUBPIXEL_BITS, RasterTriangles, max3, min3
 
 TIE_RULES = ("top-left", "bottom-left")
-#: Largest bounding box (in pixel centres per side) rasterized by stamps; bigger triangles go to
-#: spans. At 6 the stamp grid holds at most 36 candidates per triangle; spans win beyond that
-#: because a big triangle covers few of its box's centres... (measured: see docs/performance.md).
-STAMP = 6
+#: Triangles spanning at most this many pixel rows go to ``rasterize_rows`` (one loop step per
+#: row: ROWS_MAX bounds the Python-level iterations); taller ones to ``rasterize_spans``.
+ROWS_MAX = 24
 
 
 @dataclass
@@ -130,111 +129,98 @@ def rasterize_parts(tris: RasterTriangles, size: tuple[int, int], rule: str = "t
                     keep: np.ndarray | None = None):
     """``rasterize`` as a list of Fragments (one per strategy), to skip the concatenation.
     ``keep`` (T,) bool: rasterize only these triangles (saves copying the others out)."""
-    width, height = size
-    i0, i1, j0, j1 = bounding_boxes(tris)
-    bw, bh = i1 - i0 + 1, j1 - j0 + 1
-    small = ((bw <= STAMP) & (bh <= STAMP) & (i0 >= 0) & (j0 >= 0) & (i1 < width)
-             & (j1 < height))
-    small &= (bw > 0) & (bh > 0)               # an empty box covers nothing
-    other = ~small
+    _, height = size
+    _, _, j0, j1 = bounding_boxes(tris)
+    rows = np.minimum(j1, height - 1) - np.maximum(j0, 0) + 1    # rows inside the image
+    short = rows <= ROWS_MAX
+    tall = ~short
     if keep is not None:
-        small &= keep
-        other &= keep
+        short &= keep
+        tall &= keep
     parts = []
-    if small.any():
-        ids = np.flatnonzero(small)
-        parts.append(rasterize_stamps(tris, size, rule, ids, i0, j0, bw, bh))
-    if other.any():
-        big = np.flatnonzero(other)
+    if short.any():
+        parts.append(rasterize_rows(tris, size, rule, None if short.all()
+                                    else np.flatnonzero(short)))
+    if tall.any():
+        big = np.flatnonzero(tall)
         f = rasterize_spans(tris.take(big), size, rule)
         parts.append(Fragments(f.pix, big.take(f.tri), f.z))
     return parts or [Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))]
 
 
-def _ccw_edges(X: np.ndarray, Y: np.ndarray, area2: np.ndarray, rule: str):
-    """Per edge k = 0, 1, 2 of the counter-clockwise triangles (vertex k -> k + 1): the start
-    vertex (x, y), the direction (dx, dy) and the tie-rule threshold (0 owned, 1 not), each (T,)
-    int64. Clockwise triangles have vertices 1 and 2 swapped (np.where: no copies of X, Y)."""
-    cw = area2 < 0
-    xs = (X[:, 0], np.where(cw, X[:, 2], X[:, 1]), np.where(cw, X[:, 1], X[:, 2]))
-    ys = (Y[:, 0], np.where(cw, Y[:, 2], Y[:, 1]), np.where(cw, Y[:, 1], Y[:, 2]))
-    edges = []
-    for k in range(3):
-        b = (k + 1) % 3
-        dx, dy = xs[b] - xs[k], ys[b] - ys[k]
-        edges.append((xs[k], ys[k], dx, dy, np.where(owns_edge(dx, dy, rule), 0, 1)))
-    return edges
-
-
 def _depth_at_origin(tris: RasterTriangles):
     """The depth plane of each triangle as z(X, Y) = zO + zx X + zy Y in sub-pixel units (X, Y
     measured from pixel (0, 0)): returns (zO, zx, zy), (T,) float64. Both strategies evaluate it
-    with the same expression, so a fragment's depth is bit-identical whichever made it."""
+    per row (zO + zy Y) then per pixel (+ 256 zx i), so a fragment's depth is bit-identical
+    whichever made it."""
     z0, zx, zy = depth_planes(tris)
     return z0 - zx * tris.fx[:, 0] - zy * tris.fy[:, 0], zx, zy
 
 
-def _fragment_depth(zO, zx, zy, t, i, j):
-    """Depth of fragments at column i, GL row j of triangle t (all (N,) arrays)."""
-    return np.clip((zO.take(t) + zy.take(t) * (j * SUBPIXEL).astype(np.float64))
-                   + (zx * SUBPIXEL).take(t) * i, 0.0, 1.0)
+def rasterize_rows(tris: RasterTriangles, size, rule="top-left", ids=None) -> Fragments:
+    """Exact span rasterization of the triangles ``ids`` (all when None), row step by row step.
 
-
-def rasterize_stamps(tris: RasterTriangles, size, rule, ids, i0, j0, bw, bh) -> Fragments:
-    """Stamp rasterization of the triangles ``ids`` (their boxes lie inside the image and hold at
-    most STAMP x STAMP pixel centres; ``i0``, ``j0``, ``bw``, ``bh`` (T,) are every triangle's
-    box origin and size in pixels).
-
-    The triangles are grouped by box shape (bw, bh); for one group the edge function of edge k
-    at pixel (i0 + di, j0 + dj) is
-
-        E_k = base_k + dj B_k + di A_k,   B_k = 256 dx_k,  A_k = -256 dy_k,
-
-    with base_k = E_k at the box origin minus the tie-rule threshold, so "inside" is E_k >= 0 for
-    all three edges. |E_k| < 2 (256 (STAMP + 1))^2 < 2^31: int32 is exact.
+    The arithmetic is that of ``rasterize_spans`` (read its docstring first): on pixel row j
+    (Yp = 256 j) edge k reads a_k i >= c_k - dx_k Yp, a lower bound on the column i where
+    a_k > 0, an upper bound where a_k < 0, and a pass/fail test where a_k = 0 (horizontal).
+    Here the triangles are sorted by their number of rows, most first; step k handles the k-th
+    row of every triangle that has one — a prefix [:n_k] of the sorted arrays — so all
+    per-triangle values are read as contiguous slices instead of being gathered per row.
     """
     width, height = size
-    if len(ids) == 0:
-        return Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
-    # Box shape class 0..STAMP^2-1 as int8: NumPy sorts small integer types by radix, ~7x
-    # faster than an int64 argsort.
-    shape = ((bw.take(ids) - 1) * STAMP + (bh.take(ids) - 1)).astype(np.int8)
-    order = np.argsort(shape, kind="stable")
-    ids = ids.take(order)
-    counts = np.bincount(shape.take(order), minlength=STAMP * STAMP)
-    sub = tris.take(ids)
-    oi, oj = i0.take(ids), j0.take(ids)
-    OX, OY = oi * SUBPIXEL, oj * SUBPIXEL                      # the box origin's centre
-    consts = []                                                # (base, A, B) per edge, int32
-    for x, y, dx, dy, thr in _ccw_edges(sub.X, sub.Y, sub.area2, rule):
-        base = dx * (OY - y) - dy * (OX - x) - thr
-        consts.append((base.astype(np.int32), (-SUBPIXEL * dy).astype(np.int32),
-                       (SUBPIXEL * dx).astype(np.int32)))
-    col_parts, row_parts, tri_parts = [], [], []
-    start = 0
-    for c in np.flatnonzero(counts):
-        w, h = int(c) // STAMP + 1, int(c) % STAMP + 1
-        n = int(counts[c])
-        sl = slice(start, start + n)
-        dj = np.arange(h, dtype=np.int32)[:, None]
-        di = np.arange(w, dtype=np.int32)[:, None]
-        inside = np.ones((h, w, n), dtype=bool)
-        for base, A, B in consts:
-            row = base[sl] + dj * B[sl]                        # (h, n): E at column di = 0
-            e = row[:, None, :] + (di * A[sl])[None, :, :]     # (h, w, n)
-            inside &= e >= 0
-        f = np.flatnonzero(inside)
-        cell, t = np.divmod(f, n)                              # cell = dj * w + di
-        t += start
-        dj_f, di_f = np.divmod(cell, w)
-        col_parts.append(oi.take(t) + di_f)
-        row_parts.append(oj.take(t) + dj_f)
-        tri_parts.append(t)
-        start += n
-    t, col, row = (np.concatenate(p) for p in (tri_parts, col_parts, row_parts))
+    sub = tris if ids is None else tris.take(ids)
+    X, Y = counter_clockwise(sub)
+    X, Y = X.T, Y.T                                           # (3, T) contiguous rows
+    j0 = np.maximum(-((-np.minimum(np.minimum(Y[0], Y[1]), Y[2])) >> SUBPIXEL_BITS), 0)
+    j1 = np.minimum(np.maximum(np.maximum(Y[0], Y[1]), Y[2]) >> SUBPIXEL_BITS, height - 1)
+    rows = np.maximum(j1 - j0 + 1, 0)
+    # Most rows first (uint8 keys: NumPy sorts small integer types by radix, ~7x faster).
+    order = np.argsort((ROWS_MAX - np.minimum(rows, ROWS_MAX)).astype(np.uint8), kind="stable")
+    rows, j0 = rows.take(order), j0.take(order)
+    # n_at[k] = how many triangles have a k-th row (rows sorted descending).
+    n_at = np.searchsorted(-rows, -np.arange(int(rows[0]) if len(rows) else 0), side="left")
+    edges = []
+    for k in range(3):
+        b = (k + 1) % 3
+        xk, yk = X[k].take(order), Y[k].take(order)
+        dx, dy = X[b].take(order) - xk, Y[b].take(order) - yk
+        thr = np.where(owns_edge(dx, dy, rule), 0, 1)
+        a = (-SUBPIXEL * dy).astype(np.float64)
+        c = (thr + dx * yk - dy * xk).astype(np.float64)
+        edges.append((a, c, dx.astype(np.float64), a > 0, a < 0, a == 0))
     zO, zx, zy = _depth_at_origin(sub)
-    return Fragments(pix=(height - 1 - row) * width + col, tri=ids.take(t),
-                     z=_fragment_depth(zO, zx, zy, t, col, row))
+    zO, zy, zx256 = zO.take(order), zy.take(order), (zx * SUBPIXEL).take(order)
+    tri_of = order if ids is None else ids.take(order)
+    out_pix, out_tri, out_z = [], [], []
+    for step, n in enumerate(n_at):
+        n = int(n)
+        j = j0[:n] + step
+        Yp = (j * SUBPIXEL).astype(np.float64)
+        lo = np.zeros(n)                              # the image's columns bound the span
+        hi = np.full(n, float(width - 1))
+        ok = np.ones(n, dtype=bool)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for a, c, dxf, pos, neg, flat in edges:
+                s = c[:n] - dxf[:n] * Yp
+                q = s / a[:n]                          # exact: see rasterize_spans
+                np.maximum(lo, np.ceil(q), out=lo, where=pos[:n])
+                np.minimum(hi, np.floor(q), out=hi, where=neg[:n])
+                ok &= ~(flat[:n] & (s > 0))            # a horizontal edge fails the row
+        length = np.where(ok & (hi >= lo), hi - lo + 1, 0).astype(np.int64)
+        total = int(length.sum())
+        if total == 0:
+            continue
+        # Emit the pixels of every span: one repeat for the fragment -> triangle index.
+        pr = np.repeat(np.arange(n), length)
+        start = np.cumsum(length) - length
+        i = np.arange(total, dtype=np.int64) - (start - lo.astype(np.int64)).take(pr)
+        out_pix.append(((height - 1 - j) * width).take(pr) + i)   # top-down row of GL row j
+        out_tri.append(tri_of.take(pr))
+        z_row = zO[:n] + zy[:n] * Yp
+        out_z.append(np.clip(z_row.take(pr) + zx256.take(pr) * i, 0.0, 1.0))
+    if not out_pix:
+        return Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    return Fragments(np.concatenate(out_pix), np.concatenate(out_tri), np.concatenate(out_z))
 
 
 def rasterize_spans(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left") -> Fragments:
@@ -289,7 +275,7 @@ def rasterize_spans(tris: RasterTriangles, size: tuple[int, int], rule: str = "t
     tri = t.take(pr)
     pix = row_base.take(pr) + i
     # Depth: the plane at each row's start (per pair), then its x-slope per pixel — the same
-    # expression as ``_fragment_depth``, so both strategies give bit-identical depths.
+    # expression as ``rasterize_rows``, so both strategies give bit-identical depths.
     zO, zx, zy = _depth_at_origin(tris)
     z_row = zO.take(t) + zy.take(t) * Yp
     z = z_row.take(pr) + (zx * SUBPIXEL).take(tri) * i

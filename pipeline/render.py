@@ -22,7 +22,7 @@ from functools import partial
 
 import numpy as np
 
-from . import output, parallel, shade, stages
+from . import output, shade, stages
 from .clip import MAX_SUB, run_clip
 from .depth import DepthBuffer, depth_test_lequal, resolve_in_order
 from .frame import Frame, StageRecord
@@ -38,6 +38,8 @@ CONVENTIONS = ("textbook", "vtk")
 #: Triangles per rasterization chunk, and the fragment budget of one chunk (bounds peak memory).
 CHUNK_TRIANGLES = 1 << 15
 CHUNK_FRAGMENTS = 1 << 19
+#: Faces per batch of the set-up pass (snapped vertices, area, box: ~120 bytes a face).
+SETUP_TRIANGLES = 1 << 16
 #: Draw back faces last and reject those hidden behind what their 8x8 tiles already hold (see
 #: ``_rasterize_and_resolve``). Exact: the frame is the same with it off (tests check that).
 HIERARCHICAL_Z = True
@@ -158,9 +160,32 @@ def _chunks(n, weights, max_n, max_weight):
         start = end
 
 
+def _face_vertices(faces_cm, ids) -> np.ndarray:
+    """(3, n) vertex ids of faces ``ids`` (a slice or an index array) from (3, F) faces."""
+    if isinstance(ids, slice):
+        return faces_cm[:, ids]
+    out = np.empty((3, len(ids)), dtype=faces_cm.dtype)
+    for k in range(3):
+        np.take(faces_cm[k], ids, out=out[k], mode="clip")
+    return out
+
+
 def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, fns, readable,
                            later_wins_ties=False):
-    """Stages 4 and 5, interleaved chunk by chunk so fragments never all exist at once."""
+    """Stages 4 and 5, in passes over batches of triangles, so fragments never all exist at
+    once:
+
+    1. set-up: every unclipped face's snapped vertices -> signed area and bounding box; the
+       flags (back, degenerate, culled, no pixel centre); the faces left to draw.
+    2. draw: those faces — only the front-facing ones when hierarchical z is on — and the
+       clipped faces' sub-triangles, in pieces within the fragment budget: rasterize, pack
+       the depth keys, merge them into the depth buffer.
+    3. hierarchical z (z test only): the back faces, each first tested against the coarse
+       depth of its 8x8 tiles; only those that may still win a pixel are rasterized. The
+       result is the same as drawing everything in one pass: the depth test is
+       order-independent (see depth.py) and only triangles that cannot win are rejected.
+       Their fragments are counted in ``coverage`` when someone first reads it.
+    """
     width, height = size
     nf = len(vert.faces)
     flags = {k: np.zeros(nf, dtype=bool) for k in ("culled", "degenerate", "outside", "back")}
@@ -173,130 +198,125 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     hidden_parts = []  # face ids rejected by hierarchical z
     counts = {"triangles_in": nf, "rasterized": 0, "fragments": 0, "chunks": 0}
     ms = {"rasterize": 0.0, "depth": 0.0}
-
     faces_cm = np.ascontiguousarray(vert.faces.T)
     window_cm = _window_cm(proj)
+    defer_back = z_test and HIERARCHICAL_Z and not readable
+    t_start = time.perf_counter()
 
-    def batches():
-        """The triangles to draw, as batches of at most CHUNK_TRIANGLES of equal size (so two
-        threads get equal work): id ranges of unclipped faces, then the clipped faces'
-        sub-triangles."""
-        simple = clip_out.simple
-        every = len(simple) == nf          # nothing clipped or off-screen: ids are slices
-        n_batches = -(-len(simple) // CHUNK_TRIANGLES)
-        step = max(1, -(-len(simple) // max(n_batches, 1)))
-        for a in range(0, len(simple), step):
-            yield slice(a, min(a + step, nf)) if every else simple[a:a + step]
-        if len(subs):
-            yield subs
+    def mark(marks):
+        for name, ids in marks.items():
+            flags[name][ids] = True
 
-    def prepare(batch):
-        """Gather and set up one batch: classify, mark, split by fragment budget. Returns
-        (marks: flag name -> face ids, pieces: [(triangles, keep mask)])."""
-        tris = (batch if isinstance(batch, RasterTriangles)
-                else _simple_triangles(faces_cm, proj, window_cm, batch))
-        keep, degenerate, culled, outside, box = setup_triangles(tris, size, cull)
-        parent = tris.key // MAX_SUB
-        marks = {"back": parent[tris.area2 < 0], "degenerate": parent[degenerate],
-                 "culled": parent[culled], "outside": parent[outside & ~culled & ~degenerate]}
-        # Expected fragments ~ bounding-box area / 2: split so one piece stays within budget.
-        # Pieces are slices (views, no copies) with their ``keep`` masks.
-        pieces = [(tris.take(slice(a, b)), keep[a:b]) for a, b in
-                  _chunks(len(tris), np.where(keep, box, 0) // 2, CHUNK_TRIANGLES,
-                          CHUNK_FRAGMENTS)]
-        return marks, pieces
+    # -- 1. set-up --------------------------------------------------------------------------
+    def setup(ids):
+        """(marks, ids to draw now, their box sizes, ids of deferred back faces)."""
+        f = _face_vertices(faces_cm, ids)
+        if isinstance(ids, slice):
+            ids = np.arange(ids.start, ids.stop, dtype=np.int64)
+        X, Y = component_major(proj.X, f), component_major(proj.Y, f)
+        area2 = signed_area2(X, Y)
+        keep, degenerate, culled, outside, box = setup_triangles(
+            RasterTriangles(X, Y, None, None, ids, area2, None, None), size, cull)
+        back = area2 < 0
+        marks = {"back": ids[back], "degenerate": ids[degenerate], "culled": ids[culled],
+                 "outside": ids[outside & ~culled & ~degenerate]}
+        now = keep & ~back if defer_back else keep
+        return marks, ids[now], box[now], ids[keep & back] if defer_back else ids[:0]
 
-    # Hierarchical z (z test only): back-facing unclipped triangles are drawn in a second pass,
-    # after everything else; one whose depth is behind all that its 8x8 tiles already hold is
-    # rejected without rasterizing it (on a closed mesh that is most of them). The result is
-    # the same — the depth test is order-independent (see depth.py) and only triangles that
-    # cannot win a pixel are rejected — and their fragments are counted in ``coverage`` lazily.
-    defer_back = z_test and HIERARCHICAL_Z
+    simple = clip_out.simple
+    every = len(simple) == nf          # nothing clipped or off-screen: ids are slices
+    setup_batches = [slice(a, min(a + SETUP_TRIANGLES, nf)) if every
+                     else simple[a:a + SETUP_TRIANGLES]
+                     for a in range(0, len(simple), SETUP_TRIANGLES)]
+    draw_ids, draw_box, back_ids = [], [], []
+    for marks, now, box, later in map(setup, setup_batches):
+        mark(marks)
+        draw_ids.append(now)
+        draw_box.append(box)
+        back_ids.append(later)
+    cat = (lambda parts: np.concatenate(parts) if parts else np.zeros(0, np.int64))
+    draw_ids, draw_box, back_ids = cat(draw_ids), cat(draw_box), cat(back_ids)
 
-    def fast_batch(batch):
-        """Everything for one batch up to packed depth keys (runs in a worker thread).
-        Returns (marks, [(packed fragments, n triangles)], ids of deferred back faces)."""
-        marks, pieces = prepare(batch)
-        out, deferred = [], []
-        for part, keep in pieces:
-            if defer_back and not isinstance(batch, RasterTriangles):
-                back = keep & (part.area2 < 0)
-                deferred.append(part.key[back] // MAX_SUB)
-                keep = keep & ~back
-            out.append(_fast_piece(part, keep))
-        return marks, out, deferred
+    sub_pieces = []
+    if len(subs):
+        keep, degenerate, culled, outside, box = setup_triangles(subs, size, cull)
+        parent = subs.key // MAX_SUB
+        mark({"back": parent[subs.area2 < 0], "degenerate": parent[degenerate],
+              "culled": parent[culled], "outside": parent[outside & ~culled & ~degenerate]})
+        kept = np.flatnonzero(keep)
+        sub_pieces = [subs.take(kept[a:b]) for a, b in
+                      _chunks(len(kept), box[kept] // 2, CHUNK_TRIANGLES, CHUNK_FRAGMENTS)]
 
-    def _fast_piece(part, keep):
-        frags = rasterize_parts(part, size, tie_rule, keep)
-        return ([(f.pix, buf.pack(f.z, part.key.take(f.tri))) for f in frags],
-                int(np.count_nonzero(keep)))
+    # Pieces: equal-sized runs of faces within the triangle and fragment budgets.
+    def pieces(ids, box):
+        step = max(1, -(-len(ids) // max(1, -(-len(ids) // CHUNK_TRIANGLES))))
+        return [ids[a:b] for a, b in _chunks(len(ids), box // 2, step, CHUNK_FRAGMENTS)]
 
-    def id_batches(ids):
-        for a in range(0, len(ids), CHUNK_TRIANGLES):
-            yield ids[a:a + CHUNK_TRIANGLES]
+    def gather(piece):
+        return (piece if isinstance(piece, RasterTriangles)
+                else _simple_triangles(faces_cm, proj, window_cm, piece))
 
-    def second_pass(ids):
-        """Hierarchical-z test, then rasterize the survivors (worker thread)."""
-        part = _simple_triangles(faces_cm, proj, window_cm, ids)
-        i0, i1, j0, j1 = bounding_boxes(part)
-        np.clip(i0, 0, width - 1, out=i0)
-        np.clip(i1, 0, width - 1, out=i1)
-        np.clip(j0, 0, height - 1, out=j0)
-        np.clip(j1, 0, height - 1, out=j1)
-        _, zx, zy = depth_planes(part)
-        # A covered pixel centre lies within half a sub-pixel unit (per axis) of the unsnapped
-        # triangle, where depth >= the smallest vertex depth: bound the extrapolation by one.
-        zmin = min3(part.z) - (np.abs(zx) + np.abs(zy)) - 1e-12
-        hidden = buf.hidden(tiles, zmin, i0, i1, j0, j1, height)
-        return _fast_piece(part, ~hidden), ids[hidden]
+    def draw(piece, keep=None):
+        """Rasterize one piece and pack its depth keys."""
+        tris = gather(piece)
+        frags = rasterize_parts(tris, size, tie_rule, keep)
+        return ([(f.pix, buf.pack(f.z, tris.key.take(f.tri))) for f in frags],
+                len(tris) if keep is None else int(np.count_nonzero(keep)))
 
-    def merge(out):
-        for packed, n_tris in out:
-            for pix, key in packed:
-                buf.add_packed(pix, key)
-                counts["fragments"] += len(pix)
-            counts["rasterized"] += n_tris
-            counts["chunks"] += 1
+    def merge(packed, n_tris):
+        t1 = time.perf_counter()
+        for pix, key in packed:
+            buf.add_packed(pix, key)
+            counts["fragments"] += len(pix)
+        counts["rasterized"] += n_tris
+        counts["chunks"] += 1
+        ms["depth"] += (time.perf_counter() - t1) * 1e3
 
+    # -- 2. draw ------------------------------------------------------------------------------
+    todo = pieces(draw_ids, draw_box) + sub_pieces
     if readable:
-        for batch in batches():
-            marks, pieces = prepare(batch)
-            for name, ids in marks.items():
-                flags[name][ids] = True
-            for part, keep in pieces:
-                part = part.take(np.flatnonzero(keep))
-                t0 = time.perf_counter()
-                frags = rasterize_bbox(part, size, tie_rule, fns["edge_function"],
-                                       fns["owns_edge"])
-                ms["rasterize"] += (time.perf_counter() - t0) * 1e3
-                all_frags.append((frags.pix, frags.z, part.key[frags.tri]))
-                counts["rasterized"] += len(part)
-                counts["fragments"] += len(frags.pix)
-                counts["chunks"] += 1
+        for piece in todo:
+            tris = gather(piece)
+            t0 = time.perf_counter()
+            frags = rasterize_bbox(tris, size, tie_rule, fns["edge_function"],
+                                   fns["owns_edge"])
+            ms["rasterize"] += (time.perf_counter() - t0) * 1e3
+            all_frags.append((frags.pix, frags.z, tris.key[frags.tri]))
+            counts["rasterized"] += len(tris)
+            counts["fragments"] += len(frags.pix)
+            counts["chunks"] += 1
     else:
-        # Batches are gathered, set up and rasterized in worker threads while this thread merges
-        # finished ones into the flags and the depth buffer (the merge is order-independent:
-        # see depth.py). The stage records split the wall time: depth = the merges,
-        # rasterize = the rest.
-        t_start = time.perf_counter()
-        deferred = []
-        for marks, out, later in parallel.imap_ordered(fast_batch, batches()):
-            t1 = time.perf_counter()
-            for name, ids in marks.items():
-                flags[name][ids] = True
-            merge(out)
-            deferred += later
-            ms["depth"] += (time.perf_counter() - t1) * 1e3
-        back_ids = np.concatenate(deferred) if deferred else np.zeros(0, np.int64)
-        if len(back_ids):
-            t1 = time.perf_counter()
-            tiles = buf.tile_max(width, height)
-            ms["depth"] += (time.perf_counter() - t1) * 1e3
-            for out, rejected in parallel.imap_ordered(second_pass, id_batches(back_ids)):
-                t1 = time.perf_counter()
-                merge([out])
-                hidden_parts.append(rejected)
-                ms["depth"] += (time.perf_counter() - t1) * 1e3
+        for packed, n_tris in map(draw, todo):
+            merge(packed, n_tris)
+
+    # -- 3. hierarchical z: the deferred back faces ---------------------------------------------
+    if len(back_ids):
+        t1 = time.perf_counter()
+        tiles = buf.tile_max(width, height)
+        ms["depth"] += (time.perf_counter() - t1) * 1e3
+
+        def second_pass(ids):
+            tris = gather(ids)
+            i0, i1, j0, j1 = bounding_boxes(tris)
+            np.clip(i0, 0, width - 1, out=i0)
+            np.clip(i1, 0, width - 1, out=i1)
+            np.clip(j0, 0, height - 1, out=j0)
+            np.clip(j1, 0, height - 1, out=j1)
+            _, zx, zy = depth_planes(tris)
+            # A covered pixel centre lies within half a sub-pixel unit (per axis) of the
+            # unsnapped triangle, where depth >= the smallest vertex depth: bound the
+            # extrapolation by one unit per axis.
+            zmin = min3(tris.z) - (np.abs(zx) + np.abs(zy)) - 1e-12
+            hidden = buf.hidden(tiles, zmin, i0, i1, j0, j1, height)
+            frags = rasterize_parts(tris, size, tie_rule, ~hidden)
+            return ([(f.pix, buf.pack(f.z, tris.key.take(f.tri))) for f in frags],
+                    int(np.count_nonzero(~hidden))), ids[hidden]
+
+        box = np.full(len(back_ids), 2)  # (weights unused: rejected ones make no fragments)
+        for (packed, n_tris), rejected in map(second_pass, pieces(back_ids, box)):
+            merge(packed, n_tris)
+            hidden_parts.append(rejected)
+    if not readable:
         ms["rasterize"] = (time.perf_counter() - t_start) * 1e3 - ms["depth"]
 
     if readable:
@@ -327,9 +347,8 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     def hidden_coverage():
         """The fragments the rejected triangles would have made, counted per pixel."""
         extra = np.zeros(width * height, dtype=np.int64)
-        for ids in id_batches(hidden):
-            for f in rasterize_parts(_simple_triangles(faces_cm, proj, window_cm, ids), size,
-                                     tie_rule):
+        for a in range(0, len(hidden), CHUNK_TRIANGLES):
+            for f in rasterize_parts(gather(hidden[a:a + CHUNK_TRIANGLES]), size, tie_rule):
                 np.add.at(extra, f.pix, 1)
         return extra
 
@@ -516,8 +535,7 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
     N = [np.ascontiguousarray(vert.normal[:, c], dtype=dtype) for c in range(3)]
     faces_cm = [np.ascontiguousarray(vert.faces[:, k]) for k in range(3)]
     def block(sl):
-        """One block of pixels; blocks write disjoint parts of the outputs, so they can run in
-        parallel threads."""
+        """One block of pixels (cache-sized temporaries)."""
         idx = sel[sl]
         dst = sl if simple is None else idx       # all pixels simple: write slices, no scatter
         p = pix.take(idx)
@@ -555,7 +573,8 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
             if simple is not None:
                 normal[c, dst] = v
 
-    parallel.map_ordered(block, blocks(len(sel)))
+    for sl in blocks(len(sel)):
+        block(sl)
     if simple is not None:      # the clipped faces' pixels: readable path, then copied in
         other = np.flatnonzero(clipped_px)
         g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix[other])

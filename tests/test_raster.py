@@ -325,15 +325,16 @@ def _fragment_set(f):
 
 
 @pytest.mark.parametrize("rule", RULES)
-def test_stamp_and_span_strategies_equal_the_readable_rasterizer(rule):
-    """Small triangles (stamps), big ones and ones crossing the image border (spans), clockwise
-    and counter-clockwise, many with vertices on the pixel-centre lattice so ties decide."""
+def test_row_and_span_strategies_equal_the_readable_rasterizer(rule):
+    """Short triangles (rows strategy), tall ones (spans), ones crossing the image border,
+    clockwise and counter-clockwise, many with vertices on the pixel-centre lattice so that
+    ties decide."""
     from pipeline import rasterize as R
     rng = np.random.default_rng(11)
-    size = (37, 29)
+    size = (47, 61)
     n = 3000
-    centre = rng.integers(-2 * 256, 39 * 256, (n, 1, 2))
-    spread = np.where(rng.random((n, 1, 1)) < 0.8, 3 * 256, 12 * 256)   # mostly small
+    centre = rng.integers(-2 * 256, 49 * 256, (n, 1, 2))
+    spread = np.where(rng.random((n, 1, 1)) < 0.8, 3 * 256, 30 * 256)   # mostly small
     V = centre + rng.integers(-1, 2, (n, 3, 2)) * rng.integers(0, spread + 1, (n, 3, 2))
     V[: n // 2] = V[: n // 2] // 256 * 256                                # on pixel centres
     X, Y = V[..., 0], V[..., 1]
@@ -343,17 +344,17 @@ def test_stamp_and_span_strategies_equal_the_readable_rasterizer(rule):
     m = len(X)
     tris = RasterTriangles(X, Y, rng.random((m, 3)), None, np.arange(m), area,
                            X + rng.uniform(-0.5, 0.5, (m, 3)), Y + rng.uniform(-0.5, 0.5, (m, 3)))
-    i0, i1, j0, j1 = R.bounding_boxes(tris)
-    small = ((i1 - i0 < R.STAMP) & (j1 - j0 < R.STAMP) & (i0 >= 0) & (j0 >= 0)
-             & (i1 < size[0]) & (j1 < size[1]))
-    assert 0.3 * m < small.sum() < 0.9 * m and (area < 0).sum() > 0.3 * m   # both strategies run
+    _, _, j0, j1 = R.bounding_boxes(tris)
+    rows = np.minimum(j1, size[1] - 1) - np.maximum(j0, 0) + 1
+    border = (R.bounding_boxes(tris)[0] < 0) & (rows > 0)
+    assert (rows > R.ROWS_MAX).sum() > 100 and border.sum() > 100 and (area < 0).sum() > m / 3
     slow = _fragment_set(rasterize_bbox(tris, size, rule))
     fast = _fragment_set(rasterize(tris, size, rule))
-    assert len(slow[0]) > 5000
+    assert len(slow[0]) > 20000
     for a, b in zip(fast[:2], slow[:2]):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_allclose(fast[2], slow[2], atol=1e-12)
-    # Both strategies evaluate depth with the same expression: bit-identical where they overlap.
+    # Both strategies evaluate depth with the same expression: bit-identical.
     spans = _fragment_set(R.rasterize_spans(tris, size, rule))
     for a, b in zip(fast, spans):
         np.testing.assert_array_equal(a, b)
@@ -386,20 +387,6 @@ def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, conventions, 
     y, x = np.argwhere((on.coverage == 2) & (on.face >= 0))[0]
     frags = on.explain(x, y).to_dict()["fragments"]
     assert len(frags) == 2
-
-
-def test_threads_give_bit_identical_frames():
-    from pipeline import parallel
-    scene, cam = build_scene("overlap")
-    old = parallel.set_threads(1)
-    try:
-        one = render(scene, cam, "phong", (160, 120), cache=False)
-        parallel.set_threads(2)
-        two = render(scene, cam, "phong", (160, 120), cache=False)
-    finally:
-        parallel.set_threads(old)
-    for name, a in _buffers(one).items():
-        np.testing.assert_array_equal(a, _buffers(two)[name], err_msg=name)
 
 
 @pytest.mark.parametrize("precision", ["float64", "float32"])
