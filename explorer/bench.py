@@ -387,7 +387,7 @@ def _headline(cfg, specular, log, use_pyvista=True):
             fns[f"engine cull={cull} {prec}"] = (
                 lambda c=cull, p=prec: render(scene, cam, "phong", size, cache=False,
                                               conventions="vtk", specular=specular,
-                                              cull_backfaces=c, precision=p))
+                                              cull_backfaces=c, precision=p).rgb8())
     pvs = {}
     if use_pyvista:
         try:
@@ -921,7 +921,8 @@ def markdown(result) -> str:
         lines += ["## Headline (engine issue)", "",
                   f"Full Phong frame, one point light, {h['triangles']} triangles, {h['size']}, "
                   f"conventions=vtk (the same image as PyVista), median of the interleaved "
-                  "repeats. PyVista frame = `plotter.render()` + `screenshot()` with the mesh "
+                  "repeats. Engine frame = `render(...)` + `frame.rgb8()` (the 8-bit image); "
+                  "PyVista frame = `plotter.render()` + `screenshot()` with the mesh "
                   "already uploaded (back-face culling through `prop.SetBackfaceCulling`).", "",
                   "| configuration | median ms |", "|---|---|"]
         lines += [f"| {k} | {_f(v)} |" for k, v in h["ms"].items()]

@@ -124,8 +124,10 @@ class Frame:
         # The colour is always needed: compose it now, on visible pixels only.
         if "unlit" in terms:
             lit = np.array(terms["unlit"], dtype=np.float64)
-        else:  # summed channel by channel, in place: (3, P) rows, no (P, 3) temporaries
-            lit = np.array(np.asarray(terms["ambient"]).T, dtype=np.float64)
+        else:  # summed channel by channel, in place: (3, P) rows, no (P, 3) temporaries,
+            # in the shading precision (the colour buffer is float64 when read)
+            amb = np.asarray(terms["ambient"])
+            lit = np.array(amb.T, dtype=np.float32 if amb.dtype == np.float32 else np.float64)
             for t in terms["diffuse"] + terms["specular"]:
                 if t is None:
                     continue
