@@ -124,7 +124,8 @@ def take_rows(a: np.ndarray, idx) -> np.ndarray:
 
 
 def component_major(per_vertex: np.ndarray, faces_cm: np.ndarray) -> np.ndarray:
-    """Per-vertex values (V,) gathered for faces (3, T) -> (T, 3) view of (3, T) storage: column
+    """Per-vertex values (V,) gathered for faces (3, T) (any layout, e.g. the transposed view
+    of (T, 3) vertex ids) -> (T, 3) view of (3, T) storage: column
     k (vertex k of every triangle) is one contiguous array, which makes every per-triangle
     operation on columns a contiguous, vectorised loop (2-4x faster than strided columns)."""
     return per_vertex.take(faces_cm).T

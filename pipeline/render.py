@@ -124,10 +124,11 @@ class RasterOut:
         return self.drawn_coverage
 
 
-def _simple_triangles(faces_cm, proj, window_cm, ids) -> RasterTriangles:
-    """RasterTriangles of unclipped faces ``ids``, gathered component-major from the per-vertex
-    projection (``window_cm``: (fx, fy, z) per vertex, (V,) each, from ``_window_cm``)."""
-    f = faces_cm.take(ids, axis=1) if not isinstance(ids, slice) else faces_cm[:, ids]
+def _simple_triangles(faces, proj, window_cm, ids) -> RasterTriangles:
+    """RasterTriangles of unclipped faces ``ids`` (a slice or an index array), gathered
+    component-major from the per-vertex projection (``window_cm``: (fx, fy, z) per vertex,
+    (V,) each, from ``_window_cm``)."""
+    f = _face_vertices(faces, ids)
     X, Y = component_major(proj.X, f), component_major(proj.Y, f)
     fx, fy, z = (component_major(a, f) for a in window_cm)
     key = (ids * MAX_SUB if not isinstance(ids, slice)
@@ -160,14 +161,12 @@ def _chunks(n, weights, max_n, max_weight):
         start = end
 
 
-def _face_vertices(faces_cm, ids) -> np.ndarray:
-    """(3, n) vertex ids of faces ``ids`` (a slice or an index array) from (3, F) faces."""
-    if isinstance(ids, slice):
-        return faces_cm[:, ids]
-    out = np.empty((3, len(ids)), dtype=faces_cm.dtype)
-    for k in range(3):
-        np.take(faces_cm[k], ids, out=out[k], mode="clip")
-    return out
+def _face_vertices(faces, ids) -> np.ndarray:
+    """(3, n) int64 vertex ids of faces ``ids`` (a slice or an index array) from (F, 3) faces,
+    contiguous: the index of several ``component_major`` gathers (a strided index would be
+    copied by every one of them). Per batch only: no (3, F) copy of all faces."""
+    rows_ = faces[ids] if isinstance(ids, slice) else np.take(faces, ids, axis=0)
+    return np.ascontiguousarray(rows_.T)
 
 
 def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, fns, readable,
@@ -198,7 +197,6 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     hidden_parts = []  # face ids rejected by hierarchical z
     counts = {"triangles_in": nf, "rasterized": 0, "fragments": 0, "chunks": 0}
     ms = {"rasterize": 0.0, "depth": 0.0}
-    faces_cm = np.ascontiguousarray(vert.faces.T)
     window_cm = _window_cm(proj)
     defer_back = z_test and HIERARCHICAL_Z and not readable
     t_start = time.perf_counter()
@@ -210,7 +208,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     # -- 1. set-up --------------------------------------------------------------------------
     def setup(ids):
         """(marks, ids to draw now, their box sizes, ids of deferred back faces)."""
-        f = _face_vertices(faces_cm, ids)
+        f = _face_vertices(vert.faces, ids)
         if isinstance(ids, slice):
             ids = np.arange(ids.start, ids.stop, dtype=np.int64)
         X, Y = component_major(proj.X, f), component_major(proj.Y, f)
@@ -254,7 +252,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
 
     def gather(piece):
         return (piece if isinstance(piece, RasterTriangles)
-                else _simple_triangles(faces_cm, proj, window_cm, piece))
+                else _simple_triangles(vert.faces, proj, window_cm, piece))
 
     def draw(piece, keep=None):
         """Rasterize one piece and pack its depth keys."""
@@ -533,14 +531,13 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
     inv_w = proj.inv_w.astype(dtype)
     P = [np.ascontiguousarray(vert.world[:, c], dtype=dtype) for c in range(3)]
     N = [np.ascontiguousarray(vert.normal[:, c], dtype=dtype) for c in range(3)]
-    faces_cm = [np.ascontiguousarray(vert.faces[:, k]) for k in range(3)]
     def block(sl):
         """One block of pixels (cache-sized temporaries)."""
         idx = sel[sl]
         dst = sl if simple is None else idx       # all pixels simple: write slices, no scatter
         p = pix.take(idx)
         fa = face.take(idx)
-        fk = [faces_cm[k].take(fa) for k in range(3)]
+        fk = list(_face_vertices(vert.faces, fa))    # vertex k of each pixel's face, (B,) rows
         col = (p % width).astype(dtype)
         row = (height - 1 - p // width).astype(dtype)
         dx = [wx.take(f) - col for f in fk]
