@@ -22,7 +22,8 @@ from __future__ import annotations
 import numpy as np
 
 EMPTY = np.iinfo(np.int64).max  # "nothing drawn yet" in the z-buffer key buffer
-TILE = 8                         # pixels per side of a hierarchical-z tile
+TILE = 8                         # pixels per side of a hierarchical-z tile (and tiles per
+                                 # side of a tile of the next level)
 
 
 class DepthBuffer:
@@ -68,38 +69,52 @@ class DepthBuffer:
         else:
             np.maximum.at(self.best, pix, key)
 
-    def tile_max(self, width: int, height: int) -> np.ndarray:
-        """(ceil(H / TILE), ceil(W / TILE)) int64: the largest key in each TILE x TILE block of
-        the (top-down) image — EMPTY if any pixel of the block is still empty. Every pixel of a
-        block holds a key <= this value: the coarse level of a hierarchical z-buffer."""
+    def tile_max(self, width: int, height: int) -> list:
+        """The coarse levels of a hierarchical z-buffer: for tiles of TILE and TILE^2 pixels
+        (8 and 64), an (rows, columns) int64 array of the largest key in each tile of the
+        (top-down) image — EMPTY if any pixel of the tile is still empty. Every pixel of a tile
+        holds a key <= its tile's value."""
         th, tw = -(-height // TILE), -(-width // TILE)
         img = np.full((th * TILE, tw * TILE), EMPTY, dtype=np.int64)
         img[:height, :width] = self.best.reshape(height, width)
-        return img.reshape(th, TILE, tw, TILE).max(axis=(1, 3))
+        fine = img.reshape(th, TILE, tw, TILE).max(axis=(1, 3))
+        ch, cw = -(-th // TILE), -(-tw // TILE)
+        pad = np.full((ch * TILE, cw * TILE), EMPTY, dtype=np.int64)
+        pad[:th, :tw] = fine
+        return [fine, pad.reshape(ch, TILE, cw, TILE).max(axis=(1, 3))]
 
-    def hidden(self, tiles: np.ndarray, zmin: np.ndarray, i0, i1, j0, j1, height: int):
+    def hidden(self, levels: list, zmin: np.ndarray, i0, i1, j0, j1, height: int):
         """(T,) bool: triangles that cannot win any pixel, decided before rasterizing them.
 
-        ``zmin`` (T,) a lower bound of the window depth of every fragment a triangle can make;
-        ``i0..j1`` its pixel bounding box (GL rows, clipped to the image). Where the box lies in
-        at most 2 x 2 tiles and the quantised zmin is above every key stored in those tiles,
-        each of its fragments would fail the depth test: its key (depth bits first) is larger
-        than the pixel's. Exact — a rejected triangle changes no pixel — because only strictly
-        larger keys are rejected. (Only for the z test; never for the minimal pipeline.)"""
+        ``levels`` from ``tile_max``; ``zmin`` (T,) a lower bound of the window depth of every
+        fragment a triangle can make; ``i0..j1`` its pixel bounding box (GL rows, clipped to the
+        image). A triangle is tested on the finest level where its box lies within 2 x 2 tiles:
+        if its quantised zmin is above every key stored in those tiles, each of its fragments
+        would fail the depth test (its key, depth bits first, is larger than the pixel's).
+        Exact — a rejected triangle changes no pixel — because only strictly larger keys are
+        rejected. (Only for the z test; never for the minimal pipeline.)"""
+        out = np.zeros(len(zmin), dtype=bool)
         if not self.z_test:
-            return np.zeros(len(zmin), dtype=bool)
-        th, tw = tiles.shape
-        tr0, tr1 = (height - 1 - j1) // TILE, (height - 1 - j0) // TILE
-        tc0, tc1 = i0 // TILE, i1 // TILE
-        small = (tr1 - tr0 <= 1) & (tc1 - tc0 <= 1)
-        flat = tiles.reshape(-1)
-        m = np.maximum(np.maximum(flat.take(tr0 * tw + tc0, mode="clip"),
-                                  flat.take(tr0 * tw + tc1, mode="clip")),
-                       np.maximum(flat.take(tr1 * tw + tc0, mode="clip"),
-                                  flat.take(tr1 * tw + tc1, mode="clip")))
+            return out
         zq = np.floor(np.clip(zmin, 0.0, 1.0) * self.depth_scale).astype(np.int64) - 1
         np.maximum(zq, 0, out=zq)
-        return small & (m != EMPTY) & ((zq << self.key_bits) > m)
+        front_key = zq << self.key_bits       # no fragment of the triangle has a smaller key
+        undecided = np.ones(len(zmin), dtype=bool)
+        r0, r1 = height - 1 - j1, height - 1 - j0                # top-down rows
+        side = TILE
+        for tiles in levels:
+            tr0, tr1, tc0, tc1 = r0 // side, r1 // side, i0 // side, i1 // side
+            fits = undecided & (tr1 - tr0 <= 1) & (tc1 - tc0 <= 1)
+            tw = tiles.shape[1]
+            flat = tiles.reshape(-1)
+            m = np.maximum(np.maximum(flat.take(tr0 * tw + tc0, mode="clip"),
+                                      flat.take(tr0 * tw + tc1, mode="clip")),
+                           np.maximum(flat.take(tr1 * tw + tc0, mode="clip"),
+                                      flat.take(tr1 * tw + tc1, mode="clip")))
+            out |= fits & (m != EMPTY) & (front_key > m)
+            undecided &= ~fits
+            side *= TILE
+        return out
 
     def winners(self) -> np.ndarray:
         """(P,) int64 draw key of the visible fragment per pixel, -1 where nothing was drawn."""

@@ -28,7 +28,7 @@ from .depth import DepthBuffer, depth_test_lequal, resolve_in_order
 from .frame import Frame, StageRecord
 from .project import (SUBPIXEL, RasterTriangles, component_major, min3, project_points,
                       run_project, setup_triangles, signed_area2, unsnapped)
-from .rasterize import (TIE_RULES, bounding_boxes, depth_planes, edge_function, owns_edge,
+from .rasterize import (TIE_RULES, bounding_boxes, depth_planes, owns_edge,
                         rasterize_bbox, rasterize_parts, screen_barycentrics)
 from .scene import MAX_IMAGE_SIDE, Camera, Scene
 from .vertex import normalize, run_vertex
@@ -45,10 +45,6 @@ SETUP_TRIANGLES = 1 << 16
 HIERARCHICAL_Z = True
 #: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
 BLOCK = 1 << 15
-#: Interpolate by per-triangle planes only when the visible triangles cover at least this many
-#: pixels each on average (else per pixel: cheaper, and memory independent of triangle count).
-#: Measured 2026-12-13 at 512x512: planes 38 vs 55 ms at 60 px/triangle, 65 vs 59 ms at 5.
-PLANES_MIN_PIXELS_PER_TRIANGLE = 8
 
 
 # ---------------------------------------------------------------------------------------------
@@ -445,21 +441,15 @@ def interpolate3(b: np.ndarray, values: np.ndarray, f: np.ndarray) -> np.ndarray
 def _interpolate(raster: RasterOut, vert, proj, size, fns, dtype=np.float64) -> GBuffer:
     """Stage "interpolate": the G-buffer of the visible fragments (see GBuffer).
 
-    Two paths, same result (tests check it): planes set up once per visible triangle and
-    evaluated per pixel (fast when triangles cover several pixels each), or per-pixel
-    barycentrics (for tiny triangles, where a per-triangle set-up would cost more than it saves
-    and its memory grows with the triangle count; and always when ``perspective_barycentrics``
-    is substituted, so the student's function decides every pixel)."""
+    Two paths, same result (tests check it): ``_interpolate_fast`` (component-major, in the
+    shading precision), and the readable ``_interpolate_per_pixel`` — used when
+    ``perspective_barycentrics`` is substituted, so that the student's function decides every
+    pixel, and by the fast path for what shading does not need (barycentrics, depth)."""
     pix = np.flatnonzero(raster.winner >= 0)
-    face = raster.winner[pix] // MAX_SUB
-    mark = np.zeros(len(vert.faces), dtype=bool)        # the visible faces: O(F + P), no sort
-    mark[face] = True
     custom = fns["perspective_barycentrics"] is not stages.DEFAULTS["perspective_barycentrics"]
     if custom:
         return _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
-    if np.count_nonzero(mark) * PLANES_MIN_PIXELS_PER_TRIANGLE > len(pix):
-        return _interpolate_fast(raster, vert, proj, size, fns, pix, dtype)
-    return _interpolate_planes(raster, vert, proj, size, pix, mark)
+    return _interpolate_fast(raster, vert, proj, size, fns, pix, dtype)
 
 
 def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns, pix) -> GBuffer:
@@ -584,75 +574,6 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
 
     return GBuffer(pix, face, ~raster.flags["back"].take(face), position.T, normal.T,
                    lazy=bary_depth)
-
-
-def _interpolate_planes(raster: RasterOut, vert, proj, size, pix, mark) -> GBuffer:
-    """Fast: set up planes once per VISIBLE triangle, evaluate them per pixel.
-
-    On a triangle, the screen barycentrics lam_k are affine in (x, y), so are q_k = lam_k / w_k,
-    and so is any sum q_k a_k of vertex attributes. Per triangle we build 10 planes
-    (alpha + beta dx + gamma dy, with dx, dy measured from the triangle's own first vertex, which
-    keeps float64 cancellation negligible): the parent-face numerators Q_j (3), window depth (1),
-    sum Q_j P_j (3) and sum Q_j N_j (3). Per pixel: b = Q / sum Q, position = (sum Q P) / sum Q,
-    normal = normalize(sum Q N) — one row gather and a few multiply-adds.
-    """
-    width, height = size
-    keys = raster.winner[pix]
-    face = keys // MAX_SUB
-    clipped = raster.flags["clipped"][face]
-    # The distinct visible triangles, and each pixel's index among them (no sort of pixels).
-    simple_faces = np.flatnonzero(mark & ~raster.flags["clipped"])
-    sub_keys = np.unique(keys[clipped]) if clipped.any() else keys[:0]
-    tri = np.empty(len(pix), dtype=np.int64)
-    slot = np.cumsum(mark & ~raster.flags["clipped"]) - 1          # face id -> its plane row
-    tri[~clipped] = slot[face[~clipped]]
-    tri[clipped] = len(simple_faces) + np.searchsorted(sub_keys, keys[clipped])
-    t, mat = triangle_data(np.concatenate([simple_faces * MAX_SUB, sub_keys]), vert.faces, proj,
-                           raster.subs, raster.flags["clipped"])
-    f = rows(vert.faces, np.concatenate([simple_faces, sub_keys // MAX_SUB]))
-    n_tri = len(f)
-
-    x0, y0 = t.fx[:, 0], t.fy[:, 0]
-    area = edge_function(t.fx[:, 0], t.fy[:, 0], t.fx[:, 1], t.fy[:, 1], t.fx[:, 2], t.fy[:, 2])
-    area = np.where(area == 0, 1.0, area)
-    lam = np.empty((n_tri, 3, 3))        # [triangle, k, (alpha, beta, gamma)] of lam_k
-    for k in range(3):
-        a, b = (k + 1) % 3, (k + 2) % 3
-        lam[:, k, 0] = edge_function(t.fx[:, a], t.fy[:, a], t.fx[:, b], t.fy[:, b], x0, y0) / area
-        lam[:, k, 1] = -(t.fy[:, b] - t.fy[:, a]) / area
-        lam[:, k, 2] = (t.fx[:, b] - t.fx[:, a]) / area
-    q = lam * t.inv_w[:, :, None]                                      # q_k = lam_k / w_k
-    Q = q if mat is None else np.einsum("tkc,tkj->tjc", q, mat)        # parent numerators
-    # Layout [triangle, (alpha, beta, gamma), plane]: each coefficient row is contiguous.
-    planes = np.empty((n_tri, 3, 10))
-    planes[:, :, 0:3] = Q.transpose(0, 2, 1)
-    planes[:, :, 3] = (lam * t.z[:, :, None]).sum(axis=1)             # depth: screen-linear
-    for j in range(3):                                                  # sum_j Q_j P_j, Q_j N_j
-        Qj = Q[:, j, :, None]                                           # (T, 3 coefs, 1)
-        P_j = rows(vert.world, f[:, j])[:, None, :]
-        N_j = rows(vert.normal, f[:, j])[:, None, :]
-        if j == 0:
-            planes[:, :, 4:7], planes[:, :, 7:10] = Qj * P_j, Qj * N_j
-        else:
-            planes[:, :, 4:7] += Qj * P_j
-            planes[:, :, 7:10] += Qj * N_j
-
-    n = len(pix)
-    bary, position, normal = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-    depth = np.empty(n)
-    for sl in blocks(n, BLOCK // 4):     # the (S, 3, 10) gather is 240 bytes a pixel
-        i = tri[sl]
-        dx = (pix[sl] % width) * SUBPIXEL - x0.take(i)
-        dy = (height - 1 - pix[sl] // width) * SUBPIXEL - y0.take(i)
-        c = rows(planes, i)                                            # (S, 3, 10) one gather
-        v = c[:, 0] + c[:, 1] * dx[:, None] + c[:, 2] * dy[:, None]
-        total = v[:, 0] + v[:, 1] + v[:, 2]
-        total = np.where(total > 0, total, 1.0)
-        bary[sl] = v[:, 0:3] / total[:, None]
-        depth[sl] = np.clip(v[:, 3], 0.0, 1.0)
-        position[sl] = v[:, 4:7] / total[:, None]
-        normal[sl] = normalize(v[:, 7:10])
-    return GBuffer(pix, face, ~raster.flags["back"][face], position, normal, bary, depth)
 
 
 # ---------------------------------------------------------------------------------------------

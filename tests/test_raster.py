@@ -290,16 +290,12 @@ def test_culling_and_offscreen_never_reach_the_rasterizer():
 
 
 @pytest.mark.parametrize("scene_name", ["overlap", "torus", "near-plane"])
-def test_plane_interpolation_equals_the_per_pixel_path(scene_name, monkeypatch):
-    # The fast path sets up attribute planes per visible triangle; the readable path (used when
-    # perspective_barycentrics is substituted) computes b per pixel. Same G-buffer, clipped
-    # sub-triangles included.
-    import sys
-
+def test_fast_interpolation_equals_the_substituted_path(scene_name):
+    # The default (fast, component-major) interpolation against the readable path that a
+    # substituted perspective_barycentrics switches to: same G-buffer, clipped sub-triangles
+    # (near-plane) included.
     from pipeline import rasterize as rz
 
-    # Force the plane path whatever the triangle size (normally chosen for >= 8 px/triangle).
-    monkeypatch.setattr(sys.modules["pipeline.render"], "PLANES_MIN_PIXELS_PER_TRIANGLE", 0)
     if scene_name == "near-plane":
         floor = Mesh([[-30, -1, 20], [30, -1, 20], [0, -1, -60]], [[0, 1, 2]],
                      normals=[[0, 1, 0], [0.3, 0.95, 0], [0, 0.95, 0.3]])
@@ -366,18 +362,20 @@ def _buffers(frame):
             "position": frame.position}
 
 
-@pytest.mark.parametrize("scene_name,conventions,share", [("sphere", "textbook", 0.35),
-                                                          ("overlap", "vtk", 0.2),
-                                                          ("torus", "textbook", 0.1)])
-def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, conventions, share):
+@pytest.mark.parametrize("scene_name,kw,conventions,size,share", [
+    ("sphere", {}, "textbook", (120, 90), 0.35),
+    ("sphere", {"tessellation": 10}, "textbook", (400, 300), 0.15),  # big: only 64-px tiles reject
+    ("overlap", {}, "vtk", (120, 90), 0.2),
+    ("torus", {}, "textbook", (120, 90), 0.1)])
+def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, kw, conventions, size, share):
     """Back faces drawn last and rejected behind the tiles' depth: the same frame, exactly,
     and the overdraw still counts the rejected triangles' fragments."""
     import sys
     R = sys.modules["pipeline.render"]
-    scene, cam = build_scene(scene_name)
-    on = render(scene, cam, "phong", (120, 90), conventions=conventions, cache=False)
+    scene, cam = build_scene(scene_name, **kw)
+    on = render(scene, cam, "phong", size, conventions=conventions, cache=False)
     monkeypatch.setattr(R, "HIERARCHICAL_Z", False)
-    off = render(scene, cam, "phong", (120, 90), conventions=conventions, cache=False)
+    off = render(scene, cam, "phong", size, conventions=conventions, cache=False)
     assert on.stage("rasterize").counts["hidden_z_rejected"] > share * len(on.triangles["culled"])
     assert off.stage("rasterize").counts["hidden_z_rejected"] == 0
     for name, a in _buffers(on).items():
