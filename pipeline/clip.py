@@ -92,22 +92,25 @@ def _clip_polygons(pos, bary, count, plane):
     return out_pos, out_bary, out_n
 
 
-def _outcodes(clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
-    """(V,) uint8: bit p set when the vertex is outside plane p (plane · (x, y, z, w) < 0).
-    One plane at a time over contiguous (V,) arrays: a (V, 6) product summed along its short
-    axis is several times slower in NumPy."""
-    xyzw = [np.ascontiguousarray(clip[:, c]) for c in range(4)]
-    code = np.zeros(len(clip), dtype=np.uint8)
-    for p, plane in enumerate(planes):
-        # The planes are sparse (e.g. w + x): add only the non-zero terms.
-        value = None
-        for coef, comp in zip(plane, xyzw):
-            if coef == 0:
-                continue
-            term = comp if coef == 1 else coef * comp
-            value = term.copy() if value is None else value + term
-        code |= (value < 0).view(np.uint8) << np.uint8(p)
-    return code
+def outcodes(clip: np.ndarray):
+    """(frustum_code, clip_code), each (V,) uint8: bit p set when the vertex is outside row p of
+    FRUSTUM_PLANES / CLIP_PLANES (plane · (x, y, z, w) < 0).
+
+    The planes are x = ±w, y = ±w, z = ±w and x, y = ±GUARD w, so "outside" is a comparison,
+    e.g. x + w < 0 is x < -w. (Exactly the same test: a rounded sum never changes sign, and
+    GUARD w is exact, GUARD being a power of 2; tests check it against the plane form.) One
+    comparison per plane over contiguous (V,) arrays."""
+    x, y, z, w = (np.ascontiguousarray(clip[:, c]) for c in range(4))
+    nw, gw = -w, GUARD * w
+    ngw = -gw
+    codes = []
+    for tests in ((x < nw, x > w, y < nw, y > w, z < nw, z > w),          # FRUSTUM_PLANES
+                  (z < nw, z > w, x < ngw, x > gw, y < ngw, y > gw)):     # CLIP_PLANES
+        code = np.zeros(len(clip), dtype=np.uint8)
+        for p, outside in enumerate(tests):
+            code |= outside.view(np.uint8) << np.uint8(p)
+        codes.append(code)
+    return codes[0], codes[1]
 
 
 def run_clip(clip: np.ndarray, faces: np.ndarray) -> ClipOut:
@@ -119,7 +122,7 @@ def run_clip(clip: np.ndarray, faces: np.ndarray) -> ClipOut:
     # Outcodes: bit p set when a vertex is outside plane p. A face is entirely outside a plane
     # when the AND of its vertices' codes has that bit; it needs clipping when the OR of its
     # clip-plane codes is non-zero. One byte per vertex, three gathers per face.
-    frustum_code, clip_code = _outcodes(clip, FRUSTUM_PLANES), _outcodes(clip, CLIP_PLANES)
+    frustum_code, clip_code = outcodes(clip)
     f0, f1, f2 = (np.ascontiguousarray(faces[:, k]) for k in range(3))
     offscreen = (frustum_code.take(f0) & frustum_code.take(f1) & frustum_code.take(f2)) != 0
     all_in = (clip_code.take(f0) | clip_code.take(f1) | clip_code.take(f2)) == 0

@@ -412,3 +412,21 @@ def test_fast_interpolation_equals_the_readable_one(precision):
     np.testing.assert_allclose(fast.normal, slow.normal, atol=tol)
     np.testing.assert_array_equal(fast.bary, slow.bary)        # computed lazily, same code
     np.testing.assert_array_equal(fast.depth, slow.depth)
+
+
+def test_outcodes_equal_the_plane_form():
+    """The clip stage's comparisons (x < -w, ...) against plane · (x, y, z, w) < 0, on random
+    points and on points exactly on every plane."""
+    from pipeline.clip import CLIP_PLANES, FRUSTUM_PLANES, GUARD, outcodes
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=(4000, 4)) * rng.choice([1e-3, 1, 1e3], size=(4000, 1))
+    # Points exactly on a plane: x, y or z set to +-w or +-GUARD w.
+    on = P[:1200].copy()
+    i = np.arange(1200)
+    sign = np.where(i % 2, 1.0, -1.0)
+    scale = np.where(i % 4 < 2, 1.0, GUARD)
+    on[i, i % 3] = on[:, 3] * sign * scale
+    P = np.concatenate([P, on])
+    for planes, code in zip((FRUSTUM_PLANES, CLIP_PLANES), outcodes(P)):
+        expect = ((P @ planes.T < 0) * (1 << np.arange(6))).sum(axis=1)
+        np.testing.assert_array_equal(code, expect)
