@@ -22,8 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 EMPTY = np.iinfo(np.int64).max  # "nothing drawn yet" in the z-buffer key buffer
-TILE = 8                         # pixels per side of a hierarchical-z tile (and tiles per
+TILE = 4                         # pixels per side of a hierarchical-z tile (and tiles per
                                  # side of a tile of the next level)
+LEVELS = 3                       # tiles of 4, 16 and 64 pixels
 
 
 class DepthBuffer:
@@ -70,18 +71,20 @@ class DepthBuffer:
             np.maximum.at(self.best, pix, key)
 
     def tile_max(self, width: int, height: int) -> list:
-        """The coarse levels of a hierarchical z-buffer: for tiles of TILE and TILE^2 pixels
-        (8 and 64), an (rows, columns) int64 array of the largest key in each tile of the
+        """The coarse levels of a hierarchical z-buffer: for tiles of TILE, TILE^2, ... pixels
+        (LEVELS of them), an (rows, columns) int64 array of the largest key in each tile of the
         (top-down) image — EMPTY if any pixel of the tile is still empty. Every pixel of a tile
         holds a key <= its tile's value."""
-        th, tw = -(-height // TILE), -(-width // TILE)
-        img = np.full((th * TILE, tw * TILE), EMPTY, dtype=np.int64)
-        img[:height, :width] = self.best.reshape(height, width)
-        fine = img.reshape(th, TILE, tw, TILE).max(axis=(1, 3))
-        ch, cw = -(-th // TILE), -(-tw // TILE)
-        pad = np.full((ch * TILE, cw * TILE), EMPTY, dtype=np.int64)
-        pad[:th, :tw] = fine
-        return [fine, pad.reshape(ch, TILE, cw, TILE).max(axis=(1, 3))]
+        levels = []
+        img = self.best.reshape(height, width)
+        for _ in range(LEVELS):
+            h, w = img.shape
+            th, tw = -(-h // TILE), -(-w // TILE)
+            pad = np.full((th * TILE, tw * TILE), EMPTY, dtype=np.int64)
+            pad[:h, :w] = img
+            img = pad.reshape(th, TILE, tw, TILE).max(axis=(1, 3))
+            levels.append(img)
+        return levels
 
     def hidden(self, levels: list, zmin: np.ndarray, i0, i1, j0, j1, height: int):
         """(T,) bool: triangles that cannot win any pixel, decided before rasterizing them.

@@ -40,7 +40,7 @@ CHUNK_TRIANGLES = 1 << 15
 CHUNK_FRAGMENTS = 1 << 19
 #: Faces per batch of the set-up pass (snapped vertices, area, box: ~120 bytes a face).
 SETUP_TRIANGLES = 1 << 16
-#: Draw back faces last and reject those hidden behind what their 8x8 tiles already hold (see
+#: Draw back faces last and reject those hidden behind what their screen tiles already hold (see
 #: ``_rasterize_and_resolve``). Exact: the frame is the same with it off (tests check that).
 HIERARCHICAL_Z = True
 #: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
@@ -176,7 +176,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
        clipped faces' sub-triangles, in pieces within the fragment budget: rasterize, pack
        the depth keys, merge them into the depth buffer.
     3. hierarchical z (z test only): the back faces, each first tested against the coarse
-       depth of its 8x8 tiles; only those that may still win a pixel are rasterized. The
+       depth of its screen tiles (4, 16 or 64 px); only those that may still win a pixel are rasterized. The
        result is the same as drawing everything in one pass: the depth test is
        order-independent (see depth.py) and only triangles that cannot win are rejected.
        Their fragments are counted in ``coverage`` when someone first reads it.

@@ -364,7 +364,7 @@ def _buffers(frame):
 
 @pytest.mark.parametrize("scene_name,kw,conventions,size,share", [
     ("sphere", {}, "textbook", (120, 90), 0.35),
-    ("sphere", {"tessellation": 10}, "textbook", (400, 300), 0.15),  # big: only 64-px tiles reject
+    ("sphere", {"tessellation": 10}, "textbook", (400, 300), 0.15),  # big: coarse tiles reject
     ("overlap", {}, "vtk", (120, 90), 0.2),
     ("torus", {}, "textbook", (120, 90), 0.1)])
 def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, kw, conventions, size, share):
