@@ -176,9 +176,9 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
        clipped faces' sub-triangles, in pieces within the fragment budget: rasterize, pack
        the depth keys, merge them into the depth buffer.
     3. hierarchical z (z test only): the back faces, each first tested against the coarse
-       depth of its screen tiles (4, 16 or 64 px); only those that may still win a pixel are rasterized. The
-       result is the same as drawing everything in one pass: the depth test is
-       order-independent (see depth.py) and only triangles that cannot win are rejected.
+       depth of its screen tiles (4, 16 or 64 px); only those that may still win a pixel are
+       rasterized. The result is the same as drawing everything in one pass: the depth test
+       is order-independent (see depth.py) and only triangles that cannot win are rejected.
        Their fragments are counted in ``coverage`` when someone first reads it.
     """
     width, height = size
