@@ -162,51 +162,85 @@ def rasterize_rows(tris: RasterTriangles, size, rule="top-left", ids=None) -> Fr
 
     The arithmetic is that of ``rasterize_spans`` (read its docstring first): on pixel row j
     (Yp = 256 j) edge k reads a_k i >= c_k - dx_k Yp, a lower bound on the column i where
-    a_k > 0, an upper bound where a_k < 0, and a pass/fail test where a_k = 0 (horizontal).
-    Here the triangles are sorted by their number of rows, most first; step k handles the k-th
-    row of every triangle that has one — a prefix [:n_k] of the sorted arrays — so all
-    per-triangle values are read as contiguous slices instead of being gathered per row.
+    a_k > 0 (a left edge), an upper bound where a_k < 0 (a right edge). Arranged for speed:
+    - A counter-clockwise triangle has one or two left edges and one or two right edges, so
+      its edges go to four slots L1, L2, R1, R2 (a missing second edge becomes a bound that
+      never binds): every row then takes two ceilings and two floors, without masks.
+    - A horizontal edge (a_k = 0) only matters on the pixel row it lies on, the triangle's
+      first or last row: the tie rule keeps or drops that row, here, once per triangle.
+    - The triangles are sorted by their number of rows, most first; step k handles the k-th
+      row of every triangle that has one — a prefix [:n_k] of the sorted arrays — so all
+      per-triangle values are read as contiguous slices instead of being gathered per row.
     """
     width, height = size
     sub = tris if ids is None else tris.take(ids)
     X, Y = counter_clockwise(sub)
     X, Y = X.T, Y.T                                           # (3, T) contiguous rows
-    j0 = np.maximum(-((-np.minimum(np.minimum(Y[0], Y[1]), Y[2])) >> SUBPIXEL_BITS), 0)
-    j1 = np.minimum(np.maximum(np.maximum(Y[0], Y[1]), Y[2]) >> SUBPIXEL_BITS, height - 1)
+    j0 = -((-np.minimum(np.minimum(Y[0], Y[1]), Y[2])) >> SUBPIXEL_BITS)   # first row (ceil)
+    j1 = np.maximum(np.maximum(Y[0], Y[1]), Y[2]) >> SUBPIXEL_BITS          # last row (floor)
+    A, C, D, left, right = [], [], [], [], []
+    for k in range(3):
+        b = (k + 1) % 3
+        dx, dy = X[b] - X[k], Y[b] - Y[k]
+        thr = np.where(owns_edge(dx, dy, rule), 0, 1)
+        # A horizontal edge on a pixel-centre row that the tie rule does not give this
+        # triangle: drop that row (bottom edge, dx > 0: the first row; top edge: the last).
+        drop = (dy == 0) & (thr == 1) & ((Y[k] & (SUBPIXEL - 1)) == 0)
+        j0 += drop & (dx > 0)
+        j1 -= drop & (dx < 0)
+        A.append((-SUBPIXEL * dy).astype(np.float64))
+        C.append((thr + dx * Y[k] - dy * X[k]).astype(np.float64))
+        D.append(dx.astype(np.float64))
+        left.append(dy < 0)
+        right.append(dy > 0)
+    j0, j1 = np.maximum(j0, 0), np.minimum(j1, height - 1)
     rows = np.maximum(j1 - j0 + 1, 0)
     # Most rows first (uint8 keys: NumPy sorts small integer types by radix, ~7x faster).
     order = np.argsort((ROWS_MAX - np.minimum(rows, ROWS_MAX)).astype(np.uint8), kind="stable")
     rows, j0 = rows.take(order), j0.take(order)
     # n_at[k] = how many triangles have a k-th row (rows sorted descending).
     n_at = np.searchsorted(-rows, -np.arange(int(rows[0]) if len(rows) else 0), side="left")
-    edges = []
-    for k in range(3):
-        b = (k + 1) % 3
-        xk, yk = X[k].take(order), Y[k].take(order)
-        dx, dy = X[b].take(order) - xk, Y[b].take(order) - yk
-        thr = np.where(owns_edge(dx, dy, rule), 0, 1)
-        a = (-SUBPIXEL * dy).astype(np.float64)
-        c = (thr + dx * yk - dy * xk).astype(np.float64)
-        edges.append((a, c, dx.astype(np.float64), a > 0, a < 0, a == 0))
+
+    def slot(mask, last, never):
+        """(a, c, dx) of the first (or last) edge in ``mask``, sorted; ``never`` (a, c) for
+        triangles that have only one such edge: a bound that cannot bind (+-1e300)."""
+        first, second, third = (2, 1, 0) if last else (0, 1, 2)
+        a, c, d = (np.where(mask[first], arr[first], np.where(mask[second], arr[second],
+                                                              arr[third]))
+                   for arr in (A, C, D))
+        if never is not None:
+            single = (mask[0].astype(np.int8) + mask[1] + mask[2]) < 2
+            a, c, d = np.where(single, never[0], a), np.where(single, never[1], c), \
+                np.where(single, 0.0, d)
+        return a.take(order), c.take(order), d.take(order)
+
+    L1, L2 = slot(left, False, None), slot(left, True, (1.0, -1e300))
+    R1, R2 = slot(right, False, None), slot(right, True, (-1.0, -1e300))
     zO, zx, zy = _depth_at_origin(sub)
     zO, zy, zx256 = zO.take(order), zy.take(order), (zx * SUBPIXEL).take(order)
     tri_of = order if ids is None else ids.take(order)
+
+    def bound(sl, n, Yp, rounding):
+        a, c, d = sl
+        q = d[:n] * Yp
+        np.subtract(c[:n], q, out=q)
+        np.divide(q, a[:n], out=q)                 # exact: see rasterize_spans
+        return rounding(q, out=q)
+
     out_pix, out_tri, out_z = [], [], []
     for step, n in enumerate(n_at):
         n = int(n)
         j = j0[:n] + step
         Yp = (j * SUBPIXEL).astype(np.float64)
-        lo = np.zeros(n)                              # the image's columns bound the span
-        hi = np.full(n, float(width - 1))
-        ok = np.ones(n, dtype=bool)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for a, c, dxf, pos, neg, flat in edges:
-                s = c[:n] - dxf[:n] * Yp
-                q = s / a[:n]                          # exact: see rasterize_spans
-                np.maximum(lo, np.ceil(q), out=lo, where=pos[:n])
-                np.minimum(hi, np.floor(q), out=hi, where=neg[:n])
-                ok &= ~(flat[:n] & (s > 0))            # a horizontal edge fails the row
-        length = np.where(ok & (hi >= lo), hi - lo + 1, 0).astype(np.int64)
+        lo = bound(L1, n, Yp, np.ceil)
+        np.maximum(lo, bound(L2, n, Yp, np.ceil), out=lo)
+        np.maximum(lo, 0, out=lo)                   # the image's columns bound the span
+        hi = bound(R1, n, Yp, np.floor)
+        np.minimum(hi, bound(R2, n, Yp, np.floor), out=hi)
+        np.minimum(hi, width - 1, out=hi)
+        hi -= lo
+        hi += 1
+        length = np.maximum(hi, 0).astype(np.int64)
         total = int(length.sum())
         if total == 0:
             continue
