@@ -525,6 +525,19 @@ def _scaling(cfg, specular, progress, log, use_pyvista=True):
 # ---------------------------------------------------------------------------------------------
 # Part 4: the price of every skip
 
+@contextlib.contextmanager
+def _hierarchical_z(on: bool):
+    """Switch the engine's hierarchical-z pass (an exact skip) for a measurement."""
+    import sys
+    mod = sys.modules["pipeline.render"]
+    old = mod.HIERARCHICAL_Z
+    mod.HIERARCHICAL_Z = on
+    try:
+        yield
+    finally:
+        mod.HIERARCHICAL_Z = old
+
+
 def _disable_frustum_rejection():
     """Context manager: run the clip stage with its frustum rejection turned off, so faces that
     are entirely off-screen (but in front of the eye, inside the guard band) go on to the
@@ -644,6 +657,14 @@ def _skips(cfg, specular, progress, log):
             t, "cull", "nocull", culled=a.stage("rasterize").counts.get("culled", 0),
             pixels_changed=int((a.rgb8() != b.rgb8()).any(axis=2).sum()))
 
+        # 3b. hierarchical z (on vs off; exact: the same frame either way)
+        def no_hz():
+            with _hierarchical_z(False):
+                return full()
+        t = interleaved({"hz": full, "no_hz": no_hz}, reps, 1)
+        r["hierarchical_z"] = _saved(
+            t, "hz", "no_hz", rejected=full().stage("rasterize").counts.get("hidden_z_rejected", 0))
+
         # 4. off-screen rejection: zoomed-in camera (fov 8 deg: most faces off-screen), frustum
         # rejection on vs off (then only the rasterizer's bounding-box test rejects them).
         zoom = Camera.look_at(cam.eye, cam.target, cam.up, fov=8.0, near=cam.near, far=cam.far)
@@ -662,7 +683,7 @@ def _skips(cfg, specular, progress, log):
         # forward shading) is estimated from this frame: per-pixel cost of interpolate + lighting
         # + shade, times the fragments that lost the depth test.
         f = full()
-        frags = f.stage("rasterize").counts.get("fragments", 0)
+        frags = int(f.coverage.sum())   # every fragment, hierarchical-z rejected ones included
         vis = f.stage("interpolate").counts.get("visible_pixels", 0)
         per_px = sum(f.stage(s).ms for s in ("interpolate", "lighting", "shade")) / max(vis, 1)
         r["deferred_shading"] = {"with_ms": f_ms(f), "fragments": frags, "visible_pixels": vis,
@@ -962,8 +983,9 @@ def markdown(result) -> str:
         lines += ["## The price of every skip (phong, float32, ms; saved = median of the paired "
                   "differences without − with)", "",
                   "| scene | triangles | full frame | cache: material | cache: light | k_s = 0 "
-                  "| light of intensity 0 | back-face culling | off-screen rejection (fov 8°) | "
-                  "deferred shading (est.) |", "|---|---|---|---|---|---|---|---|---|---|"]
+                  "| light of intensity 0 | back-face culling | hierarchical z | "
+                  "off-screen rejection (fov 8°) | deferred shading (est.) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in sk:
             def cell(key):
                 x = r[key]
@@ -971,15 +993,17 @@ def markdown(result) -> str:
             lines.append(f"| {r['scene']} | {r['triangles']} | {_f(r['full_ms'])} | "
                          + " | ".join(cell(k) for k in (
                              "cache_material", "cache_light", "zero_specular", "zero_light",
-                             "backface_culling", "offscreen_rejection", "deferred_shading"))
+                             "backface_culling", "hierarchical_z", "offscreen_rejection",
+                             "deferred_shading"))
                          + " |")
         lines += ["", "Each cell: time saved (with the skip vs without it). Counterfactuals: "
                   "cache = `cache=False` full frame; zero terms = k_s or the light's intensity "
                   "1e-12 instead of 0 (computed, same image); culling = `cull_backfaces` off; "
+                  "hierarchical z = `pipeline.render.HIERARCHICAL_Z` off (same frame); "
                   "off-screen = the clip stage's frustum rejection patched off in-process (the "
                   "rasterizer's bounding-box test then rejects them); deferred = estimated from "
                   "the frame's per-visible-pixel cost of interpolate + lighting + shade times the "
-                  "fragments that lost the depth test.", ""]
+                  "fragments that lost the depth test (hierarchical-z rejected ones included).", ""]
     dp = result.get("depth")
     if dp:
         lines += ["## Depth precision", "",

@@ -843,6 +843,11 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
                     "test": "nearest wins" if z_test else "none: last drawn wins"}
     if rec.skipped is None:  # rasterize and depth ran interleaved: split the time
         rec.ms = raster.ms["rasterize"]
+        hidden = raster.counts["hidden_z_rejected"]
+        if hidden:
+            rec.notes = [f"hierarchical z: {hidden} back faces not rasterized, each behind the "
+                         f"depth already in its screen tiles (coverage counts their fragments "
+                         f"when read)"]
         records.append(StageRecord("depth", raster.ms["depth"], depth_counts, None))
     else:
         records.append(StageRecord("depth", 0.0, depth_counts, rec.skipped))
