@@ -43,6 +43,10 @@ SETUP_TRIANGLES = 1 << 16
 #: Draw back faces last and reject those hidden behind what their screen tiles already hold (see
 #: ``_rasterize_and_resolve``). Exact: the frame is the same with it off (tests check that).
 HIERARCHICAL_Z = True
+#: ... when there are at least this many back faces: below, the second pass and the tiles cost
+#: more than they save (measured 2026-12-13, 512x512: -2.4 ms with 1.1k back faces, +3.3 ms
+#: with 3.8k, `explorer bench --quick`, "price of every skip").
+HZ_MIN_BACK_FACES = 2048
 #: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
 BLOCK = 1 << 15
 
@@ -203,7 +207,8 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
 
     # -- 1. set-up --------------------------------------------------------------------------
     def setup(ids):
-        """(marks, ids to draw now, their box sizes, ids of deferred back faces)."""
+        """(marks, ids to draw now, their box sizes, ids of deferred back faces, their box
+        sizes)."""
         f = _face_vertices(vert.faces, ids)
         if isinstance(ids, slice):
             ids = np.arange(ids.start, ids.stop, dtype=np.int64)
@@ -215,21 +220,27 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
         marks = {"back": ids[back], "degenerate": ids[degenerate], "culled": ids[culled],
                  "outside": ids[outside & ~culled & ~degenerate]}
         now = keep & ~back if defer_back else keep
-        return marks, ids[now], box[now], ids[keep & back] if defer_back else ids[:0]
+        later = keep & back if defer_back else np.zeros_like(keep)
+        return marks, ids[now], box[now], ids[later], box[later]
 
     simple = clip_out.simple
     every = len(simple) == nf          # nothing clipped or off-screen: ids are slices
     setup_batches = [slice(a, min(a + SETUP_TRIANGLES, nf)) if every
                      else simple[a:a + SETUP_TRIANGLES]
                      for a in range(0, len(simple), SETUP_TRIANGLES)]
-    draw_ids, draw_box, back_ids = [], [], []
-    for marks, now, box, later in map(setup, setup_batches):
+    draw_ids, draw_box, back_ids, back_box = [], [], [], []
+    for marks, now, box, later, later_box in map(setup, setup_batches):
         mark(marks)
         draw_ids.append(now)
         draw_box.append(box)
         back_ids.append(later)
+        back_box.append(later_box)
     cat = (lambda parts: np.concatenate(parts) if parts else np.zeros(0, np.int64))
     draw_ids, draw_box, back_ids = cat(draw_ids), cat(draw_box), cat(back_ids)
+    if 0 < len(back_ids) < HZ_MIN_BACK_FACES:   # too few to repay the tiles: draw them now
+        draw_ids, draw_box = np.concatenate([draw_ids, back_ids]), np.concatenate(
+            [draw_box, cat(back_box)])
+        back_ids = back_ids[:0]
 
     sub_pieces = []
     if len(subs):
