@@ -12,7 +12,11 @@ Fast path: one packed int64 key per fragment — depth quantised to the high bit
 low bits — and ``np.minimum.at`` resolves depth test and winner in one pass (``np.maximum.at`` on
 the draw key alone for the minimal pipeline). ``ufunc.at`` has defined semantics for repeated
 indices, unlike fancy assignment. The depth is quantised only to order fragments (>= 40 bits,
-~1e-12); the Frame's depth is recomputed in float64 for the winner.
+~1e-12); the Frame's depth is recomputed in float64 for the winner. Because the smallest key
+wins whatever the order fragments arrive in, triangles may be drawn in any order — which is what
+lets the renderer draw back faces last and skip those that cannot win (hierarchical z):
+``tile_max`` keeps the largest key of every 4-, 16- and 64-pixel tile, and ``hidden`` rejects a
+triangle whose smallest possible key is above all keys of the tiles under its bounding box.
 
 Readable path: ``resolve_in_order`` replays fragments in draw order, layer by layer, calling a
 ``depth_test(z_new, z_old) -> bool`` — the substitutable stage of the raster homework.

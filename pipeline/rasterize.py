@@ -106,9 +106,10 @@ def depth_planes(tris: RasterTriangles):
 
 
 def rasterize(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left") -> Fragments:
-    """Exact rasterization of non-degenerate triangles: small ones by stamps, the others by spans
-    (see the module docstring). Fragments come grouped by strategy and box shape, not in draw
-    order: the depth stage does not depend on fragment order."""
+    """Exact rasterization of non-degenerate triangles: those spanning at most ROWS_MAX rows by
+    ``rasterize_rows``, taller ones by ``rasterize_spans`` (see the module docstring).
+    Fragments come grouped by strategy and row, not in draw order: the depth stage does not
+    depend on fragment order."""
     parts = rasterize_parts(tris, size, rule)
     if len(parts) == 1:
         return parts[0]

@@ -1,18 +1,19 @@
 """``render``: runs the stages in order, caches what did not change, and builds the Frame.
 
 Read the stages in order: vertex.py, clip.py, project.py, rasterize.py, depth.py, shade.py,
-output.py. This file only wires them together:
+output.py. This file wires them together, and holds the interpolate stage:
 
-    vertex -> clip -> project -> rasterize + depth (in chunks) -> interpolate -> lighting -> shade
+    vertex -> clip -> project -> rasterize + depth (in passes over batches, the back faces last
+    through hierarchical z: ``_rasterize_and_resolve``) -> interpolate -> lighting -> shade
     -> output
 
 The stage cache. Every stage's output is stored with a key made of exactly the inputs it depends
 on (meshes and their versions, camera, size, options, lights, materials...). When the key is
 unchanged the stored output is reused and the stage record says ``skipped='cached: ...'``. So a
 k_s slider re-runs ``shade`` and ``output`` only; moving a light re-runs ``lighting`` too (the
-G-buffer — visible face, position and normal per pixel — is kept: deferred shading). The cache lives on the
-Scene object (the last two keys per stage), so separate scenes (e.g. separate app sessions) never
-share.
+G-buffer — visible face, position and normal per pixel — is kept: deferred shading). The cache
+lives on the Scene object (the last two keys per stage), so separate scenes (e.g. separate app
+sessions) never share.
 """
 from __future__ import annotations
 
