@@ -370,8 +370,8 @@ class GBuffer:
       ``front`` (P,) bool front-facing on screen;
     - ``position``, ``normal`` (P, 3) world space (normal interpolated, unit, 0 if the
       interpolated normal vanishes), in the shading precision (float64 or float32). The fast
-      path stores them component-major, (3, P), and these are transposed views of that storage;
-      ``position_cm`` / ``normal_cm`` give the (3, P) arrays themselves.
+      path stores them component-major, (3, P), and these are transposed views of that storage
+      (``position.T`` is the contiguous (3, P) array).
     - ``bary`` (P, 3) float64 perspective-correct barycentrics in the ORIGINAL face and
       ``depth`` (P,) float64 window depth: shading needs neither, so the fast path computes them
       only when first read (the Frame's bary / depth buffers, ``explain``).
@@ -397,14 +397,6 @@ class GBuffer:
     def depth(self) -> np.ndarray:
         self._fill()
         return self._depth
-
-    @property
-    def position_cm(self) -> np.ndarray:
-        return np.ascontiguousarray(self.position.T)
-
-    @property
-    def normal_cm(self) -> np.ndarray:
-        return np.ascontiguousarray(self.normal.T)
 
 
 def triangle_data(keys, faces, proj, subs, clipped_face):
@@ -533,6 +525,7 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
     inv_w = proj.inv_w.astype(dtype)
     P = [np.ascontiguousarray(vert.world[:, c], dtype=dtype) for c in range(3)]
     N = [np.ascontiguousarray(vert.normal[:, c], dtype=dtype) for c in range(3)]
+
     def block(sl):
         """One block of pixels (cache-sized temporaries)."""
         idx = sel[sl]
