@@ -375,13 +375,18 @@ class GBuffer:
     - ``bary`` (P, 3) float64 perspective-correct barycentrics in the ORIGINAL face and
       ``depth`` (P,) float64 window depth: shading needs neither, so the fast path computes them
       only when first read (the Frame's bary / depth buffers, ``explain``).
+    - ``weights`` (P, 3) the same barycentrics in the shading precision, as the fast path
+      computed them on the way to position and normal (a transposed view of (3, P)), for
+      Gouraud's interpolation of vertex colours; None on the readable path (use ``bary``).
     """
 
-    def __init__(self, pix, face, front, position, normal, bary=None, depth=None, lazy=None):
+    def __init__(self, pix, face, front, position, normal, bary=None, depth=None, lazy=None,
+                 weights=None):
         self.pix, self.face, self.front = pix, face, front
         self.position, self.normal = position, normal
         self._bary, self._depth, self._lazy = bary, depth, lazy
-        _readonly(pix, face, front, position, normal)
+        self.weights = weights
+        _readonly(*(a for a in (pix, face, front, position, normal, weights) if a is not None))
 
     def _fill(self):
         if self._bary is None:
@@ -430,6 +435,16 @@ def blocks(n: int, size: int = BLOCK):
     """Slices covering range(n) in blocks of ``size``: per-pixel stages work block by block so
     their temporaries stay in cache (a Python loop over blocks, never over pixels)."""
     return [slice(a, min(a + size, n)) for a in range(0, n, size)]
+
+
+def _interpolate_sites(b: np.ndarray, values: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """sum_k b[:, k] * values[f[:, k]] for a scalar per site: ``b`` (N, 3) weights, ``values``
+    (S,), ``f`` (N, 3) site ids -> (N,). One component at a time (columns of component-major
+    arrays are contiguous)."""
+    out = values.take(f[:, 0]) * b[:, 0]
+    out += values.take(f[:, 1]) * b[:, 1]
+    out += values.take(f[:, 2]) * b[:, 2]
+    return out
 
 
 def interpolate3(b: np.ndarray, values: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -515,6 +530,7 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
     face = raster.winner[pix] // MAX_SUB
     position = np.empty((3, n), dtype)
     normal = np.empty((3, n), dtype)
+    weights = np.empty((3, n), dtype)
     clipped_px = raster.flags["clipped"].take(face)
     simple = np.flatnonzero(~clipped_px) if clipped_px.any() else None
     sel = np.arange(n) if simple is None else simple
@@ -548,6 +564,7 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
             q[k] *= inv
             if not ok.all():                      # a degenerate triangle: any weights summing to 1
                 q[k][~ok] = 1 / 3
+            weights[k, dst] = q[k]
 
         def interp(a):
             v = a.take(fk[0]) * q[0]
@@ -572,16 +589,28 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
         g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix[other])
         position[:, other] = g.position.T
         normal[:, other] = g.normal.T
+        weights[:, other] = g.bary.T
 
     def bary_depth():
         g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
         return g.bary, g.depth
 
     return GBuffer(pix, face, ~raster.flags["back"].take(face), position.T, normal.T,
-                   lazy=bary_depth)
+                   lazy=bary_depth, weights=weights.T)
 
 
 # ---------------------------------------------------------------------------------------------
+def _distinct(ids: np.ndarray, n: int):
+    """``np.unique(ids, return_inverse=True)`` for small non-negative integers (< n), without
+    sorting: mark the values present, number them by a cumulative sum. O(n + len(ids)) — at
+    512x512 the sort made Gouraud's site set cost ~40 ms. Returns (sorted distinct values,
+    index of each element's value among them, shaped like ``ids``)."""
+    present = np.zeros(n, dtype=bool)
+    present[ids.reshape(-1)] = True
+    slot = np.cumsum(present) - 1
+    return np.flatnonzero(present), slot.take(ids)
+
+
 def _camera_forward(camera: Camera):
     d = np.subtract(camera.target, camera.eye)
     return d / np.linalg.norm(d)
@@ -647,24 +676,29 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
         flip = (~g.front[sel]) if two_sided else np.zeros(count, dtype=bool)
         if mode == "phong" or (mode == "flat" and flat_per_pixel):
             P = g.position[sel]
-            n = g.normal[sel] if mode == "phong" else vert.face_normals(g.face[sel])
+            if mode == "phong":
+                n = g.normal[sel]
+            else:   # VTK's flat: the face normal at every pixel, computed once per visible face
+                faces, inv = _distinct(g.face[sel], len(vert.faces))
+                fn = np.ascontiguousarray(vert.face_normals(faces).T, dtype=g.normal.dtype)
+                n = np.stack([fn[c].take(inv) for c in range(3)]).T
             if flip.any():   # flip component-major: (3, N) rows times the sign
                 n = (np.ascontiguousarray(n.T) * np.where(flip, -1.0, 1.0).astype(n.dtype)).T
             grp = SiteGroup(sel, "pixel", P, n, camera.eye, forward)
         elif mode == "flat":
             # One colour per face: light each visible face (and side) once, at its centroid.
-            uniq, inv = np.unique(g.face[sel] * 2 + flip, return_inverse=True)
+            uniq, inv = _distinct(g.face[sel] * 2 + flip, 2 * len(vert.faces))
             faces, back = uniq // 2, (uniq % 2).astype(bool)
             P = vert.world[vert.faces[faces]].mean(axis=1)
             n = vert.face_normals(faces) * np.where(back, -1.0, 1.0)[:, None]
             grp = SiteGroup(sel, "face", P, n, camera.eye, forward, index=inv)
         else:  # gouraud: light the vertices of the visible faces only
-            fv = vert.faces[g.face[sel]]
-            uv, inv = np.unique(fv, return_inverse=True)
+            fv = _face_vertices(vert.faces, g.face[sel])          # (3, S) vertex ids
+            uv, inv = _distinct(fv, len(vert.world))
             P = vert.world[uv]
+            w = g.bary if g.weights is None else g.weights
             grp = SiteGroup(sel, "vertex", P, vert.normal[uv], camera.eye, forward,
-                            index=inv.reshape(fv.shape), bary=g.bary[sel].astype(dtype),
-                            flip=flip)
+                            index=inv.T, bary=np.asarray(w[sel], dtype=dtype), flip=flip)
         if not custom:
             grp.front = shade.light_factors(grp.P, grp.n, camera.eye, forward, lights,
                                             spec_model, dtype)
@@ -711,15 +745,27 @@ def _combine(mode, groups, g: GBuffer, vert, lights, materials, Ia, fns, specula
             if grp.kind == "pixel":
                 return t_front
             if grp.kind == "face":
+                if isinstance(t_front, shade.ScaledColor):
+                    return shade.ScaledColor(t_front.scale.take(grp.index), t_front.rgb)
                 return t_front[grp.index]
+            if isinstance(t_front, shade.ScaledColor):   # interpolate the scalar field only
+                s = _interpolate_sites(grp.bary, t_front.scale, grp.index)
+                if t_back is not None:
+                    f = grp.flip
+                    s[f] = _interpolate_sites(grp.bary[f], t_back.scale, grp.index[f])
+                return shade.ScaledColor(s, t_front.rgb)
             val = interpolate3(grp.bary, t_front, grp.index)
             if t_back is not None:
                 f = grp.flip
                 val[f] = interpolate3(grp.bary[f], t_back, grp.index[f])
             return val
 
-        terms["ambient"][grp.sel] = to_pixels(np.asarray(front["ambient"]),
-                                              None if back is None else back["ambient"])
+        amb = np.asarray(front["ambient"])
+        if amb.strides[0] == 0 and (back is None or np.asarray(back["ambient"]).strides[0] == 0
+                                    and np.array_equal(back["ambient"][0], amb[0])):
+            terms["ambient"][grp.sel] = amb[0]   # one constant: interpolating it changes nothing
+        else:
+            terms["ambient"][grp.sel] = to_pixels(amb, None if back is None else back["ambient"])
         whole = isinstance(grp.sel, slice)       # this group is every visible pixel
         for key in ("diffuse", "specular"):
             for i, t in enumerate(front[key]):
