@@ -47,12 +47,9 @@ class DepthBuffer:
         self.best = np.full(n_pixels, EMPTY if z_test else -1, dtype=np.int64)
         self.coverage = np.zeros(n_pixels, dtype=np.int64)
 
-    def add(self, pix: np.ndarray, z: np.ndarray, draw_key: np.ndarray) -> None:
-        """``pix`` (N,) int64 pixel index; ``z`` (N,) float64 in [0, 1]; ``draw_key`` (N,) int64."""
-        self.add_packed(pix, self.pack(z, draw_key))
-
     def pack(self, z: np.ndarray, draw_key: np.ndarray) -> np.ndarray:
-        """The (N,) int64 key that ``add_packed`` resolves: quantised depth in the high bits and
+        """``z`` (N,) float64 window depth in [0, 1] and ``draw_key`` (N,) int64 of fragments ->
+        the (N,) int64 key that ``add_packed`` resolves: quantised depth in the high bits and
         the (flipped) draw key in the low bits — or the draw key alone without a z test. Pure
         arithmetic on the fragments of one piece."""
         if not self.z_test:
@@ -63,9 +60,10 @@ class DepthBuffer:
         return zq
 
     def add_packed(self, pix: np.ndarray, key: np.ndarray) -> None:
-        """Merge fragments (keys from ``pack``) into the buffer: keep the smallest key per pixel
-        (z test) or the largest draw key (minimal: last drawn). Order-independent, so pieces
-        may arrive in any order."""
+        """Merge fragments — ``pix`` (N,) int64 top-down pixel index, ``key`` (N,) from ``pack``
+        — into the buffer: keep the smallest key per pixel (z test) or the largest draw key
+        (minimal: last drawn), and count them. Order-independent: pieces may come in any
+        order."""
         # ufunc.at with matching dtypes: ~5x faster than a bincount over the whole image per
         # piece (measured here: 0.05 vs 0.25 ms for 27k fragments at 512x512).
         np.add.at(self.coverage, pix, 1)

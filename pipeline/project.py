@@ -148,20 +148,33 @@ def signed_area2(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
             - (X[:, 2] - X[:, 0]) * (Y[:, 1] - Y[:, 0]))
 
 
+def bounding_boxes(tris: RasterTriangles, size: tuple[int, int] | None = None):
+    """(i0, i1, j0, j1) (T,) int64: first and last pixel column and row (GL rows, y up) whose
+    centre lies in each triangle's bounding box; clipped to the image when ``size`` (width,
+    height) is given (then i0 > i1 or j0 > j1 means no centre inside the image)."""
+    i0 = -((-min3(tris.X)) >> SUBPIXEL_BITS)      # >> floors, like // 256
+    i1 = max3(tris.X) >> SUBPIXEL_BITS
+    j0 = -((-min3(tris.Y)) >> SUBPIXEL_BITS)
+    j1 = max3(tris.Y) >> SUBPIXEL_BITS
+    if size is not None:
+        width, height = size
+        np.maximum(i0, 0, out=i0)
+        np.minimum(i1, width - 1, out=i1)
+        np.maximum(j0, 0, out=j0)
+        np.minimum(j1, height - 1, out=j1)
+    return i0, i1, j0, j1
+
+
 def setup_triangles(tris: RasterTriangles, size: tuple[int, int], cull_backfaces: bool):
     """Classify triangles: returns (keep, degenerate, culled, outside) boolean masks (T,) and
     ``box`` (T,) int64, the number of pixel centres in each clipped bounding box.
 
     ``outside``: the bounding box holds no pixel centre of the viewport, so the triangle can cover
     nothing (off-screen, or small enough to fall between pixel centres)."""
-    width, height = size
     degenerate = tris.area2 == 0
     culled = (tris.area2 < 0) if cull_backfaces else np.zeros(len(tris), dtype=bool)
     # Smallest / largest pixel column and row whose centre can lie inside the bounding box.
-    i0 = np.maximum(-((-min3(tris.X)) >> SUBPIXEL_BITS), 0)   # >> floors, like // 256
-    i1 = np.minimum(max3(tris.X) >> SUBPIXEL_BITS, width - 1)
-    j0 = np.maximum(-((-min3(tris.Y)) >> SUBPIXEL_BITS), 0)
-    j1 = np.minimum(max3(tris.Y) >> SUBPIXEL_BITS, height - 1)
+    i0, i1, j0, j1 = bounding_boxes(tris, size)
     outside = (i0 > i1) | (j0 > j1)
     keep = ~(degenerate | culled | outside)
     # Pixel centres in the bounding box: an upper bound on the fragments (for chunking).

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .project import SUBPIXEL, SUBPIXEL_BITS, RasterTriangles, max3, min3
+from .project import SUBPIXEL, SUBPIXEL_BITS, RasterTriangles, bounding_boxes
 
 TIE_RULES = ("top-left", "bottom-left")
 #: Triangles spanning at most this many pixel rows go to ``rasterize_rows`` (one loop step per
@@ -116,16 +116,6 @@ def rasterize(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-lef
     return Fragments(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("pix", "tri", "z")))
 
 
-def bounding_boxes(tris: RasterTriangles):
-    """(i0, i1, j0, j1) (T,) int64: first and last pixel column and row (GL rows, y up) whose
-    centre lies in each triangle's bounding box — not clipped to the image."""
-    i0 = -((-min3(tris.X)) >> SUBPIXEL_BITS)      # >> floors, like // 256
-    i1 = max3(tris.X) >> SUBPIXEL_BITS
-    j0 = -((-min3(tris.Y)) >> SUBPIXEL_BITS)
-    j1 = max3(tris.Y) >> SUBPIXEL_BITS
-    return i0, i1, j0, j1
-
-
 def rasterize_parts(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left",
                     keep: np.ndarray | None = None):
     """``rasterize`` as a list of Fragments (one per strategy), to skip the concatenation.
@@ -156,6 +146,20 @@ def _depth_at_origin(tris: RasterTriangles):
     whichever made it."""
     z0, zx, zy = depth_planes(tris)
     return z0 - zx * tris.fx[:, 0] - zy * tris.fy[:, 0], zx, zy
+
+
+def _emit_spans(lo, length, j, z_row, z_step, tri, width, height) -> Fragments:
+    """The pixels of (triangle, row) spans — both strategies end here. Per span (S,): first
+    column ``lo`` (float, an integer value), ``length`` int64 (0 = empty), GL row ``j``,
+    depth ``z_row`` at column 0 of that row, depth step ``z_step`` per column, triangle index
+    ``tri``. One repeat gives each fragment its span; no loop."""
+    n = int(length.sum())
+    start = np.cumsum(length) - length
+    pr = np.repeat(np.arange(len(length)), length)                # span of each fragment
+    i = np.arange(n, dtype=np.int64) - (start - lo.astype(np.int64)).take(pr)
+    pix = ((height - 1 - j) * width).take(pr) + i                 # top-down row of GL row j
+    z = np.clip(z_row.take(pr) + z_step.take(pr) * i, 0.0, 1.0)
+    return Fragments(pix=pix, tri=tri.take(pr), z=z)
 
 
 def rasterize_rows(tris: RasterTriangles, size, rule="top-left", ids=None) -> Fragments:
@@ -228,7 +232,7 @@ def rasterize_rows(tris: RasterTriangles, size, rule="top-left", ids=None) -> Fr
         np.divide(q, a[:n], out=q)                 # exact: see rasterize_spans
         return rounding(q, out=q)
 
-    out_pix, out_tri, out_z = [], [], []
+    out = []
     for step, n in enumerate(n_at):
         n = int(n)
         j = j0[:n] + step
@@ -242,20 +246,12 @@ def rasterize_rows(tris: RasterTriangles, size, rule="top-left", ids=None) -> Fr
         hi -= lo
         hi += 1
         length = np.maximum(hi, 0).astype(np.int64)
-        total = int(length.sum())
-        if total == 0:
-            continue
-        # Emit the pixels of every span: one repeat for the fragment -> triangle index.
-        pr = np.repeat(np.arange(n), length)
-        start = np.cumsum(length) - length
-        i = np.arange(total, dtype=np.int64) - (start - lo.astype(np.int64)).take(pr)
-        out_pix.append(((height - 1 - j) * width).take(pr) + i)   # top-down row of GL row j
-        out_tri.append(tri_of.take(pr))
-        z_row = zO[:n] + zy[:n] * Yp
-        out_z.append(np.clip(z_row.take(pr) + zx256.take(pr) * i, 0.0, 1.0))
-    if not out_pix:
+        if length.any():
+            out.append(_emit_spans(lo, length, j, zO[:n] + zy[:n] * Yp, zx256[:n], tri_of[:n],
+                                   width, height))
+    if not out:
         return Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
-    return Fragments(np.concatenate(out_pix), np.concatenate(out_tri), np.concatenate(out_z))
+    return Fragments(*(np.concatenate([getattr(f, k) for f in out]) for k in ("pix", "tri", "z")))
 
 
 def rasterize_spans(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left") -> Fragments:
@@ -299,22 +295,11 @@ def rasterize_spans(tris: RasterTriangles, size: tuple[int, int], rule: str = "t
     blocked = (ar == 0) & (s > 0)                                       # a horizontal edge fails
     empty = blocked[0] | blocked[1] | blocked[2] | (hi < lo)
     length = np.where(empty, 0, hi - lo + 1).astype(np.int64)
-    lo = lo.astype(np.int64)
-
-    # Emit the pixels of every span: one repeat for the fragment -> pair index, no loop.
-    n = int(length.sum())
-    start = np.cumsum(length) - length
-    pr = np.repeat(np.arange(len(t)), length)                           # pair of each fragment
-    i = np.arange(n, dtype=np.int64) - (start - lo).take(pr)
-    row_base = (height - 1 - j) * width                             # top-down row of GL row j
-    tri = t.take(pr)
-    pix = row_base.take(pr) + i
     # Depth: the plane at each row's start (per pair), then its x-slope per pixel — the same
     # expression as ``rasterize_rows``, so both strategies give bit-identical depths.
     zO, zx, zy = _depth_at_origin(tris)
-    z_row = zO.take(t) + zy.take(t) * Yp
-    z = z_row.take(pr) + (zx * SUBPIXEL).take(tri) * i
-    return Fragments(pix=pix, tri=tri, z=np.clip(z, 0.0, 1.0))
+    return _emit_spans(lo, length, j, zO.take(t) + zy.take(t) * Yp,
+                       (zx * SUBPIXEL).take(t), t, width, height)
 
 
 def rasterize_bbox(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left",

@@ -27,9 +27,9 @@ from . import output, shade, stages
 from .clip import MAX_SUB, run_clip
 from .depth import DepthBuffer, depth_test_lequal, resolve_in_order
 from .frame import Frame, StageRecord
-from .project import (SUBPIXEL, RasterTriangles, component_major, min3, project_points,
-                      run_project, setup_triangles, signed_area2, unsnapped)
-from .rasterize import (TIE_RULES, bounding_boxes, depth_planes, owns_edge,
+from .project import (SUBPIXEL, RasterTriangles, bounding_boxes, component_major, min3,
+                      project_points, run_project, setup_triangles, signed_area2, unsnapped)
+from .rasterize import (TIE_RULES, depth_planes, owns_edge,
                         rasterize_bbox, rasterize_parts, screen_barycentrics)
 from .scene import MAX_IMAGE_SIDE, Camera, Scene
 from .vertex import normalize, run_vertex
@@ -303,11 +303,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
 
         def second_pass(ids):
             tris = gather(ids)
-            i0, i1, j0, j1 = bounding_boxes(tris)
-            np.clip(i0, 0, width - 1, out=i0)
-            np.clip(i1, 0, width - 1, out=i1)
-            np.clip(j0, 0, height - 1, out=j0)
-            np.clip(j1, 0, height - 1, out=j1)
+            i0, i1, j0, j1 = bounding_boxes(tris, size)
             _, zx, zy = depth_planes(tris)
             # A covered pixel centre lies within half a sub-pixel unit (per axis) of the
             # unsnapped triangle, where depth >= the smallest vertex depth: bound the

@@ -4,7 +4,7 @@ import pytest
 
 from explorer.scenes import build_scene, cube_mesh, icosphere, quad_mesh, translation
 from pipeline import Camera, DirectionalLight, Material, Mesh, PointLight, Scene, render
-from pipeline.project import RasterTriangles, signed_area2
+from pipeline.project import RasterTriangles, bounding_boxes, signed_area2
 from pipeline.rasterize import rasterize, rasterize_bbox
 from slow_reference import slow_render
 
@@ -340,9 +340,9 @@ def test_row_and_span_strategies_equal_the_readable_rasterizer(rule):
     m = len(X)
     tris = RasterTriangles(X, Y, rng.random((m, 3)), None, np.arange(m), area,
                            X + rng.uniform(-0.5, 0.5, (m, 3)), Y + rng.uniform(-0.5, 0.5, (m, 3)))
-    _, _, j0, j1 = R.bounding_boxes(tris)
+    _, _, j0, j1 = bounding_boxes(tris)
     rows = np.minimum(j1, size[1] - 1) - np.maximum(j0, 0) + 1
-    border = (R.bounding_boxes(tris)[0] < 0) & (rows > 0)
+    border = (bounding_boxes(tris)[0] < 0) & (rows > 0)
     assert (rows > R.ROWS_MAX).sum() > 100 and border.sum() > 100 and (area < 0).sum() > m / 3
     slow = _fragment_set(rasterize_bbox(tris, size, rule))
     fast = _fragment_set(rasterize(tris, size, rule))
