@@ -46,7 +46,7 @@ SETUP_TRIANGLES = 1 << 16
 HIERARCHICAL_Z = True
 #: ... when there are at least this many back faces: below, the second pass and the tiles cost
 #: more than they save (measured 2026-12-13, 512x512: -2.4 ms with 1.1k back faces, +3.3 ms
-#: with 3.8k, `explorer bench --quick`, "price of every skip").
+#: with 3.8k: `explorer bench --quick`, "price of every skip", with this threshold at 0).
 HZ_MIN_BACK_FACES = 2048
 #: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
 BLOCK = 1 << 15
