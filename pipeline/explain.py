@@ -87,7 +87,7 @@ def _fragments_at(frame, px, py):
     from .render import _simple_triangles, _window_cm  # the same gathering the render used
 
     vert, proj, raster, fns = frame._vert, frame._proj, frame._raster, frame._fns
-    tris = [_simple_triangles(vert.faces, proj, _window_cm(proj), frame._clip.simple),
+    tris = [_simple_triangles(vert, proj, _window_cm(proj), frame._clip.simple),
             raster.subs]
     found = []
     for t in tris:

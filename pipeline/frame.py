@@ -235,12 +235,16 @@ class Frame:
 
     def rgb8(self) -> np.ndarray:
         """(H, W, 3) uint8: the colour clamped and rounded half up (not truncated). Built from
-        the visible pixels directly (no float image); read-only, computed once."""
+        the visible pixels directly (no float image); read-only, computed once. A view with a
+        pixel stride of 4 bytes (``np.ascontiguousarray`` gives packed rows if needed)."""
         def make():
-            img = np.empty((self.width * self.height, 3), dtype=np.uint8)
-            img[:] = output.to_rgb8(self.background)
-            img[self._g.pix] = output.to_rgb8(self._pixel_color)
-            return img.reshape(self.height, self.width, 3)
+            # Filled as one little-endian RGBX word per pixel (output.pack_rgb8); the result is
+            # the (H, W, 3) view of its first three bytes (pixel stride 4).
+            bg = output.to_rgb8(self.background).astype(np.uint32)
+            img = np.full(self.width * self.height, bg[0] | bg[1] << 8 | bg[2] << 16,
+                          dtype="<u4")
+            img[self._g.pix] = output.pack_rgb8(self._pixel_color)
+            return img.view(np.uint8).reshape(self.height, self.width, 4)[..., :3]
         return self._lazy("rgb8", make)
 
     def stage(self, name: str) -> StageRecord:

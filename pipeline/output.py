@@ -14,6 +14,25 @@ def to_rgb8(color: np.ndarray) -> np.ndarray:
     return np.floor(np.clip(color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
+def pack_rgb8(color: np.ndarray) -> np.ndarray:
+    """(N, 3) float in [0, 1] (already clamped) -> (N,) little-endian uint32 with R, G, B in
+    bytes 0, 1, 2 (byte 3 zero), rounded half up exactly as ``to_rgb8``: c * 255 + 0.5 is at
+    least 0.5, so the integer conversion's truncation is the floor. One 4-byte word per pixel
+    lets an image be filled with one 1-D scatter instead of a scatter of 3-byte rows (~3x
+    faster at 512x512)."""
+    out = None
+    for c in range(3):
+        v = color[:, c] * 255.0
+        v += 0.5
+        word = v.astype("<u4")
+        if out is None:
+            out = word
+        else:
+            word <<= 8 * c
+            out |= word
+    return out if out is not None else np.zeros(0, "<u4")
+
+
 def face_palette(face: np.ndarray) -> np.ndarray:
     """A distinct, stable colour per face id: (N,) int -> (N, 3) float64 in [0, 1].
     Hues step by the golden ratio so neighbouring ids differ strongly (used to show draw order

@@ -50,6 +50,9 @@ HIERARCHICAL_Z = True
 HZ_MIN_BACK_FACES = 2048
 #: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
 BLOCK = 1 << 15
+#: MAX_SUB = 2**SUB_SHIFT: a draw key's face is key >> SUB_SHIFT (a shift, not an int64 division).
+SUB_SHIFT = MAX_SUB.bit_length() - 1
+assert MAX_SUB == 1 << SUB_SHIFT
 
 
 # ---------------------------------------------------------------------------------------------
@@ -125,11 +128,11 @@ class RasterOut:
         return self.drawn_coverage
 
 
-def _simple_triangles(faces, proj, window_cm, ids) -> RasterTriangles:
+def _simple_triangles(vert, proj, window_cm, ids) -> RasterTriangles:
     """RasterTriangles of unclipped faces ``ids`` (a slice or an index array), gathered
     component-major from the per-vertex projection (``window_cm``: (fx, fy, z) per vertex,
     (V,) each, from ``_window_cm``)."""
-    f = _face_vertices(faces, ids)
+    f = _face_vertices(vert, ids)
     X, Y = component_major(proj.X, f), component_major(proj.Y, f)
     fx, fy, z = (component_major(a, f) for a in window_cm)
     key = (ids * MAX_SUB if not isinstance(ids, slice)
@@ -162,12 +165,13 @@ def _chunks(n, weights, max_n, max_weight):
         start = end
 
 
-def _face_vertices(faces, ids) -> np.ndarray:
-    """(3, n) int64 vertex ids of faces ``ids`` (a slice or an index array) from (F, 3) faces,
+def _face_vertices(vert, ids) -> np.ndarray:
+    """(3, n) int64 vertex ids of faces ``ids`` (a slice or an index array), each row
     contiguous: the index of several ``component_major`` gathers (a strided index would be
-    copied by every one of them). Per batch only: no (3, F) copy of all faces."""
-    rows_ = faces[ids] if isinstance(ids, slice) else np.take(faces, ids, axis=0)
-    return np.ascontiguousarray(rows_.T)
+    copied by every one of them). A slice is a view of ``vert.faces_cm``."""
+    if isinstance(ids, slice):
+        return vert.faces_cm[:, ids]
+    return vert.faces_cm.take(ids, axis=1)
 
 
 def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, fns, readable,
@@ -210,7 +214,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     def setup(ids):
         """(marks, ids to draw now, their box sizes, ids of deferred back faces, their box
         sizes)."""
-        f = _face_vertices(vert.faces, ids)
+        f = _face_vertices(vert, ids)
         if isinstance(ids, slice):
             ids = np.arange(ids.start, ids.stop, dtype=np.int64)
         X, Y = component_major(proj.X, f), component_major(proj.Y, f)
@@ -260,7 +264,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
 
     def gather(piece):
         return (piece if isinstance(piece, RasterTriangles)
-                else _simple_triangles(vert.faces, proj, window_cm, piece))
+                else _simple_triangles(vert, proj, window_cm, piece))
 
     def draw(piece, keep=None):
         """Rasterize one piece and pack its depth keys."""
@@ -523,13 +527,19 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
     """
     width, height = size
     n = len(pix)
-    face = raster.winner[pix] // MAX_SUB
+    face = raster.winner.take(pix) >> SUB_SHIFT     # draw key -> face (MAX_SUB is 2^SUB_SHIFT)
     position = np.empty((3, n), dtype)
     normal = np.empty((3, n), dtype)
     weights = np.empty((3, n), dtype)
     clipped_px = raster.flags["clipped"].take(face)
     simple = np.flatnonzero(~clipped_px) if clipped_px.any() else None
     sel = np.arange(n) if simple is None else simple
+    # Pixel centres (column, GL row) in dtype. ``pix`` is sorted, so each pixel's top-down row
+    # comes from the number of visible pixels per row (an int64 division per pixel costs more).
+    per_row = np.count_nonzero((raster.winner >= 0).reshape(height, width), axis=1)
+    top_row = np.repeat(np.arange(height), per_row)
+    cols = (pix - top_row * width).astype(dtype)
+    rows_ = (height - 1 - top_row).astype(dtype)
     # Per vertex, component-major, in dtype: window x, y relative to pixel centres (pixels),
     # 1/w, world position and normal.
     wx = (proj.window[:, 0] - 0.5).astype(dtype)
@@ -537,46 +547,56 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
     inv_w = proj.inv_w.astype(dtype)
     P = [np.ascontiguousarray(vert.world[:, c], dtype=dtype) for c in range(3)]
     N = [np.ascontiguousarray(vert.normal[:, c], dtype=dtype) for c in range(3)]
+    tiny = np.finfo(dtype).tiny
 
     def block(sl):
         """One block of pixels (cache-sized temporaries)."""
         idx = sel[sl]
         dst = sl if simple is None else idx       # all pixels simple: write slices, no scatter
-        p = pix.take(idx)
-        fa = face.take(idx)
-        fk = list(_face_vertices(vert.faces, fa))    # vertex k of each pixel's face, (B,) rows
-        col = (p % width).astype(dtype)
-        row = (height - 1 - p // width).astype(dtype)
+        fk = list(_face_vertices(vert, face.take(idx)))  # vertex k of each pixel's face, (B,)
+        col, row = cols.take(idx), rows_.take(idx)
         dx = [wx.take(f) - col for f in fk]
         dy = [wy.take(f) - row for f in fk]
-        q = [dx[1] * dy[2] - dy[1] * dx[2], dx[2] * dy[0] - dy[2] * dx[0],
-             dx[0] * dy[1] - dy[0] * dx[1]]
+        q = []
         for k in range(3):
-            q[k] *= inv_w.take(fk[k])
-        total = q[0] + q[1] + q[2]
-        ok = total != 0
-        inv = np.divide(1.0, total, out=np.zeros_like(total), where=ok)
+            a, b = (k + 1) % 3, (k + 2) % 3
+            qk = dx[a] * dy[b]
+            qk -= dy[a] * dx[b]
+            qk *= inv_w.take(fk[k])
+            q.append(qk)
+        total = q[0] + q[1]
+        total += q[2]
+        with np.errstate(divide="ignore"):
+            inv = np.divide(1.0, total, out=total)
+        w = [np.multiply(qk, inv, out=qk) for qk in q]
+        if not np.isfinite(inv).all():            # a degenerate triangle: any weights summing to 1
+            bad = ~np.isfinite(inv)
+            for wk in w:
+                wk[bad] = 1 / 3
         for k in range(3):
-            q[k] *= inv
-            if not ok.all():                      # a degenerate triangle: any weights summing to 1
-                q[k][~ok] = 1 / 3
-            weights[k, dst] = q[k]
+            weights[k, dst] = w[k]
 
         def interp(a):
-            v = a.take(fk[0]) * q[0]
-            v += a.take(fk[1]) * q[1]
-            v += a.take(fk[2]) * q[2]
+            v = a.take(fk[0]) * w[0]
+            v += a.take(fk[1]) * w[1]
+            v += a.take(fk[2]) * w[2]
             return v
 
         for c in range(3):
             position[c, dst] = interp(P[c])
-        nx, ny, nz = (interp(N[c]) for c in range(3))
-        length = np.sqrt(nx * nx + ny * ny + nz * nz)
-        inv = np.divide(1.0, length, out=np.zeros_like(length), where=length > 0)
-        for c, v in enumerate((nx, ny, nz)):
-            np.multiply(v, inv, out=normal[c, dst] if simple is None else v)
-            if simple is not None:
-                normal[c, dst] = v
+        nv = [interp(N[c]) for c in range(3)]
+        # 1 / |n|, and 0 for a vanishing normal: a zero vector times a finite number stays 0.
+        length = nv[0] * nv[0]
+        length += nv[1] * nv[1]
+        length += nv[2] * nv[2]
+        np.sqrt(length, out=length)
+        np.maximum(length, tiny, out=length)
+        inv = np.divide(1.0, length, out=length)
+        for c, v in enumerate(nv):
+            if simple is None:
+                np.multiply(v, inv, out=normal[c, dst])
+            else:
+                normal[c, dst] = v * inv
 
     for sl in blocks(len(sel)):
         block(sl)
@@ -689,7 +709,7 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
             n = vert.face_normals(faces) * np.where(back, -1.0, 1.0)[:, None]
             grp = SiteGroup(sel, "face", P, n, camera.eye, forward, index=inv)
         else:  # gouraud: light the vertices of the visible faces only
-            fv = _face_vertices(vert.faces, g.face[sel])          # (3, S) vertex ids
+            fv = _face_vertices(vert, g.face[sel])          # (3, S) vertex ids
             uv, inv = _distinct(fv, len(vert.world))
             P = vert.world[uv]
             w = g.bary if g.weights is None else g.weights

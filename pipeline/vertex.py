@@ -11,6 +11,7 @@ light or material change never re-runs this stage.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -27,7 +28,7 @@ class VertexOut:
     - ``face_offsets`` (M + 1,) int64: faces of mesh i are ids face_offsets[i] .. [i+1] - 1;
       ``mesh_of(ids)`` gives the mesh index of faces (computed, not stored per face).
     ``face_normals(ids)`` gives unit geometric normals of faces on demand (only flat shading
-    needs them, and only for visible faces).
+    needs them, and only for visible faces). ``faces_cm`` is ``faces`` component-major.
     """
 
     world: np.ndarray
@@ -35,6 +36,13 @@ class VertexOut:
     clip: np.ndarray
     faces: np.ndarray
     face_offsets: np.ndarray
+
+    @cached_property
+    def faces_cm(self) -> np.ndarray:
+        """(3, F) int64 contiguous: row k holds vertex k of every face. Gathering the vertex ids
+        of many faces from it is three 1-D gathers (~4x faster than gathering (F, 3) rows and
+        transposing); made once per geometry."""
+        return np.ascontiguousarray(self.faces.T)
 
     def mesh_of(self, ids) -> np.ndarray:
         """Index of the mesh each face id belongs to (same shape as ``ids``, int64)."""
