@@ -123,6 +123,11 @@ def run_clip(clip: np.ndarray, faces: np.ndarray) -> ClipOut:
     # when the AND of its vertices' codes has that bit; it needs clipping when the OR of its
     # clip-plane codes is non-zero. One byte per vertex, three gathers per face.
     frustum_code, clip_code = outcodes(clip)
+    if not (frustum_code.any() or clip_code.any()):     # every vertex inside: nothing to do
+        empty = np.zeros(0, dtype=np.int64)
+        return ClipOut(np.arange(nf, dtype=np.int64), np.zeros(nf, dtype=bool),
+                       np.zeros(nf, dtype=bool), np.zeros((0, 3, 4)), np.zeros((0, 3, 3)),
+                       empty, empty)
     f0, f1, f2 = (np.ascontiguousarray(faces[:, k]) for k in range(3))
     offscreen = (frustum_code.take(f0) & frustum_code.take(f1) & frustum_code.take(f2)) != 0
     all_in = (clip_code.take(f0) | clip_code.take(f1) | clip_code.take(f2)) == 0

@@ -26,8 +26,9 @@ from __future__ import annotations
 import numpy as np
 
 EMPTY = np.iinfo(np.int64).max  # "nothing drawn yet" in the z-buffer key buffer
-TILE = 4                         # pixels per side of a hierarchical-z tile (and tiles per
-                                 # side of a tile of the next level)
+TILE_BITS = 2
+TILE = 1 << TILE_BITS            # pixels per side of a hierarchical-z tile (and tiles per
+                                 # side of a tile of the next level): a power of 2
 LEVELS = 3                       # tiles of 4, 16 and 64 pixels
 
 
@@ -112,21 +113,28 @@ class DepthBuffer:
         zq = np.floor(np.clip(zmin, 0.0, 1.0) * self.depth_scale).astype(np.int64) - 1
         np.maximum(zq, 0, out=zq)
         front_key = zq << self.key_bits       # no fragment of the triangle has a smaller key
-        undecided = np.ones(len(zmin), dtype=bool)
         r0, r1 = height - 1 - j1, height - 1 - j0                # top-down rows
-        side = TILE
+        todo = np.arange(len(zmin))            # triangles not yet placed on a level
+        shift = TILE_BITS
         for tiles in levels:
-            tr0, tr1, tc0, tc1 = r0 // side, r1 // side, i0 // side, i1 // side
-            fits = undecided & (tr1 - tr0 <= 1) & (tc1 - tc0 <= 1)
+            # Tile rows and columns of the box corners (tile side 2^shift: shifts, not int64
+            # divisions); a box fits this level when it lies within 2 x 2 tiles.
+            tr0, tr1, tc0, tc1 = r0 >> shift, r1 >> shift, i0 >> shift, i1 >> shift
+            fits = (tr1 - tr0 <= 1) & (tc1 - tc0 <= 1)
             tw = tiles.shape[1]
             flat = tiles.reshape(-1)
-            m = np.maximum(np.maximum(flat.take(tr0 * tw + tc0, mode="clip"),
-                                      flat.take(tr0 * tw + tc1, mode="clip")),
-                           np.maximum(flat.take(tr1 * tw + tc0, mode="clip"),
-                                      flat.take(tr1 * tw + tc1, mode="clip")))
-            out |= fits & (m != EMPTY) & (front_key > m)
-            undecided &= ~fits
-            side *= TILE
+            top, bottom = tr0 * tw, tr1 * tw
+            m = np.maximum(np.maximum(flat.take(top + tc0, mode="clip"),
+                                      flat.take(top + tc1, mode="clip")),
+                           np.maximum(flat.take(bottom + tc0, mode="clip"),
+                                      flat.take(bottom + tc1, mode="clip")))
+            out[todo[fits & (m != EMPTY) & (front_key > m)]] = True
+            rest = np.flatnonzero(~fits)      # the larger boxes go on to the coarser level
+            if len(rest) == 0:
+                break
+            todo, r0, r1, i0, i1, front_key = (v.take(rest) for v in
+                                               (todo, r0, r1, i0, i1, front_key))
+            shift += TILE_BITS
         return out
 
     def winners(self) -> np.ndarray:

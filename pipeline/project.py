@@ -165,9 +165,11 @@ def bounding_boxes(tris: RasterTriangles, size: tuple[int, int] | None = None):
     return i0, i1, j0, j1
 
 
-def setup_triangles(tris: RasterTriangles, size: tuple[int, int], cull_backfaces: bool):
+def setup_triangles(tris: RasterTriangles, size: tuple[int, int], cull_backfaces: bool,
+                    boxes: bool = False):
     """Classify triangles: returns (keep, degenerate, culled, outside) boolean masks (T,) and
-    ``box`` (T,) int64, the number of pixel centres in each clipped bounding box.
+    ``box`` (T,) int64, the number of pixel centres in each clipped bounding box — and, with
+    ``boxes``, the clipped boxes themselves, (i0, i1, j0, j1) from ``bounding_boxes``.
 
     ``outside``: the bounding box holds no pixel centre of the viewport, so the triangle can cover
     nothing (off-screen, or small enough to fall between pixel centres)."""
@@ -179,4 +181,6 @@ def setup_triangles(tris: RasterTriangles, size: tuple[int, int], cull_backfaces
     keep = ~(degenerate | culled | outside)
     # Pixel centres in the bounding box: an upper bound on the fragments (for chunking).
     box = (np.maximum(i1 - i0 + 1, 0) * np.maximum(j1 - j0 + 1, 0))
+    if boxes:
+        return keep, degenerate, culled, outside, box, (i0, i1, j0, j1)
     return keep, degenerate, culled, outside, box

@@ -25,7 +25,7 @@ Two implementations, same answers:
   the covered x-interval exactly, then emit the run of pixels. No Python loop over triangles or
   pixels. Two arrangements of the same arithmetic, chosen per triangle by its height:
   - ``rasterize_rows`` (triangles spanning at most ROWS_MAX pixel rows: nearly all of a fine
-    mesh): triangles sorted by their number of rows, most first, so "the triangles that have a
+    mesh; in pieces of at least ROWS_MIN_TRIANGLES triangles): triangles sorted by their number of rows, most first, so "the triangles that have a
     k-th row" is a prefix of the sorted arrays. The loop runs over k (at most ROWS_MAX
     iterations), every step on contiguous slices: no per-(triangle, row) gathers at all.
   - ``rasterize_spans`` (taller triangles): all (triangle, row) pairs at once, per-triangle
@@ -40,12 +40,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .project import SUBPIXEL, SUBPIXEL_BITS, RasterTriangles, bounding_boxes
+from .project import SUBPIXEL, SUBPIXEL_BITS, RasterTriangles, bounding_boxes, take_rows
 
 TIE_RULES = ("top-left", "bottom-left")
 #: Triangles spanning at most this many pixel rows go to ``rasterize_rows`` (one loop step per
 #: row: ROWS_MAX bounds the Python-level iterations); taller ones to ``rasterize_spans``.
 ROWS_MAX = 24
+#: ... and only in pieces of at least this many triangles: below it, the fixed cost of the row
+#: loop's NumPy calls is more than what it saves (3,940 triangles: 1.14 ms by rows, 0.89 by spans).
+ROWS_MIN_TRIANGLES = 6000
 
 
 @dataclass
@@ -124,6 +127,8 @@ def rasterize_parts(tris: RasterTriangles, size: tuple[int, int], rule: str = "t
     _, _, j0, j1 = bounding_boxes(tris)
     rows = np.minimum(j1, height - 1) - np.maximum(j0, 0) + 1    # rows inside the image
     short = rows <= ROWS_MAX
+    if len(short) < ROWS_MIN_TRIANGLES:    # few triangles: the row loop's calls cost more than
+        short[:] = False                   # the spans' gathers
     tall = ~short
     if keep is not None:
         short &= keep
@@ -158,100 +163,152 @@ def _emit_spans(lo, length, j, z_row, z_step, tri, width, height) -> Fragments:
     pr = np.repeat(np.arange(len(length)), length)                # span of each fragment
     i = np.arange(n, dtype=np.int64) - (start - lo.astype(np.int64)).take(pr)
     pix = ((height - 1 - j) * width).take(pr) + i                 # top-down row of GL row j
-    z = np.clip(z_row.take(pr) + z_step.take(pr) * i, 0.0, 1.0)
+    z = z_step.take(pr) * i
+    z += z_row.take(pr)
+    np.maximum(z, 0.0, out=z)                                     # (np.clip is slower)
+    np.minimum(z, 1.0, out=z)
     return Fragments(pix=pix, tri=tri.take(pr), z=z)
+
+
+#: (clockwise?, top vertex t) -> for k = 0, 1, 2 the input vertex that becomes vertex k:
+#: counter-clockwise order, then rotated so that vertex 0 is the top one (see rasterize_rows).
+_CCW = ((0, 1, 2), (0, 2, 1))
+_ROTATE = np.array([[_CCW[cw][(t + k) % 3] for k in range(3)] for cw in (0, 1) for t in range(3)])
+
+
+def _flat(A: np.ndarray):
+    """(A as a flat array, step between vertices, step between triangles) of a (T, 3) array in
+    either layout (component-major or C-ordered), for gathering vertex k of triangle t at
+    k * step_k + t * step_t."""
+    if A.T.flags.c_contiguous:
+        return A.T.reshape(-1), A.shape[0], 1
+    return np.ascontiguousarray(A).reshape(-1), 1, 3
 
 
 def rasterize_rows(tris: RasterTriangles, size, rule="top-left", ids=None) -> Fragments:
     """Exact span rasterization of the triangles ``ids`` (all when None), row step by row step.
 
     The arithmetic is that of ``rasterize_spans`` (read its docstring first): on pixel row j
-    (Yp = 256 j) edge k reads a_k i >= c_k - dx_k Yp, a lower bound on the column i where
+    (Yp = 256 j) edge k reads a_k i >= s_k = c_k - dx_k Yp, a lower bound on the column i where
     a_k > 0 (a left edge), an upper bound where a_k < 0 (a right edge). Arranged for speed:
-    - A counter-clockwise triangle has one or two left edges and one or two right edges, so
-      its edges go to four slots L1, L2, R1, R2 (a missing second edge becomes a bound that
-      never binds): every row then takes two ceilings and two floors, without masks.
-    - A horizontal edge (a_k = 0) only matters on the pixel row it lies on, the triangle's
-      first or last row: the tie rule keeps or drops that row, here, once per triangle.
-    - The triangles are sorted by their number of rows, most first; step k handles the k-th
-      row of every triangle that has one — a prefix [:n_k] of the sorted arrays — so all
-      per-triangle values are read as contiguous slices instead of being gathered per row.
+    - Each triangle's vertices are put in counter-clockwise order and rotated so that vertex 0
+      is the top one (largest Y; of two, the one whose successor is lower). Then edge 0 (0 -> 1)
+      always goes down: a left edge; edge 2 (2 -> 0) goes up, or is the horizontal top; the
+      middle edge 1 (1 -> 2) is a second left edge (class A) or a second right edge (class B),
+      or the horizontal bottom. So each row takes exactly three bounds, known per class —
+      no masks, no per-triangle choice.
+    - A horizontal edge (a_k = 0) only matters on its own pixel row: s_k is biased by 1/2 so it
+      is never 0 there, and s_k / a_k is then -inf (no bound) where the tie rule gives the row
+      to this triangle and +inf (empty row) where not. The zero's sign makes this right for
+      both slots: +0.0 for the middle edge (a lower bound in class A), -0.0 for edge 2 (an
+      upper bound in class B).
+    - Triangles are sorted by class, then by their number of rows, most first: step k handles
+      the k-th row of every triangle of a class that has one — a prefix [:n_k] of its slice —
+      so per-triangle values are read as contiguous slices, and s_k is updated in place
+      (s_k -= 256 dx_k per row: exact, all integers below 2^53).
     """
     width, height = size
-    sub = tris if ids is None else tris.take(ids)
-    X, Y = counter_clockwise(sub)
-    X, Y = X.T, Y.T                                           # (3, T) contiguous rows
-    j0 = -((-np.minimum(np.minimum(Y[0], Y[1]), Y[2])) >> SUBPIXEL_BITS)   # first row (ceil)
-    j1 = np.maximum(np.maximum(Y[0], Y[1]), Y[2]) >> SUBPIXEL_BITS          # last row (floor)
-    A, C, D, left, right = [], [], [], [], []
+    Xf, step_k, step_t = _flat(tris.X)
+    Yf, _, _ = _flat(tris.Y)
+    src = np.arange(len(tris)) if ids is None else np.asarray(ids)
+    n = len(src)
+    if n == 0:
+        return Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    y = [Yf.take(k * step_k + src * step_t) for k in range(3)]
+    j0 = -((-np.minimum(np.minimum(y[0], y[1]), y[2])) >> SUBPIXEL_BITS)   # first row (ceil)
+    j1 = np.maximum(np.maximum(y[0], y[1]), y[2]) >> SUBPIXEL_BITS          # last row (floor)
+    np.maximum(j0, 0, out=j0)
+    np.minimum(j1, height - 1, out=j1)
+    rows = np.maximum(j1 - j0 + 1, 0)
+    # Counter-clockwise order, then the top vertex t (see the docstring).
+    cw = (tris.area2 if ids is None else tris.area2.take(src)) < 0
+    c1, c2 = np.where(cw, y[2], y[1]), np.where(cw, y[1], y[2])
+    top = ((c1 >= y[0]) & (c1 > c2)).astype(np.int64)
+    top += 2 * ((c2 >= c1) & (c2 > y[0]))
+    top += 3 * cw
+    perm = _ROTATE.take(top, axis=0)                       # (n, 3) input vertex of vertex k
+    flat = [perm[:, k] * step_k + src * step_t for k in range(3)]
+    Yr = [Yf.take(f) for f in flat]
+    right_mid = Yr[2] > Yr[1]                              # class B: edge 1 goes up
+    # Class, then most rows first (uint8 keys: NumPy sorts small integer types by radix).
+    most = int(rows.max())
+    kt = np.uint8 if most < 127 else np.int64
+    key = (most - rows).astype(kt)
+    key += right_mid.astype(kt) * kt(most + 1)
+    order = np.argsort(key, kind="stable")
+    n_a = n - int(np.count_nonzero(right_mid))
+    rows, j0 = rows.take(order), j0.take(order)
+    Xr = [Xf.take(f.take(order)) for f in flat]
+    Yr = [v.take(order) for v in Yr]
+    Yp0 = (j0 * SUBPIXEL).astype(np.float64)
+    A, S, D = [], [], []                                   # per edge: a_k, s_k on row j0, 256 dx_k
     for k in range(3):
         b = (k + 1) % 3
-        dx, dy = X[b] - X[k], Y[b] - Y[k]
-        thr = np.where(owns_edge(dx, dy, rule), 0, 1)
-        # A horizontal edge on a pixel-centre row that the tie rule does not give this
-        # triangle: drop that row (bottom edge, dx > 0: the first row; top edge: the last).
-        drop = (dy == 0) & (thr == 1) & ((Y[k] & (SUBPIXEL - 1)) == 0)
-        j0 += drop & (dx > 0)
-        j1 -= drop & (dx < 0)
-        A.append((-SUBPIXEL * dy).astype(np.float64))
-        C.append((thr + dx * Y[k] - dy * X[k]).astype(np.float64))
-        D.append(dx.astype(np.float64))
-        left.append(dy < 0)
-        right.append(dy > 0)
-    j0, j1 = np.maximum(j0, 0), np.minimum(j1, height - 1)
-    rows = np.maximum(j1 - j0 + 1, 0)
-    # Most rows first (uint8 keys: NumPy sorts small integer types by radix, ~7x faster).
-    order = np.argsort((ROWS_MAX - np.minimum(rows, ROWS_MAX)).astype(np.uint8), kind="stable")
-    rows, j0 = rows.take(order), j0.take(order)
-    # n_at[k] = how many triangles have a k-th row (rows sorted descending).
-    n_at = np.searchsorted(-rows, -np.arange(int(rows[0]) if len(rows) else 0), side="left")
-
-    def slot(mask, last, never):
-        """(a, c, dx) of the first (or last) edge in ``mask``, sorted; ``never`` (a, c) for
-        triangles that have only one such edge: a bound that cannot bind (+-1e300)."""
-        first, second, third = (2, 1, 0) if last else (0, 1, 2)
-        a, c, d = (np.where(mask[first], arr[first], np.where(mask[second], arr[second],
-                                                              arr[third]))
-                   for arr in (A, C, D))
-        if never is not None:
-            single = (mask[0].astype(np.int8) + mask[1] + mask[2]) < 2
-            a, c, d = np.where(single, never[0], a), np.where(single, never[1], c), \
-                np.where(single, 0.0, d)
-        return a.take(order), c.take(order), d.take(order)
-
-    L1, L2 = slot(left, False, None), slot(left, True, (1.0, -1e300))
-    R1, R2 = slot(right, False, None), slot(right, True, (-1.0, -1e300))
-    zO, zx, zy = _depth_at_origin(sub)
+        dx, dy = Xr[b] - Xr[k], Yr[b] - Yr[k]
+        c = (dx * Yr[k] - dy * Xr[k] + 1 - owns_edge(dx, dy, rule)).astype(np.float64)
+        if k:                            # only edges 1 and 2 can be horizontal
+            c -= 0.5 * (dy == 0)
+        a = (-SUBPIXEL * dy).astype(np.float64) if k < 2 else -(SUBPIXEL * dy).astype(np.float64)
+        d = dx.astype(np.float64)
+        c -= d * Yp0
+        A.append(a)
+        S.append(c)
+        D.append(d * SUBPIXEL)
+    depth_in = tris if ids is None else _Depth(*(take_rows(v, src) for v in
+                                                 (tris.fx, tris.fy, tris.z)))
+    zO, zx, zy = _depth_at_origin(depth_in)
     zO, zy, zx256 = zO.take(order), zy.take(order), (zx * SUBPIXEL).take(order)
-    tri_of = order if ids is None else ids.take(order)
-
-    def bound(sl, n, Yp, rounding):
-        a, c, d = sl
-        q = d[:n] * Yp
-        np.subtract(c[:n], q, out=q)
-        np.divide(q, a[:n], out=q)                 # exact: see rasterize_spans
-        return rounding(q, out=q)
+    tri_of = src.take(order)
 
     out = []
-    for step, n in enumerate(n_at):
-        n = int(n)
-        j = j0[:n] + step
-        Yp = (j * SUBPIXEL).astype(np.float64)
-        lo = bound(L1, n, Yp, np.ceil)
-        np.maximum(lo, bound(L2, n, Yp, np.ceil), out=lo)
-        np.maximum(lo, 0, out=lo)                   # the image's columns bound the span
-        hi = bound(R1, n, Yp, np.floor)
-        np.minimum(hi, bound(R2, n, Yp, np.floor), out=hi)
-        np.minimum(hi, width - 1, out=hi)
-        hi -= lo
-        hi += 1
-        length = np.maximum(hi, 0).astype(np.int64)
-        if length.any():
-            out.append(_emit_spans(lo, length, j, zO[:n] + zy[:n] * Yp, zx256[:n], tri_of[:n],
-                                   width, height))
+    with np.errstate(divide="ignore"):               # horizontal edges: +-inf, by design
+        for lower, upper, start, stop in (((0, 1), (2,), 0, n_a), ((0,), (1, 2), n_a, n)):
+            if stop <= start:
+                continue
+            cls = slice(start, stop)
+            a_, s_, d_ = [v[cls] for v in A], [v[cls] for v in S], [v[cls] for v in D]
+            r, jc = rows[cls], j0[cls]
+            zc, zyc, zxc, tc = zO[cls], zy[cls], zx256[cls], tri_of[cls]
+            # n_at[k] = how many triangles of the class have a k-th row (rows sorted descending)
+            n_at = np.searchsorted(-r, -np.arange(int(r[0])), side="left")
+            for step, m in enumerate(n_at):
+                m = int(m)
+                lo = np.divide(s_[lower[0]][:m], a_[lower[0]][:m])
+                np.ceil(lo, out=lo)
+                hi = np.divide(s_[upper[-1]][:m], a_[upper[-1]][:m])
+                np.floor(hi, out=hi)
+                q = np.empty_like(lo)
+                if len(lower) == 2:
+                    np.divide(s_[1][:m], a_[1][:m], out=q)
+                    np.maximum(lo, np.ceil(q, out=q), out=lo)
+                else:
+                    np.divide(s_[1][:m], a_[1][:m], out=q)
+                    np.minimum(hi, np.floor(q, out=q), out=hi)
+                for k in range(3):                   # on to the next row
+                    s_[k][:m] -= d_[k][:m]
+                np.maximum(lo, 0, out=lo)            # the image's columns bound the span
+                np.minimum(lo, width, out=lo)        # (+inf of an empty row: finite)
+                np.minimum(hi, width - 1, out=hi)
+                hi -= lo
+                hi += 1
+                length = np.maximum(hi, 0, out=hi).astype(np.int64)
+                if length.any():
+                    j = jc[:m] + step
+                    Yp = (j * SUBPIXEL).astype(np.float64)
+                    out.append(_emit_spans(lo, length, j, zc[:m] + zyc[:m] * Yp, zxc[:m],
+                                           tc[:m], width, height))
     if not out:
         return Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
     return Fragments(*(np.concatenate([getattr(f, k) for f in out]) for k in ("pix", "tri", "z")))
+
+
+@dataclass
+class _Depth:
+    """The three (T, 3) arrays ``depth_planes`` reads, for a subset of triangles."""
+
+    fx: np.ndarray
+    fy: np.ndarray
+    z: np.ndarray
 
 
 def rasterize_spans(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left") -> Fragments:

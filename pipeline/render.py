@@ -27,7 +27,7 @@ from . import output, shade, stages
 from .clip import MAX_SUB, run_clip
 from .depth import DepthBuffer, depth_test_lequal, resolve_in_order
 from .frame import Frame, StageRecord
-from .project import (SUBPIXEL, RasterTriangles, bounding_boxes, component_major, min3,
+from .project import (SUBPIXEL, RasterTriangles, component_major, min3,
                       project_points, run_project, setup_triangles, signed_area2, unsnapped)
 from .rasterize import (TIE_RULES, depth_planes, owns_edge,
                         rasterize_bbox, rasterize_parts, screen_barycentrics)
@@ -212,39 +212,46 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
 
     # -- 1. set-up --------------------------------------------------------------------------
     def setup(ids):
-        """(marks, ids to draw now, their box sizes, ids of deferred back faces, their box
-        sizes)."""
+        """(marks, ids to draw now, their box sizes, ids of deferred back faces, their
+        bounding boxes (i0, i1, j0, j1))."""
         f = _face_vertices(vert, ids)
         if isinstance(ids, slice):
             ids = np.arange(ids.start, ids.stop, dtype=np.int64)
         X, Y = component_major(proj.X, f), component_major(proj.Y, f)
         area2 = signed_area2(X, Y)
-        keep, degenerate, culled, outside, box = setup_triangles(
-            RasterTriangles(X, Y, None, None, ids, area2, None, None), size, cull)
+        keep, degenerate, culled, outside, box, bb = setup_triangles(
+            RasterTriangles(X, Y, None, None, ids, area2, None, None), size, cull, boxes=True)
         back = area2 < 0
         marks = {"back": ids[back], "degenerate": ids[degenerate], "culled": ids[culled],
                  "outside": ids[outside & ~culled & ~degenerate]}
-        now = keep & ~back if defer_back else keep
-        later = keep & back if defer_back else np.zeros_like(keep)
-        return marks, ids[now], box[now], ids[later], box[later]
+        if not defer_back:
+            return marks, ids[keep], box[keep], ids[:0], tuple(v[:0] for v in bb)
+        now, later = keep & ~back, np.flatnonzero(keep & back)
+        return marks, ids[now], box[now], ids.take(later), tuple(v.take(later) for v in bb)
 
     simple = clip_out.simple
     every = len(simple) == nf          # nothing clipped or off-screen: ids are slices
     setup_batches = [slice(a, min(a + SETUP_TRIANGLES, nf)) if every
                      else simple[a:a + SETUP_TRIANGLES]
                      for a in range(0, len(simple), SETUP_TRIANGLES)]
-    draw_ids, draw_box, back_ids, back_box = [], [], [], []
-    for marks, now, box, later, later_box in map(setup, setup_batches):
+    draw_ids, draw_box, back_ids, back_bb = [], [], [], []
+    for marks, now, box, later, later_bb in map(setup, setup_batches):
         mark(marks)
         draw_ids.append(now)
         draw_box.append(box)
         back_ids.append(later)
-        back_box.append(later_box)
+        back_bb.append(later_bb)
     cat = (lambda parts: np.concatenate(parts) if parts else np.zeros(0, np.int64))
     draw_ids, draw_box, back_ids = cat(draw_ids), cat(draw_box), cat(back_ids)
+    back_bb = [cat([b[k] for b in back_bb]) for k in range(4)]     # i0, i1, j0, j1
+
+    def box_size(bb):
+        i0, i1, j0, j1 = bb
+        return np.maximum(i1 - i0 + 1, 0) * np.maximum(j1 - j0 + 1, 0)
+
     if 0 < len(back_ids) < HZ_MIN_BACK_FACES:   # too few to repay the tiles: draw them now
-        draw_ids, draw_box = np.concatenate([draw_ids, back_ids]), np.concatenate(
-            [draw_box, cat(back_box)])
+        draw_ids = np.concatenate([draw_ids, back_ids])
+        draw_box = np.concatenate([draw_box, box_size(back_bb)])
         back_ids = back_ids[:0]
 
     sub_pieces = []
@@ -304,24 +311,25 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
         t1 = time.perf_counter()
         tiles = buf.tile_max(width, height)
         ms["depth"] += (time.perf_counter() - t1) * 1e3
-
-        def second_pass(ids):
-            tris = gather(ids)
-            i0, i1, j0, j1 = bounding_boxes(tris, size)
-            _, zx, zy = depth_planes(tris)
+        survivors = []
+        for a in range(0, len(back_ids), SETUP_TRIANGLES):
+            # The boxes come from set-up; only the depth is gathered here.
+            ids, bb = back_ids[a:a + SETUP_TRIANGLES], [v[a:a + SETUP_TRIANGLES] for v in back_bb]
+            f = _face_vertices(vert, ids)
+            fx, fy, z = (component_major(v, f) for v in window_cm)
+            _, zx, zy = depth_planes(RasterTriangles(None, None, z, None, None, None, fx, fy))
             # A covered pixel centre lies within half a sub-pixel unit (per axis) of the
             # unsnapped triangle, where depth >= the smallest vertex depth: bound the
             # extrapolation by one unit per axis.
-            zmin = min3(tris.z) - (np.abs(zx) + np.abs(zy)) - 1e-12
-            hidden = buf.hidden(tiles, zmin, i0, i1, j0, j1, height)
-            frags = rasterize_parts(tris, size, tie_rule, ~hidden)
-            return ([(f.pix, buf.pack(f.z, tris.key.take(f.tri))) for f in frags],
-                    int(np.count_nonzero(~hidden))), ids[hidden]
-
-        box = np.full(len(back_ids), 2)  # (weights unused: rejected ones make no fragments)
-        for (packed, n_tris), rejected in map(second_pass, pieces(back_ids, box)):
+            zmin = min3(z) - (np.abs(zx) + np.abs(zy)) - 1e-12
+            hidden = buf.hidden(tiles, zmin, *bb, height)
+            hidden_parts.append(ids[hidden])
+            survivors.append(np.flatnonzero(~hidden) + a)
+        # The back faces that may still win a pixel: drawn like the front faces.
+        keep = cat(survivors)
+        for packed, n_tris in map(draw, pieces(back_ids.take(keep),
+                                                box_size([v.take(keep) for v in back_bb]))):
             merge(packed, n_tris)
-            hidden_parts.append(rejected)
     if not readable:
         ms["rasterize"] = (time.perf_counter() - t_start) * 1e3 - ms["depth"]
 

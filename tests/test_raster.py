@@ -50,8 +50,21 @@ def grid_mesh(n, jitter, rng, extent=1.0, lattice=None):
     return Mesh(verts, faces, normals=np.tile([0, 0, 1.0], (len(verts), 1)))
 
 
+@pytest.fixture(params=["rows", "spans"])
+def strategy(request, monkeypatch):
+    """Run a test with every triangle rasterized by one strategy: ``rasterize_rows`` (whatever
+    the triangle's height or the piece's size) or ``rasterize_spans``."""
+    from pipeline import rasterize as R
+    if request.param == "rows":
+        monkeypatch.setattr(R, "ROWS_MIN_TRIANGLES", 0)
+        monkeypatch.setattr(R, "ROWS_MAX", 1 << 20)
+    else:
+        monkeypatch.setattr(R, "ROWS_MIN_TRIANGLES", 1 << 62)
+    return request.param
+
+
 @pytest.mark.parametrize("rule", RULES)
-def test_two_triangles_tile_the_screen_exactly_once(rule):
+def test_two_triangles_tile_the_screen_exactly_once(rule, strategy):
     # Ortho view of [-1, 1]^2 onto 64x64: the shared diagonal passes exactly through the pixel
     # centres (i + .5, i + .5), so every diagonal pixel is a tie that the rule must decide.
     scene = Scene([quad_mesh(2.0)], [DirectionalLight()])
@@ -63,7 +76,7 @@ def test_two_triangles_tile_the_screen_exactly_once(rule):
     assert (diag == 0).all()
 
 
-def test_tie_rules_differ_on_a_horizontal_shared_edge():
+def test_tie_rules_differ_on_a_horizontal_shared_edge(strategy):
     # Two rectangles sharing the edge y = 0, which at height 63 falls exactly on the centres of
     # the middle row (31.5 px). Top-left gives that row to the lower rectangle (whose TOP edge it
     # is), bottom-left to the upper one (its BOTTOM edge).
@@ -89,7 +102,7 @@ def test_without_a_tie_rule_shared_edges_are_double_covered():
 
 @pytest.mark.parametrize("rule", RULES)
 @pytest.mark.parametrize("seed", range(4))
-def test_random_tessellations_are_watertight(rule, seed):
+def test_random_tessellations_are_watertight(rule, seed, strategy):
     rng = np.random.default_rng(seed)
     # Half the cases put every vertex on the pixel-centre lattice (1/32 of the half-extent at
     # 64 px = 1 pixel, offset so centres coincide): maximal ties.
@@ -105,7 +118,7 @@ def test_random_tessellations_are_watertight(rule, seed):
 
 
 @pytest.mark.parametrize("rule", RULES)
-def test_closed_convex_mesh_covers_each_pixel_zero_or_two_times(rule):
+def test_closed_convex_mesh_covers_each_pixel_zero_or_two_times(rule, strategy):
     # Front and back: every pixel inside the silhouette gets exactly two fragments. On the
     # silhouette the front and back triangles share an edge from the same side, so they own it
     # together: 2 or 0, never 1.
@@ -118,7 +131,7 @@ def test_closed_convex_mesh_covers_each_pixel_zero_or_two_times(rule):
 
 
 @pytest.mark.parametrize("rule", RULES)
-def test_fast_rasterizer_equals_readable_one(rule):
+def test_fast_rasterizer_equals_readable_one(rule, strategy):
     rng = np.random.default_rng(7)
     size = (53, 41)
     n = 300
@@ -321,11 +334,12 @@ def _fragment_set(f):
 
 
 @pytest.mark.parametrize("rule", RULES)
-def test_row_and_span_strategies_equal_the_readable_rasterizer(rule):
+def test_row_and_span_strategies_equal_the_readable_rasterizer(rule, monkeypatch):
     """Short triangles (rows strategy), tall ones (spans), ones crossing the image border,
     clockwise and counter-clockwise, many with vertices on the pixel-centre lattice so that
     ties decide."""
     from pipeline import rasterize as R
+    monkeypatch.setattr(R, "ROWS_MIN_TRIANGLES", 0)   # the rows strategy for this small set
     rng = np.random.default_rng(11)
     size = (47, 61)
     n = 3000
