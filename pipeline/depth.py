@@ -113,7 +113,9 @@ class DepthBuffer:
         zq = np.floor(np.clip(zmin, 0.0, 1.0) * self.depth_scale).astype(np.int64) - 1
         np.maximum(zq, 0, out=zq)
         front_key = zq << self.key_bits       # no fragment of the triangle has a smaller key
-        r0, r1 = height - 1 - j1, height - 1 - j0                # top-down rows
+        i0, i1 = np.asarray(i0, np.int64), np.asarray(i1, np.int64)   # (int64 gathers are
+        r0 = (height - 1) - np.asarray(j1, np.int64)                  # faster; boxes may
+        r1 = (height - 1) - np.asarray(j0, np.int64)                  # come as int32)
         todo = np.arange(len(zmin))            # triangles not yet placed on a level
         shift = TILE_BITS
         for tiles in levels:

@@ -15,6 +15,7 @@ Triangle set-up computes twice the signed area in snapped units: > 0 counter-clo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -39,6 +40,18 @@ class Projected:
     X: np.ndarray
     Y: np.ndarray
     inv_w: np.ndarray
+
+    @cached_property
+    def X32(self) -> np.ndarray:
+        """``X`` as int32, for the set-up of unclipped faces: their vertices lie within the
+        guard band (|X| < 2^23), and int32 bounding boxes cost half as much. (Vertices only
+        clipped faces use may be out of int32 range: their values here are meaningless.)"""
+        return self.X.astype(np.int32)
+
+    @cached_property
+    def Y32(self) -> np.ndarray:
+        """``Y`` as int32 (see ``X32``)."""
+        return self.Y.astype(np.int32)
 
 
 def unsnapped(window_xy: np.ndarray) -> np.ndarray:
@@ -100,7 +113,7 @@ class RasterTriangles:
     bary: np.ndarray | None = None
 
     def __len__(self):
-        return len(self.key)
+        return len(self.key if self.key is not None else self.area2)
 
     def take(self, idx) -> "RasterTriangles":
         """The triangles ``idx`` (a slice or an index array), keeping each array's layout."""
@@ -127,8 +140,13 @@ def component_major(per_vertex: np.ndarray, faces_cm: np.ndarray) -> np.ndarray:
     """Per-vertex values (V,) gathered for faces (3, T) (any layout, e.g. the transposed view
     of (T, 3) vertex ids) -> (T, 3) view of (3, T) storage: column
     k (vertex k of every triangle) is one contiguous array, which makes every per-triangle
-    operation on columns a contiguous, vectorised loop (2-4x faster than strided columns)."""
-    return per_vertex.take(faces_cm).T
+    operation on columns a contiguous, vectorised loop (2-4x faster than strided columns).
+    One gather per row: rows of a (3, F) array's column slice are contiguous while the slice
+    is not, and a non-contiguous index would be copied first."""
+    out = np.empty(np.shape(faces_cm), dtype=per_vertex.dtype)
+    for k in range(len(out)):       # mode="clip" lets take write straight into ``out``
+        np.take(per_vertex, faces_cm[k], out=out[k], mode="clip")
+    return out.T
 
 
 def min3(A: np.ndarray) -> np.ndarray:
@@ -143,9 +161,16 @@ def max3(A: np.ndarray) -> np.ndarray:
 
 
 def signed_area2(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """Twice the signed area of triangles (T, 3) in snapped units, exact int64."""
-    return ((X[:, 1] - X[:, 0]) * (Y[:, 2] - Y[:, 0])
-            - (X[:, 2] - X[:, 0]) * (Y[:, 1] - Y[:, 0]))
+    """Twice the signed area of triangles (T, 3) in snapped units, exact int64 (for int32
+    input, the differences are exact in int32 and the products are taken in int64)."""
+    x1, x2 = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]
+    y1, y2 = Y[:, 1] - Y[:, 0], Y[:, 2] - Y[:, 0]
+    if x1.dtype != np.int64:
+        x1, x2, y1, y2 = (v.astype(np.int64) for v in (x1, x2, y1, y2))
+    x1 *= y2
+    x2 *= y1
+    x1 -= x2
+    return x1
 
 
 def bounding_boxes(tris: RasterTriangles, size: tuple[int, int] | None = None):

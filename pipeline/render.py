@@ -206,28 +206,33 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     defer_back = z_test and HIERARCHICAL_Z and not readable
     t_start = time.perf_counter()
 
-    def mark(marks):
-        for name, ids in marks.items():
-            flags[name][ids] = True
+    def mark(name, ids, mask):
+        """Set flag ``name`` of the faces ``ids`` (a slice or an index array) where ``mask``."""
+        if isinstance(ids, slice):
+            flags[name][ids] |= mask
+        else:
+            flags[name][ids[mask]] = True
 
     # -- 1. set-up --------------------------------------------------------------------------
     def setup(ids):
-        """(marks, ids to draw now, their box sizes, ids of deferred back faces, their
-        bounding boxes (i0, i1, j0, j1))."""
+        """Flags the faces ``ids`` (a slice or an index array); returns (ids to draw now, their
+        box sizes, ids of deferred back faces, their bounding boxes (i0, i1, j0, j1))."""
         f = _face_vertices(vert, ids)
-        if isinstance(ids, slice):
-            ids = np.arange(ids.start, ids.stop, dtype=np.int64)
-        X, Y = component_major(proj.X, f), component_major(proj.Y, f)
+        # int32 coordinates: exact (see Projected.X32), and half the cost of int64 boxes.
+        X, Y = component_major(proj.X32, f), component_major(proj.Y32, f)
         area2 = signed_area2(X, Y)
         keep, degenerate, culled, outside, box, bb = setup_triangles(
-            RasterTriangles(X, Y, None, None, ids, area2, None, None), size, cull, boxes=True)
+            RasterTriangles(X, Y, None, None, None, area2, None, None), size, cull, boxes=True)
         back = area2 < 0
-        marks = {"back": ids[back], "degenerate": ids[degenerate], "culled": ids[culled],
-                 "outside": ids[outside & ~culled & ~degenerate]}
+        for name, mask in (("back", back), ("degenerate", degenerate), ("culled", culled),
+                           ("outside", outside & ~culled & ~degenerate)):
+            mark(name, ids, mask)
+        if isinstance(ids, slice):
+            ids = np.arange(ids.start, ids.stop, dtype=np.int64)
         if not defer_back:
-            return marks, ids[keep], box[keep], ids[:0], tuple(v[:0] for v in bb)
+            return ids[keep], box[keep], ids[:0], tuple(v[:0] for v in bb)
         now, later = keep & ~back, np.flatnonzero(keep & back)
-        return marks, ids[now], box[now], ids.take(later), tuple(v.take(later) for v in bb)
+        return ids[now], box[now], ids.take(later), tuple(v.take(later) for v in bb)
 
     simple = clip_out.simple
     every = len(simple) == nf          # nothing clipped or off-screen: ids are slices
@@ -235,8 +240,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
                      else simple[a:a + SETUP_TRIANGLES]
                      for a in range(0, len(simple), SETUP_TRIANGLES)]
     draw_ids, draw_box, back_ids, back_bb = [], [], [], []
-    for marks, now, box, later, later_bb in map(setup, setup_batches):
-        mark(marks)
+    for now, box, later, later_bb in map(setup, setup_batches):
         draw_ids.append(now)
         draw_box.append(box)
         back_ids.append(later)
@@ -258,8 +262,9 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     if len(subs):
         keep, degenerate, culled, outside, box = setup_triangles(subs, size, cull)
         parent = subs.key // MAX_SUB
-        mark({"back": parent[subs.area2 < 0], "degenerate": parent[degenerate],
-              "culled": parent[culled], "outside": parent[outside & ~culled & ~degenerate]})
+        for name, mask in (("back", subs.area2 < 0), ("degenerate", degenerate),
+                           ("culled", culled), ("outside", outside & ~culled & ~degenerate)):
+            mark(name, parent, mask)
         kept = np.flatnonzero(keep)
         sub_pieces = [subs.take(kept[a:b]) for a, b in
                       _chunks(len(kept), box[kept] // 2, CHUNK_TRIANGLES, CHUNK_FRAGMENTS)]
