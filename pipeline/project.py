@@ -67,7 +67,9 @@ def project_points(clip: np.ndarray, size: tuple[int, int]):
     w = clip[..., 3]
     ok = w > 0
     inv_w = np.divide(1.0, w, out=np.zeros_like(w), where=ok)
-    ndc = clip[..., :3] * inv_w[..., None]
+    ndc = np.empty(clip.shape[:-1] + (3,))
+    for c in range(3):          # one component at a time: a broadcast over a length-3 axis
+        np.multiply(clip[..., c], inv_w, out=ndc[..., c])     # runs 3-element inner loops
     window = np.empty_like(ndc)
     window[..., 0] = (ndc[..., 0] + 1) * (width / 2)
     window[..., 1] = (ndc[..., 1] + 1) * (height / 2)

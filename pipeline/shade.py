@@ -213,11 +213,13 @@ def light_factors(P, n, eye, forward, lights, specular="blinn", dtype=np.float64
                 b = 2 * nl_raw * nv - lv
                 if specular == "vtk":
                     np.maximum(b, 1e-5, out=b)
-            np.clip(b, 0, 1, out=b)
-            b[nl_raw <= 0] = 0
+            np.maximum(b, 0, out=b)              # clamp to [0, 1] (np.clip is slower)
+            np.minimum(b, 1, out=b)
             with np.errstate(divide="ignore"):
                 np.log(b, out=log_base[sl])      # log(0) = -inf: exp(n * -inf) = 0 for n > 0
-            log_base[sl][b <= TINY] = -np.inf    # no denormal bases (32x slower in exp)
+            # Base 0 where the light is behind the surface (n·l <= 0), and no denormal bases
+            # (32x slower in exp): log = -inf, one masked write for both.
+            log_base[sl][(nl_raw <= 0) | (b <= TINY)] = -np.inf
             np.maximum(nl_raw, 0, out=nl[sl])
         att = None
         if point and light.attenuation != (1.0, 0.0, 0.0):
@@ -231,8 +233,13 @@ def light_factors(P, n, eye, forward, lights, specular="blinn", dtype=np.float64
 
 def _normalize_cm(vec) -> None:
     """Normalise a component-major vector [x, y, z] of (B,) arrays in place (0 stays 0)."""
-    length = np.sqrt(vec[0] * vec[0] + vec[1] * vec[1] + vec[2] * vec[2])
-    inv = np.divide(1.0, length, out=np.zeros_like(length), where=length > 0)
+    length = vec[0] * vec[0]
+    length += vec[1] * vec[1]
+    length += vec[2] * vec[2]
+    np.sqrt(length, out=length)
+    # 1 / max(|v|, tiny): a zero vector times a finite number stays 0 (no masked division).
+    np.maximum(length, np.finfo(length.dtype).tiny, out=length)
+    inv = np.divide(1.0, length, out=length)
     for c in range(3):
         vec[c] *= inv
 
