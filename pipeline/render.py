@@ -44,10 +44,14 @@ SETUP_TRIANGLES = 1 << 16
 #: Draw back faces last and reject those hidden behind what their screen tiles already hold (see
 #: ``_rasterize_and_resolve``). Exact: the frame is the same with it off (tests check that).
 HIERARCHICAL_Z = True
-#: ... when there are at least this many back faces: below, the second pass and the tiles cost
-#: more than they save (measured 2026-12-13, 512x512: -2.4 ms with 1.1k back faces, +3.3 ms
-#: with 3.8k: `explorer bench --quick`, "price of every skip", with this threshold at 0).
-HZ_MIN_BACK_FACES = 2048
+#: ... when the back faces that it can reject (bounding box at most HZ_MAX_BOX pixels a side:
+#: larger ones span more than 2 x 2 of the coarsest tiles) have bounding boxes holding at least
+#: this many pixel centres in all: below, the tiles and the second pass (~0.5 ms) cost more
+#: than the rasterization they can save. (Measured 2026-12-14, median of 30 frames: a 12-face
+#: cube at 128x128, 18k: 2.0 ms without, 2.5 with; a 384-face sphere at 512x512: 30.5-34.4 ms
+#: without, 28.3 with; a 12-face cube at 512x512, boxes too big to reject: 16.1 vs 16.3 ms.)
+HZ_MIN_BACK_AREA = 32768
+HZ_MAX_BOX = 128
 #: Pixels per block in the per-pixel stages (interpolate, lighting): ~L2-sized temporaries.
 BLOCK = 1 << 15
 #: MAX_SUB = 2**SUB_SHIFT: a draw key's face is key >> SUB_SHIFT (a shift, not an int64 division).
@@ -253,7 +257,10 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
         i0, i1, j0, j1 = bb
         return np.maximum(i1 - i0 + 1, 0) * np.maximum(j1 - j0 + 1, 0)
 
-    if 0 < len(back_ids) < HZ_MIN_BACK_FACES:   # too few to repay the tiles: draw them now
+    i0, i1, j0, j1 = back_bb
+    small = (i1 - i0 < HZ_MAX_BOX) & (j1 - j0 < HZ_MAX_BOX)
+    if 0 < len(back_ids) and int(box_size(back_bb)[small].sum()) < HZ_MIN_BACK_AREA:
+        # too little to reject to repay the tiles: draw them now
         draw_ids = np.concatenate([draw_ids, back_ids])
         draw_box = np.concatenate([draw_box, box_size(back_bb)])
         back_ids = back_ids[:0]

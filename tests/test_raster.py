@@ -387,7 +387,7 @@ def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, kw, conventio
     import sys
     R = sys.modules["pipeline.render"]
     scene, cam = build_scene(scene_name, **kw)
-    monkeypatch.setattr(R, "HZ_MIN_BACK_FACES", 0)        # small test scenes: use it anyway
+    monkeypatch.setattr(R, "HZ_MIN_BACK_AREA", 0)         # small test scenes: use it anyway
     on = render(scene, cam, "phong", size, conventions=conventions, cache=False)
     monkeypatch.setattr(R, "HIERARCHICAL_Z", False)
     off = render(scene, cam, "phong", size, conventions=conventions, cache=False)
