@@ -15,7 +15,6 @@ Triangle set-up computes twice the signed area in snapped units: > 0 counter-clo
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
@@ -41,18 +40,6 @@ class Projected:
     Y: np.ndarray
     inv_w: np.ndarray
 
-    @cached_property
-    def X32(self) -> np.ndarray:
-        """``X`` as int32, for the set-up of unclipped faces: their vertices lie within the
-        guard band (|X| < 2^23), and int32 bounding boxes cost half as much. (Vertices only
-        clipped faces use may be out of int32 range: their values here are meaningless.)"""
-        return self.X.astype(np.int32)
-
-    @cached_property
-    def Y32(self) -> np.ndarray:
-        """``Y`` as int32 (see ``X32``)."""
-        return self.Y.astype(np.int32)
-
 
 def unsnapped(window_xy: np.ndarray) -> np.ndarray:
     """Window x or y (pixels) -> unsnapped sub-pixel units relative to pixel centres."""
@@ -75,8 +62,11 @@ def project_points(clip: np.ndarray, size: tuple[int, int]):
     window[..., 1] = (ndc[..., 1] + 1) * (height / 2)
     window[..., 2] = (ndc[..., 2] + 1) / 2
     fx, fy = unsnapped(window[..., 0]), unsnapped(window[..., 1])
-    X = np.rint(fx).astype(np.int64)
-    Y = np.rint(fy).astype(np.int64)
+    # A vertex with a tiny w (only clipped faces have such) projects out of int64 range: its
+    # snapped value is meaningless and never read, so the overflowing cast may stay silent.
+    with np.errstate(invalid="ignore"):
+        X = np.rint(fx).astype(np.int64)
+        Y = np.rint(fy).astype(np.int64)
     return ndc, window, X, Y, inv_w, fx, fy
 
 

@@ -172,10 +172,14 @@ def _chunks(n, weights, max_n, max_weight):
 def _face_vertices(vert, ids) -> np.ndarray:
     """(3, n) int64 vertex ids of faces ``ids`` (a slice or an index array), each row
     contiguous: the index of several ``component_major`` gathers (a strided index would be
-    copied by every one of them). A slice is a view of ``vert.faces_cm``."""
+    copied by every one of them), gathered from ``vert.faces_cm``."""
+    fc = vert.faces_cm
     if isinstance(ids, slice):
-        return vert.faces_cm[:, ids]
-    return vert.faces_cm.take(ids, axis=1)
+        return fc[:, ids] if fc.dtype == np.int64 else fc[:, ids].astype(np.int64)
+    out = np.empty((3, len(ids)), dtype=np.int64)   # int64: the fast index type of gathers
+    for k in range(3):
+        out[k] = fc[k].take(ids)
+    return out
 
 
 def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, fns, readable,
@@ -222,8 +226,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
         """Flags the faces ``ids`` (a slice or an index array); returns (ids to draw now, their
         box sizes, ids of deferred back faces, their bounding boxes (i0, i1, j0, j1))."""
         f = _face_vertices(vert, ids)
-        # int32 coordinates: exact (see Projected.X32), and half the cost of int64 boxes.
-        X, Y = component_major(proj.X32, f), component_major(proj.Y32, f)
+        X, Y = component_major(X32, f), component_major(Y32, f)
         area2 = signed_area2(X, Y)
         keep, degenerate, culled, outside, box, bb = setup_triangles(
             RasterTriangles(X, Y, None, None, None, area2, None, None), size, cull, boxes=True)
@@ -236,8 +239,15 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
         if not defer_back:
             return ids[keep], box[keep], ids[:0], tuple(v[:0] for v in bb)
         now, later = keep & ~back, np.flatnonzero(keep & back)
-        return ids[now], box[now], ids.take(later), tuple(v.take(later) for v in bb)
+        # The deferred faces' boxes are kept until the hierarchical-z pass: int16 is enough
+        # (kept boxes lie inside the image, whose sides are at most MAX_IMAGE_SIDE).
+        return (ids[now], box[now], ids.take(later),
+                tuple(v.take(later).astype(np.int16) for v in bb))
 
+    # Set-up reads int32 copies of the snapped vertices: exact for unclipped faces, whose
+    # vertices lie inside the guard band (|X| < 2^23; the values of vertices only clipped faces
+    # use may wrap, and are never read), and int32 bounding boxes cost half as much.
+    X32, Y32 = proj.X.astype(np.int32), proj.Y.astype(np.int32)
     simple = clip_out.simple
     every = len(simple) == nf          # nothing clipped or off-screen: ids are slices
     setup_batches = [slice(a, min(a + SETUP_TRIANGLES, nf)) if every
@@ -254,11 +264,11 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     back_bb = [cat([b[k] for b in back_bb]) for k in range(4)]     # i0, i1, j0, j1
 
     def box_size(bb):
-        i0, i1, j0, j1 = bb
+        i0, i1, j0, j1 = (np.asarray(v, np.int64) for v in bb)
         return np.maximum(i1 - i0 + 1, 0) * np.maximum(j1 - j0 + 1, 0)
 
     i0, i1, j0, j1 = back_bb
-    small = (i1 - i0 < HZ_MAX_BOX) & (j1 - j0 < HZ_MAX_BOX)
+    small = (i1 - i0 < HZ_MAX_BOX) & (j1 - j0 < HZ_MAX_BOX)    # (int16: no overflow here)
     if 0 < len(back_ids) and int(box_size(back_bb)[small].sum()) < HZ_MIN_BACK_AREA:
         # too little to reject to repay the tiles: draw them now
         draw_ids = np.concatenate([draw_ids, back_ids])
@@ -324,9 +334,9 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
         tiles = buf.tile_max(width, height)
         ms["depth"] += (time.perf_counter() - t1) * 1e3
         survivors = []
-        for a in range(0, len(back_ids), SETUP_TRIANGLES):
+        for a in range(0, len(back_ids), CHUNK_TRIANGLES):
             # The boxes come from set-up; only the depth is gathered here.
-            ids, bb = back_ids[a:a + SETUP_TRIANGLES], [v[a:a + SETUP_TRIANGLES] for v in back_bb]
+            ids, bb = back_ids[a:a + CHUNK_TRIANGLES], [v[a:a + CHUNK_TRIANGLES] for v in back_bb]
             f = _face_vertices(vert, ids)
             fx, fy, z = (component_major(v, f) for v in window_cm)
             _, zx, zy = depth_planes(RasterTriangles(None, None, z, None, None, None, fx, fy))
@@ -556,10 +566,9 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
     sel = np.arange(n) if simple is None else simple
     # Pixel centres (column, GL row) in dtype. ``pix`` is sorted, so each pixel's top-down row
     # comes from the number of visible pixels per row (an int64 division per pixel costs more).
+    # (int32, and the centres made per block: these are (P,) arrays at the frame's peak.)
     per_row = np.count_nonzero((raster.winner >= 0).reshape(height, width), axis=1)
-    top_row = np.repeat(np.arange(height), per_row)
-    cols = (pix - top_row * width).astype(dtype)
-    rows_ = (height - 1 - top_row).astype(dtype)
+    top_row = np.repeat(np.arange(height, dtype=np.int32), per_row)
     # Per vertex, component-major, in dtype: window x, y relative to pixel centres (pixels),
     # 1/w, world position and normal.
     wx = (proj.window[:, 0] - 0.5).astype(dtype)
@@ -574,7 +583,10 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
         idx = sel[sl]
         dst = sl if simple is None else idx       # all pixels simple: write slices, no scatter
         fk = list(_face_vertices(vert, face.take(idx)))  # vertex k of each pixel's face, (B,)
-        col, row = cols.take(idx), rows_.take(idx)
+        r = top_row[sl] if simple is None else top_row.take(idx)
+        col = (pix[sl] if simple is None else pix.take(idx)) - r * width
+        col = col.astype(dtype)
+        row = (height - 1 - r).astype(dtype)
         dx = [wx.take(f) - col for f in fk]
         dy = [wy.take(f) - row for f in fk]
         q = []

@@ -39,10 +39,12 @@ class VertexOut:
 
     @cached_property
     def faces_cm(self) -> np.ndarray:
-        """(3, F) int64 contiguous: row k holds vertex k of every face. Gathering the vertex ids
-        of many faces from it is three 1-D gathers (~4x faster than gathering (F, 3) rows and
-        transposing); made once per geometry."""
-        return np.ascontiguousarray(self.faces.T)
+        """(3, F) contiguous: row k holds vertex k of every face, int32 (int64 beyond 2^31
+        vertices). Gathering the vertex ids of many faces from it is three 1-D gathers (~4x
+        faster than gathering (F, 3) rows and transposing); made once per geometry. int32
+        halves its memory (12 MB at 1M faces) and gathers from it no slower."""
+        dtype = np.int32 if len(self.world) < 2**31 else np.int64
+        return np.ascontiguousarray(self.faces.T, dtype=dtype)
 
     def mesh_of(self, ids) -> np.ndarray:
         """Index of the mesh each face id belongs to (same shape as ``ids``, int64)."""
