@@ -4,13 +4,13 @@
     explorer serve                       # http://localhost:5006/app
     explorer serve --port 8000 --address 0.0.0.0 --lesson 06-lambert-cosine-law
 
-Runs ``panel serve app.py`` (the project's thin ``app.py``) in this process's Python; if that
+Runs ``panel serve app.py`` (the project's thin ``app.py``) in this process's Python, replacing
+this process (so signals reach the server); if that
 file is not there (a non-editable install), serves ``explorer.app.create_app`` with ``pn.serve``.
 """
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -48,11 +48,13 @@ def cmd_serve(args) -> int:
     host = "localhost" if args.address in ("0.0.0.0", "::", "127.0.0.1") else args.address
     print(f"Lesson app: open http://{host}:{args.port}/app  (Ctrl+C stops it)", flush=True)
     if APP_FILE.is_file():
-        try:
-            return subprocess.call(command(args.port, args.address, args.num_procs, args.show),
-                                   env=env)
-        except KeyboardInterrupt:
-            return 0
+        # Become the server (exec, not a child process): a SIGTERM or Ctrl+C sent to
+        # ``explorer serve`` then stops the server itself, instead of leaving it orphaned and
+        # holding the port.
+        cmd = command(args.port, args.address, args.num_procs, args.show)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.execve(cmd[0], cmd, env)
     import panel as pn
 
     from explorer.app import create_app
