@@ -166,9 +166,10 @@ def signed_area2(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
 
 
 def bounding_boxes(tris: RasterTriangles, size: tuple[int, int] | None = None):
-    """(i0, i1, j0, j1) (T,) int64: first and last pixel column and row (GL rows, y up) whose
-    centre lies in each triangle's bounding box; clipped to the image when ``size`` (width,
-    height) is given (then i0 > i1 or j0 > j1 means no centre inside the image)."""
+    """(i0, i1, j0, j1) (T,) ints (int64, or int32 for int32 coordinates): first and last pixel
+    column and row (GL rows, y up) whose centre lies in each triangle's bounding box; clipped
+    to the image when ``size`` (width, height) is given (then i0 > i1 or j0 > j1 means no
+    centre inside the image)."""
     i0 = -((-min3(tris.X)) >> SUBPIXEL_BITS)      # >> floors, like // 256
     i1 = max3(tris.X) >> SUBPIXEL_BITS
     j0 = -((-min3(tris.Y)) >> SUBPIXEL_BITS)
@@ -185,8 +186,9 @@ def bounding_boxes(tris: RasterTriangles, size: tuple[int, int] | None = None):
 def setup_triangles(tris: RasterTriangles, size: tuple[int, int], cull_backfaces: bool,
                     boxes: bool = False):
     """Classify triangles: returns (keep, degenerate, culled, outside) boolean masks (T,) and
-    ``box`` (T,) int64, the number of pixel centres in each clipped bounding box — and, with
-    ``boxes``, the clipped boxes themselves, (i0, i1, j0, j1) from ``bounding_boxes``.
+    ``box`` (T,) int (the coordinates' type), the number of pixel centres in each clipped
+    bounding box — and, with ``boxes``, the clipped boxes themselves, (i0, i1, j0, j1) from
+    ``bounding_boxes``.
 
     ``outside``: the bounding box holds no pixel centre of the viewport, so the triangle can cover
     nothing (off-screen, or small enough to fall between pixel centres)."""

@@ -25,11 +25,13 @@ Two implementations, same answers:
   the covered x-interval exactly, then emit the run of pixels. No Python loop over triangles or
   pixels. Two arrangements of the same arithmetic, chosen per triangle by its height:
   - ``rasterize_rows`` (triangles spanning at most ROWS_MAX pixel rows: nearly all of a fine
-    mesh; in pieces of at least ROWS_MIN_TRIANGLES triangles): triangles sorted by their number of rows, most first, so "the triangles that have a
-    k-th row" is a prefix of the sorted arrays. The loop runs over k (at most ROWS_MAX
-    iterations), every step on contiguous slices: no per-(triangle, row) gathers at all.
-  - ``rasterize_spans`` (taller triangles): all (triangle, row) pairs at once, per-triangle
-    values gathered to the pairs.
+    mesh; in pieces of at least ROWS_MIN_TRIANGLES triangles): vertices rotated top-first so
+    every row takes three bounds known per class, triangles sorted by class and number of
+    rows, so "the triangles that have a k-th row" is a prefix of the sorted arrays. The loop
+    runs over k (at most ROWS_MAX iterations per class), every step on contiguous slices: no
+    per-(triangle, row) gathers at all.
+  - ``rasterize_spans`` (taller triangles, and small pieces): all (triangle, row) pairs at
+    once, per-triangle values gathered to the pairs.
 - ``rasterize_bbox`` (readable): evaluate ``edge_function`` at every pixel centre of each bounding
   box. Used when a user (or a student's homework) substitutes ``edge_function`` or ``owns_edge``,
   and in tests as the check on the fast one.
@@ -277,12 +279,10 @@ def rasterize_rows(tris: RasterTriangles, size, rule="top-left", ids=None) -> Fr
                 np.ceil(lo, out=lo)
                 hi = np.divide(s_[upper[-1]][:m], a_[upper[-1]][:m])
                 np.floor(hi, out=hi)
-                q = np.empty_like(lo)
+                q = np.divide(s_[1][:m], a_[1][:m])  # the middle edge: lower (A) or upper (B)
                 if len(lower) == 2:
-                    np.divide(s_[1][:m], a_[1][:m], out=q)
                     np.maximum(lo, np.ceil(q, out=q), out=lo)
                 else:
-                    np.divide(s_[1][:m], a_[1][:m], out=q)
                     np.minimum(hi, np.floor(q, out=q), out=hi)
                 for k in range(3):                   # on to the next row
                     s_[k][:m] -= d_[k][:m]
