@@ -368,7 +368,9 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
             coverage = np.bincount(pix, minlength=width * height).astype(np.int64)
         ms["depth"] += (time.perf_counter() - t0) * 1e3
     else:
+        t0 = time.perf_counter()
         winner, coverage = buf.winners(), buf.coverage
+        ms["depth"] += (time.perf_counter() - t0) * 1e3     # (the winners are depth's result)
     counts["offscreen"] = int(flags["offscreen"].sum())
     counts["clipped"] = int(flags["clipped"].sum())
     counts["sub_triangles"] = len(subs)
