@@ -256,8 +256,9 @@ def rasterize_rows(tris: RasterTriangles, size, rule="top-left", ids=None) -> Fr
         A.append(a)
         S.append(c)
         D.append(d * SUBPIXEL)
-    depth_in = tris if ids is None else _Depth(*(take_rows(v, src) for v in
-                                                 (tris.fx, tris.fy, tris.z)))
+    depth_in = tris if ids is None else RasterTriangles(       # only what depth planes read
+        X=None, Y=None, z=take_rows(tris.z, src), inv_w=None, key=None, area2=None,
+        fx=take_rows(tris.fx, src), fy=take_rows(tris.fy, src))
     zO, zx, zy = _depth_at_origin(depth_in)
     zO, zy, zx256 = zO.take(order), zy.take(order), (zx * SUBPIXEL).take(order)
     tri_of = src.take(order)
@@ -300,15 +301,6 @@ def rasterize_rows(tris: RasterTriangles, size, rule="top-left", ids=None) -> Fr
     if not out:
         return Fragments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
     return Fragments(*(np.concatenate([getattr(f, k) for f in out]) for k in ("pix", "tri", "z")))
-
-
-@dataclass
-class _Depth:
-    """The three (T, 3) arrays ``depth_planes`` reads, for a subset of triangles."""
-
-    fx: np.ndarray
-    fy: np.ndarray
-    z: np.ndarray
 
 
 def rasterize_spans(tris: RasterTriangles, size: tuple[int, int], rule: str = "top-left") -> Fragments:

@@ -339,7 +339,8 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
             ids, bb = back_ids[a:a + CHUNK_TRIANGLES], [v[a:a + CHUNK_TRIANGLES] for v in back_bb]
             f = _face_vertices(vert, ids)
             fx, fy, z = (component_major(v, f) for v in window_cm)
-            _, zx, zy = depth_planes(RasterTriangles(None, None, z, None, None, None, fx, fy))
+            _, zx, zy = depth_planes(RasterTriangles(X=None, Y=None, z=z, inv_w=None, key=None,
+                                                     area2=None, fx=fx, fy=fy))
             # A covered pixel centre lies within half a sub-pixel unit (per axis) of the
             # unsnapped triangle, where depth >= the smallest vertex depth: bound the
             # extrapolation by one unit per axis.
