@@ -69,7 +69,8 @@ class ClipOut:
 def _clip_polygons(pos, bary, count, plane):
     """Clip convex polygons against one plane. pos (C, K, 4), bary (C, K, 3), count (C,)."""
     c, k = pos.shape[:2]
-    d = pos @ plane                                   # (C, K) signed distance, >= 0 inside
+    d = np.einsum("ckj,j->ck", pos, plane)            # (C, K) signed distance, >= 0 inside
+    # (einsum, not @: no BLAS threads, see vertex.transform)
     out_pos = np.zeros((c, k + 1, 4))
     out_bary = np.zeros((c, k + 1, 3))
     out_n = np.zeros(c, dtype=np.int64)

@@ -66,6 +66,16 @@ def normalize(v: np.ndarray) -> np.ndarray:
     return v * inv[..., None]
 
 
+def transform(p: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``p @ M.T`` for rows of points ``p`` (V, k) and a matrix ``M`` (j, k), without BLAS.
+
+    ``einsum`` (not ``@``): NumPy's matmul hands this to OpenBLAS, whose threads then busy-wait
+    on the other core for a while after every call — stealing it from a second process drawing
+    the same frame (``pipeline.parallel``; measured: 64 instead of 40 ms per frame). einsum's
+    own loop is no slower here (1.1 vs 1.4 ms for 49k vertices)."""
+    return np.einsum("vk,kj->vj", p, np.ascontiguousarray(M.T))
+
+
 def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
     """Transform every mesh's vertices and normals; concatenate meshes in scene order."""
     world, normal, faces = [], [], []
@@ -76,14 +86,15 @@ def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
             world.append(mesh.vertices)
             normal.append(mesh.vertex_normals)
         else:
-            world.append(mesh.vertices @ model[:3, :3].T + model[:3, 3])
+            world.append(transform(mesh.vertices, model[:3, :3]) + model[:3, 3])
             normal_matrix = np.linalg.inv(model[:3, :3]).T  # inverse-transpose keeps n ⟂ surface
-            normal.append(normalize(mesh.vertex_normals @ normal_matrix.T))
+            normal.append(normalize(transform(mesh.vertex_normals, normal_matrix)))
         faces.append(mesh.faces + offset if offset else mesh.faces)
         offset += len(mesh.vertices)
     world = world[0] if len(world) == 1 else np.concatenate(world)
     view_proj = projection @ view
-    clip = world @ view_proj[:, :3].T + view_proj[:, 3]       # = [world, 1] @ view_proj.T
+    clip = transform(world, view_proj[:, :3])          # = [world, 1] @ view_proj.T
+    clip += view_proj[:, 3]
     face_offsets = np.concatenate([[0], np.cumsum([len(f) for f in faces])]).astype(np.int64)
     # One mesh (the common case): its own read-only arrays, no copies.
     one = len(faces) == 1
