@@ -35,18 +35,27 @@ LEVELS = 3                       # tiles of 4, 16 and 64 pixels
 class DepthBuffer:
     """Accumulates fragments chunk by chunk into per-pixel winners for an image of P pixels.
 
+    ``buffers``: optional (best, coverage) (P,) int64 arrays to use (they are cleared).
+    ``merge`` adds another buffer's fragments of the same frame (another share of the faces).
+
     ``key_bits``: bits of the draw key (parent_face * MAX_SUB + sub) — the rest of the 63 bits hold
     the quantised depth.
     """
 
-    def __init__(self, n_pixels: int, key_bits: int, z_test: bool, later_wins_ties=False):
+    def __init__(self, n_pixels: int, key_bits: int, z_test: bool, later_wins_ties=False,
+                 buffers=None):
         self.z_test = z_test
         self.key_bits = key_bits
         # For GL_LEQUAL the low bits hold (max key - draw key): on equal depth, later is smaller.
         self.flip = (1 << key_bits) - 1 if later_wins_ties else 0
         self.depth_scale = float((1 << (63 - key_bits)) - 1)
-        self.best = np.full(n_pixels, EMPTY if z_test else -1, dtype=np.int64)
-        self.coverage = np.zeros(n_pixels, dtype=np.int64)
+        if buffers is None:
+            self.best = np.full(n_pixels, EMPTY if z_test else -1, dtype=np.int64)
+            self.coverage = np.zeros(n_pixels, dtype=np.int64)
+        else:               # (P,) int64 arrays to accumulate into (e.g. in shared memory)
+            self.best, self.coverage = buffers
+            self.best.fill(EMPTY if z_test else -1)
+            self.coverage.fill(0)
 
     def pack(self, z: np.ndarray, draw_key: np.ndarray) -> np.ndarray:
         """``z`` (N,) float64 window depth in [0, 1] and ``draw_key`` (N,) int64 of fragments ->
@@ -72,6 +81,13 @@ class DepthBuffer:
             np.minimum.at(self.best, pix, key)
         else:
             np.maximum.at(self.best, pix, key)
+
+    def merge(self, best: np.ndarray, coverage: np.ndarray) -> None:
+        """Merge another DepthBuffer's arrays (same frame, same key_bits, another set of
+        triangles) into this one: the same result as if its fragments had been added here —
+        the smallest key (z test) or largest draw key (minimal) wins, coverage adds."""
+        (np.minimum if self.z_test else np.maximum)(self.best, best, out=self.best)
+        self.coverage += coverage
 
     def tile_max(self, width: int, height: int) -> list:
         """The coarse levels of a hierarchical z-buffer: for tiles of TILE, TILE^2, ... pixels

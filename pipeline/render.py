@@ -23,7 +23,7 @@ from functools import partial
 
 import numpy as np
 
-from . import output, shade, stages
+from . import output, parallel, shade, stages
 from .clip import MAX_SUB, run_clip
 from .depth import DepthBuffer, depth_test_lequal, resolve_in_order
 from .frame import Frame, StageRecord
@@ -183,7 +183,8 @@ def _face_vertices(vert, ids) -> np.ndarray:
 
 
 def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, fns, readable,
-                           later_wins_ties=False):
+                           later_wins_ties=False, share=None, buffers=None, join=None,
+                           resolve=True):
     """Stages 4 and 5, in passes over batches of triangles, so fragments never all exist at
     once:
 
@@ -197,6 +198,14 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
        rasterized. The result is the same as drawing everything in one pass: the depth test
        is order-independent (see depth.py) and only triangles that cannot win are rejected.
        Their fragments are counted in ``coverage`` when someone first reads it.
+
+    How ``pipeline.parallel`` splits a frame between two processes (the defaults draw it all):
+    ``share`` (a, b) draws only the unclipped faces ``clip_out.simple[a:b]`` (the clipped
+    faces' sub-triangles only when a == 0); ``buffers`` (best, coverage) are the depth buffer's
+    arrays to accumulate into (shared memory); ``join(buf, flags)``, called after drawing and
+    before the winners are read, merges the other share into ``buf``, ``flags`` and ``counts`` and
+    returns its hierarchical-z-rejected face ids; ``resolve=False`` stops there and returns
+    (flags, counts, rejected ids, ms) instead of a RasterOut.
     """
     width, height = size
     nf = len(vert.faces)
@@ -204,8 +213,11 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     flags["clipped"] = clip_out.clipped
     flags["offscreen"] = clip_out.offscreen.copy()
     key_bits = max(1, int(nf * MAX_SUB - 1).bit_length())
+    simple = clip_out.simple
+    a_share, b_share = share if share is not None else (0, len(simple))
     subs = _sub_triangles(clip_out, size)
-    buf = DepthBuffer(width * height, key_bits, z_test, later_wins_ties)
+    draw_subs = a_share == 0 and len(subs)
+    buf = DepthBuffer(width * height, key_bits, z_test, later_wins_ties, buffers)
     all_frags = []  # only for the readable resolve (small homework scenes)
     hidden_parts = []  # face ids rejected by hierarchical z
     counts = {"triangles_in": nf, "rasterized": 0, "fragments": 0, "chunks": 0}
@@ -248,11 +260,10 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     # vertices lie inside the guard band (|X| < 2^23; the values of vertices only clipped faces
     # use may wrap, and are never read), and int32 bounding boxes cost half as much.
     X32, Y32 = proj.X.astype(np.int32), proj.Y.astype(np.int32)
-    simple = clip_out.simple
     every = len(simple) == nf          # nothing clipped or off-screen: ids are slices
-    setup_batches = [slice(a, min(a + SETUP_TRIANGLES, nf)) if every
-                     else simple[a:a + SETUP_TRIANGLES]
-                     for a in range(0, len(simple), SETUP_TRIANGLES)]
+    setup_batches = [slice(a, min(a + SETUP_TRIANGLES, b_share)) if every
+                     else simple[a:min(a + SETUP_TRIANGLES, b_share)]
+                     for a in range(a_share, b_share, SETUP_TRIANGLES)]
     draw_ids, draw_box, back_ids, back_bb = [], [], [], []
     for now, box, later, later_bb in map(setup, setup_batches):
         draw_ids.append(now)
@@ -276,7 +287,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
         back_ids = back_ids[:0]
 
     sub_pieces = []
-    if len(subs):
+    if draw_subs:
         keep, degenerate, culled, outside, box = setup_triangles(subs, size, cull)
         parent = subs.key // MAX_SUB
         for name, mask in (("back", subs.area2 < 0), ("degenerate", degenerate),
@@ -353,6 +364,12 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
         for packed, n_tris in map(draw, pieces(back_ids.take(keep),
                                                 box_size([v.take(keep) for v in back_bb]))):
             merge(packed, n_tris)
+    if join is not None:
+        hidden_parts.append(join(buf, flags, counts))
+    if not resolve:
+        hidden = np.concatenate(hidden_parts) if hidden_parts else np.zeros(0, np.int64)
+        ms["rasterize"] = (time.perf_counter() - t_start) * 1e3 - ms["depth"]
+        return flags, counts, hidden, ms
     if not readable:
         ms["rasterize"] = (time.perf_counter() - t_start) * 1e3 - ms["depth"]
 
@@ -490,7 +507,8 @@ def interpolate3(b: np.ndarray, values: np.ndarray, f: np.ndarray) -> np.ndarray
     return out
 
 
-def _interpolate(raster: RasterOut, vert, proj, size, fns, dtype=np.float64) -> GBuffer:
+def _interpolate(raster: RasterOut, vert, proj, size, fns, dtype=np.float64,
+                 split=None) -> GBuffer:
     """Stage "interpolate": the G-buffer of the visible fragments (see GBuffer).
 
     Two paths, same result (tests check it): ``_interpolate_fast`` (component-major, in the
@@ -501,7 +519,7 @@ def _interpolate(raster: RasterOut, vert, proj, size, fns, dtype=np.float64) -> 
     custom = fns["perspective_barycentrics"] is not stages.DEFAULTS["perspective_barycentrics"]
     if custom:
         return _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
-    return _interpolate_fast(raster, vert, proj, size, fns, pix, dtype)
+    return _interpolate_fast(raster, vert, proj, size, fns, pix, dtype, split)
 
 
 def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns, pix) -> GBuffer:
@@ -544,51 +562,36 @@ def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns, pix) -> GBu
     return GBuffer(pix, face, front, position, normal, bary, depth)
 
 
-def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> GBuffer:
-    """Fast per-pixel interpolation of position and normal, component-major, in ``dtype``.
+def interpolation_inputs(vert, proj, dtype) -> dict:
+    """What the fast interpolation reads per vertex, component-major, in ``dtype``, each (V,):
+    window x, y of the vertex minus 0.5 (so that subtracting a pixel's column and GL row gives
+    its offset from the pixel centre, in pixels), 1/w, world position P0..P2 and normal N0..N2."""
+    return {"wx": (proj.window[:, 0] - 0.5).astype(dtype),
+            "wy": (proj.window[:, 1] - 0.5).astype(dtype),
+            "inv_w": proj.inv_w.astype(dtype),
+            **{f"P{c}": np.ascontiguousarray(vert.world[:, c], dtype=dtype) for c in range(3)},
+            **{f"N{c}": np.ascontiguousarray(vert.normal[:, c], dtype=dtype) for c in range(3)}}
 
-    The same mathematics as ``_interpolate_per_pixel``, arranged for speed:
-    - every array is one component of one quantity, (B,), never (B, 3): NumPy's inner loops
-      then run over the block instead of over three components;
-    - vertex positions are taken relative to the pixel centre, so the edge functions are small
-      numbers (no cancellation in float32): with d_k = vertex_k - pixel,
-      lam_0 ~ d_1 x d_2, lam_1 ~ d_2 x d_0, lam_2 ~ d_0 x d_1 (2-D cross products; the common
-      factor, the triangle's area, cancels in b = q / sum q, q_k = lam_k / w_k — sign included);
-    - barycentrics and depth are not needed for shading: they are computed (float64, by the
-      readable path) only if someone reads them.
-    Pixels of clipped faces (sub-triangles) go through the readable path.
-    """
+
+def interpolate_pixels(vert, attrs: dict, pix, face, top_row, size, position, normal, weights):
+    """The fast interpolation of pixels of unclipped faces, written into the caller's arrays.
+
+    ``attrs`` from ``interpolation_inputs``; ``pix`` (n,) int64 top-down pixel indices, ``face``
+    (n,) int64 their visible faces, ``top_row`` (n,) int their top-down rows (the caller has them
+    cheaper than ``pix // width``); ``position``, ``normal``, ``weights`` (3, n) arrays (or views)
+    of the shading dtype to fill: world position, unit normal (0 where it vanishes) and the
+    perspective-correct barycentrics. Block by block (cache-sized temporaries)."""
     width, height = size
-    n = len(pix)
-    face = raster.winner.take(pix) >> SUB_SHIFT     # draw key -> face (MAX_SUB is 2^SUB_SHIFT)
-    position = np.empty((3, n), dtype)
-    normal = np.empty((3, n), dtype)
-    weights = np.empty((3, n), dtype)
-    clipped_px = raster.flags["clipped"].take(face)
-    simple = np.flatnonzero(~clipped_px) if clipped_px.any() else None
-    sel = np.arange(n) if simple is None else simple
-    # Pixel centres (column, GL row) in dtype. ``pix`` is sorted, so each pixel's top-down row
-    # comes from the number of visible pixels per row (an int64 division per pixel costs more).
-    # (int32, and the centres made per block: these are (P,) arrays at the frame's peak.)
-    per_row = np.count_nonzero((raster.winner >= 0).reshape(height, width), axis=1)
-    top_row = np.repeat(np.arange(height, dtype=np.int32), per_row)
-    # Per vertex, component-major, in dtype: window x, y relative to pixel centres (pixels),
-    # 1/w, world position and normal.
-    wx = (proj.window[:, 0] - 0.5).astype(dtype)
-    wy = (proj.window[:, 1] - 0.5).astype(dtype)
-    inv_w = proj.inv_w.astype(dtype)
-    P = [np.ascontiguousarray(vert.world[:, c], dtype=dtype) for c in range(3)]
-    N = [np.ascontiguousarray(vert.normal[:, c], dtype=dtype) for c in range(3)]
+    wx, wy, inv_w = attrs["wx"], attrs["wy"], attrs["inv_w"]
+    P = [attrs[f"P{c}"] for c in range(3)]
+    N = [attrs[f"N{c}"] for c in range(3)]
+    dtype = wx.dtype.type
     tiny = np.finfo(dtype).tiny
 
     def block(sl):
-        """One block of pixels (cache-sized temporaries)."""
-        idx = sel[sl]
-        dst = sl if simple is None else idx       # all pixels simple: write slices, no scatter
-        fk = list(_face_vertices(vert, face.take(idx)))  # vertex k of each pixel's face, (B,)
-        r = top_row[sl] if simple is None else top_row.take(idx)
-        col = (pix[sl] if simple is None else pix.take(idx)) - r * width
-        col = col.astype(dtype)
+        fk = list(_face_vertices(vert, face[sl]))   # vertex k of each pixel's face, (B,)
+        r = top_row[sl]
+        col = (pix[sl] - r * width).astype(dtype)
         row = (height - 1 - r).astype(dtype)
         dx = [wx.take(f) - col for f in fk]
         dy = [wy.take(f) - row for f in fk]
@@ -609,7 +612,7 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
             for wk in w:
                 wk[bad] = 1 / 3
         for k in range(3):
-            weights[k, dst] = w[k]
+            weights[k, sl] = w[k]
 
         def interp(a):
             v = a.take(fk[0]) * w[0]
@@ -618,7 +621,7 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
             return v
 
         for c in range(3):
-            position[c, dst] = interp(P[c])
+            position[c, sl] = interp(P[c])
         nv = [interp(N[c]) for c in range(3)]
         # 1 / |n|, and 0 for a vanishing normal: a zero vector times a finite number stays 0.
         length = nv[0] * nv[0]
@@ -628,14 +631,63 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype) -> G
         np.maximum(length, tiny, out=length)
         inv = np.divide(1.0, length, out=length)
         for c, v in enumerate(nv):
-            if simple is None:
-                np.multiply(v, inv, out=normal[c, dst])
-            else:
-                normal[c, dst] = v * inv
+            np.multiply(v, inv, out=normal[c, sl])
 
-    for sl in blocks(len(sel)):
+    for sl in blocks(len(pix)):
         block(sl)
-    if simple is not None:      # the clipped faces' pixels: readable path, then copied in
+
+
+def pixel_rows(winner: np.ndarray, size) -> np.ndarray:
+    """(P,) int32 top-down row of each visible pixel, in ``flatnonzero(winner >= 0)`` order:
+    from the number of visible pixels per row (an int64 division per pixel costs more).
+    int32: these are (P,) arrays at the frame's peak."""
+    width, height = size
+    per_row = np.count_nonzero((winner >= 0).reshape(height, width), axis=1)
+    return np.repeat(np.arange(height, dtype=np.int32), per_row)
+
+
+def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype, split=None) -> GBuffer:
+    """Fast per-pixel interpolation of position and normal, component-major, in ``dtype``.
+
+    The same mathematics as ``_interpolate_per_pixel``, arranged for speed
+    (``interpolate_pixels``):
+    - every array is one component of one quantity, (B,), never (B, 3): NumPy's inner loops
+      then run over the block instead of over three components;
+    - vertex positions are taken relative to the pixel centre, so the edge functions are small
+      numbers (no cancellation in float32): with d_k = vertex_k - pixel,
+      lam_0 ~ d_1 x d_2, lam_1 ~ d_2 x d_0, lam_2 ~ d_0 x d_1 (2-D cross products; the common
+      factor, the triangle's area, cancels in b = q / sum q, q_k = lam_k / w_k — sign included);
+    - barycentrics and depth are not needed for shading: they are computed (float64, by the
+      readable path) only if someone reads them.
+    Pixels of clipped faces (sub-triangles) go through the readable path.
+
+    ``split`` (``pipeline.parallel``), used only when no pixel is of a clipped face:
+    ``split.start(attrs, pix, face, top_row)`` hands the pixels from some m on to another
+    process and returns m; this process interpolates the first m; then
+    ``split.finish(position, normal, weights)`` fills the columns from m on.
+    """
+    n = len(pix)
+    face = raster.winner.take(pix) >> SUB_SHIFT     # draw key -> face (MAX_SUB is 2^SUB_SHIFT)
+    position = np.empty((3, n), dtype)
+    normal = np.empty((3, n), dtype)
+    weights = np.empty((3, n), dtype)
+    clipped_px = raster.flags["clipped"].take(face)
+    top_row = pixel_rows(raster.winner, size)
+    attrs = interpolation_inputs(vert, proj, dtype)
+    if not clipped_px.any():
+        m = n if split is None else split.start(attrs, pix, face, top_row)
+        interpolate_pixels(vert, attrs, pix[:m], face[:m], top_row[:m], size, position[:, :m],
+                           normal[:, :m], weights[:, :m])
+        if split is not None:
+            split.finish(position, normal, weights)
+    else:
+        simple = np.flatnonzero(~clipped_px)
+        out = [np.empty((3, len(simple)), dtype) for _ in range(3)]
+        interpolate_pixels(vert, attrs, pix.take(simple), face.take(simple),
+                           top_row.take(simple), size, *out)
+        for a, o in zip((position, normal, weights), out):
+            a[:, simple] = o
+        # the clipped faces' pixels: readable path, then copied in
         other = np.flatnonzero(clipped_px)
         g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix[other])
         position[:, other] = g.position.T
@@ -852,7 +904,7 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
            specular: str | None = None, conventions: str = "textbook", tie_rule: str | None = None,
            cull_backfaces: bool = False, two_sided: bool | None = None,
            precision: str = "float64", unlit: str = "material", overrides: dict | None = None,
-           cache: bool = True) -> Frame:
+           cache: bool = True, processes: int = 1) -> Frame:
     """Render ``scene`` through ``camera``; returns a Frame holding every buffer.
 
     - ``mode``: ``minimal`` (no z test, last drawn wins, unlit) | ``zbuffer`` (nearest wins,
@@ -876,6 +928,10 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     - ``overrides``: {stage name: function} substitutes pipeline stages (see ``pipeline.stages``).
     - ``cache``: reuse the outputs of stages whose inputs did not change since the last render of
       this scene (default True); False computes everything afresh and stores nothing.
+    - ``processes``: 1 (default) renders in this process; 2 splits rasterize + depth (by faces)
+      and interpolate (by pixels) with a worker process (``pipeline.parallel``: the same
+      buffers), for scenes of at least ``parallel.MIN_FACES`` faces without substituted raster
+      or interpolation stages — otherwise in this process.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -892,6 +948,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         raise ValueError(f"tie_rule must be one of {TIE_RULES}, got {tie_rule!r}")
     if precision not in ("float64", "float32"):
         raise ValueError(f"precision must be 'float64' or 'float32', got {precision!r}")
+    if processes not in (1, 2) or isinstance(processes, bool):
+        raise ValueError(f"processes must be 1 or 2, got {processes!r}")
     if unlit not in ("material", "face"):
         raise ValueError(f"unlit must be 'material' or 'face', got {unlit!r}")
     if not isinstance(scene, Scene):
@@ -933,7 +991,12 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     raster_key = geo_key + (tie_rule, z_test, cull_backfaces, vtk,
                             tuple((k, fns[k]) for k in user_raster))
     n_before = len(records)
-    raster = store.run("rasterize", raster_key, lambda: _rasterize_and_resolve(
+    custom_bary = fns["perspective_barycentrics"] is not stages.DEFAULTS[
+        "perspective_barycentrics"]
+    split = processes == 2 and len(vert.faces) >= parallel.MIN_FACES
+    raster = store.run("rasterize", raster_key, lambda: parallel.rasterize(
+        vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, vtk)
+        if split and not user_raster else _rasterize_and_resolve(
         vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, fns, bool(user_raster),
         later_wins_ties=vtk),
         records, lambda r: {k: r.counts[k] for k in ("rasterized", "fragments", "culled",
@@ -950,13 +1013,24 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
             rec.notes = [f"hierarchical z: {hidden} back faces not rasterized, each behind the "
                          f"depth already in its screen tiles (coverage counts their fragments "
                          f"when read)"]
+        if raster.counts.get("processes") == 2:
+            rec.notes.append(f"faces split between 2 processes: the worker drew "
+                             f"{raster.counts['worker_faces']} of the unclipped faces "
+                             f"({raster.counts['worker_ms']:.1f} ms there); waiting for it "
+                             f"and merging took {raster.counts['join_ms']:.1f} ms here"
+                             if "worker_ms" in raster.counts else
+                             "faces split between 2 processes: the worker failed, its share "
+                             "was drawn here")
         records.append(StageRecord("depth", raster.ms["depth"], depth_counts, None))
     else:
         records.append(StageRecord("depth", 0.0, depth_counts, rec.skipped))
 
     g = store.run("interpolate", raster_key + (precision,),
-                  lambda: _interpolate(raster, vert, proj, size, fns, dtype), records,
+                  lambda: _interpolate(raster, vert, proj, size, fns, dtype,
+                                       parallel.Split(vert, size) if split else None), records,
                   lambda g: {"visible_pixels": len(g.pix)})
+    if split and records[-1].skipped is None and not custom_bary:
+        records[-1].notes = ["visible pixels split between 2 processes"]
 
     lights = tuple(scene.lights)
     materials = tuple(m.material for m in meshes)
