@@ -1,0 +1,470 @@
+"""Two processes per frame: the faces, then the visible pixels, split with one worker process.
+
+``render(..., processes=2)`` uses this module for rasterize + depth and for interpolate; the
+other stages run in the calling process as always. Why processes and not threads: most of a
+frame is ``np.take`` gathers and short NumPy calls, which hold the GIL (measured on this
+project's 2-core machine: two threads of gathers ran 0.87x as fast as one), while two
+processes each drawing part of a frame run side by side at ~1.05x their time alone.
+
+Rasterize + depth (``rasterize``):
+
+1. This process copies what the worker reads — per vertex the snapped X, Y and the window
+   coordinates; the ids of the unclipped faces when some are clipped or off-screen; the faces
+   themselves only when the geometry changed — into shared memory, and sends one message.
+2. The worker draws the unclipped faces ``simple[h:]`` into its own depth buffer (in shared
+   memory) while this process draws ``simple[:h]`` and the clipped faces' sub-triangles. Each
+   share runs exactly the serial code (``render._rasterize_and_resolve``: set-up, pieces, the
+   back faces last through hierarchical z against the share's own depth buffer).
+3. This process merges the worker's buffer into its own (``DepthBuffer.merge``: the smaller
+   key wins, coverage adds; the per-face flags are OR-ed) and reads the winners. That is the
+   buffer drawing every fragment in one process gives, because the depth test is
+   order-independent (see depth.py): every buffer of the frame is identical to the serial
+   frame's (tests check it). Only the counts that depend on the batching differ: ``chunks``,
+   and ``hidden_z_rejected`` (each share's hierarchical z sees only its own depth buffer).
+
+Interpolate (``Split``): the visible pixels (sorted) are cut in two runs; the worker
+interpolates the second from shared-memory copies of the per-vertex attributes while this
+process interpolates the first, then copies the worker's columns in.
+
+Failures never reach the frame: if the worker raises, dies or does not answer within
+``TIMEOUT`` seconds, its share is done in this process, a warning says why, and the next frame
+starts a new worker. The worker starts on first use (~1 s, once per process) and stops with
+the main process.
+"""
+from __future__ import annotations
+
+import atexit
+import os
+import sys
+import time
+import traceback
+import warnings
+from importlib import import_module
+from multiprocessing import get_context, shared_memory
+
+import numpy as np
+
+#: Below this many faces the copies and messages (~1-2 ms) cost more than the second core
+#: saves, and ``render`` stays in one process.
+MIN_FACES = 20000
+#: The share of the unclipped faces, and of the visible pixels, that this process keeps at
+#: first. Each frame then moves it towards the split that would have made both processes
+#: finish together (``_Balance``): the worker is measurably slower on the same work (its
+#: caches are cold when a message arrives), and this process also copies and merges.
+MAIN_SHARE = 0.5
+#: Seconds to wait for the worker's answer before drawing its share here.
+TIMEOUT = 60.0
+#: Per-face flags that set-up writes, merged from the worker.
+FLAGS = ("back", "degenerate", "culled", "outside")
+
+
+class WorkerError(RuntimeError):
+    """The worker failed, died or did not answer (the message says which)."""
+
+
+# -- shared memory: blocks of named arrays -------------------------------------------------------
+def _layout(arrays: dict):
+    """{name: (offset, shape, dtype)} of arrays packed in one block (64-byte aligned), and the
+    block's size in bytes. ``arrays`` maps names to arrays (or (shape, dtype) pairs)."""
+    spec, off = {}, 0
+    for name, a in arrays.items():
+        shape, dtype = (a.shape, a.dtype) if isinstance(a, np.ndarray) else a
+        dtype = np.dtype(dtype)
+        spec[name] = (off, tuple(shape), dtype.str)
+        off += -(-int(np.prod(shape, dtype=np.int64)) * dtype.itemsize // 64) * 64
+    return spec, max(off, 64)
+
+
+def _views(buf, spec) -> dict:
+    """The arrays of a block, as views of its buffer."""
+    return {name: np.ndarray(shape, dtype=np.dtype(dt), buffer=buf, offset=off)
+            for name, (off, shape, dt) in spec.items()}
+
+
+class _Blocks:
+    """Shared-memory blocks owned by one process, by purpose, grown when too small (a block is
+    reused frame after frame: creating one and faulting its pages in costs more than a copy)."""
+
+    def __init__(self):
+        self.blocks: dict[str, shared_memory.SharedMemory] = {}
+        self.attached: dict[str, shared_memory.SharedMemory] = {}
+
+    def put(self, key: str, arrays: dict):
+        """Copy ``arrays`` into block ``key``; returns the reference a reader passes to
+        ``views``: (key, block name, spec)."""
+        spec, nbytes = _layout(arrays)
+        shm = self.block(key, nbytes)
+        for name, dst in _views(shm.buf, spec).items():
+            np.copyto(dst, arrays[name], casting="no")
+        return key, shm.name, spec
+
+    def block(self, key: str, nbytes: int) -> shared_memory.SharedMemory:
+        """Block ``key`` of at least ``nbytes``. WorkerError if the shared-memory file system
+        lacks the room: its pages are only allocated when written, and a write that finds
+        /dev/shm full kills the process (SIGBUS) instead of raising (containers often give
+        /dev/shm 64 MB)."""
+        shm = self.blocks.get(key)
+        if shm is None or shm.size < nbytes:
+            if shm is not None:
+                _close(shm)
+                shm.unlink()
+                del self.blocks[key]
+            size = max(nbytes, 1 << 20)
+            if os.path.isdir("/dev/shm"):
+                st = os.statvfs("/dev/shm")
+                if size > st.f_bavail * st.f_frsize // 2:
+                    raise WorkerError(f"/dev/shm has {st.f_bavail * st.f_frsize >> 20} MB "
+                                      f"free, too little for a {size >> 20} MB block")
+            shm = shared_memory.SharedMemory(create=True, size=size)
+            self.blocks[key] = shm
+        return shm
+
+    def views(self, ref) -> dict:
+        """The arrays of another process's block ``ref`` = (key, name, spec), attached once
+        (and the previous block of that key, which its owner replaced, let go)."""
+        key, name, spec = ref
+        shm = self.attached.get(key)
+        if shm is None or shm.name != name:
+            if shm is not None:
+                _close(shm)
+            # The reader only attaches; the owner unlinks. (The worker, spawned by this
+            # process, shares its resource tracker, so an attachment's registration is the
+            # owner's own, and the owner's unlink clears it.)
+            shm = shared_memory.SharedMemory(name=name)
+            self.attached[key] = shm
+        return _views(shm.buf, spec)
+
+    def close(self):
+        for shm in self.attached.values():
+            _close(shm)
+        for shm in self.blocks.values():
+            _close(shm)
+            try:
+                shm.unlink()
+            except FileNotFoundError:
+                pass
+        self.attached.clear()
+        self.blocks.clear()
+
+
+def _close(shm) -> None:
+    try:
+        shm.close()
+    except BufferError:     # a view is still alive somewhere: the mapping goes at exit
+        pass
+
+
+# -- the worker process ---------------------------------------------------------------------------
+def _serve(conn) -> None:
+    """The worker's loop: one message per request, one answer each; None stops it."""
+    R = import_module("pipeline.render")       # (the package's ``render`` is the function)
+    from .clip import ClipOut
+    from .project import Projected
+    from .vertex import VertexOut
+
+    blocks = _Blocks()
+    state = {"faces_cm": None, "every": None}
+
+    def geometry(msg):
+        if msg.get("faces") is not None:
+            state["faces_cm"] = blocks.views(msg["faces"])["faces_cm"].copy()
+        fc = state["faces_cm"]
+        vert = VertexOut(world=None, normal=None, clip=None, faces=fc.T, face_offsets=None)
+        vert.__dict__["faces_cm"] = fc           # (a cached_property: set, not computed)
+        return vert
+
+    def draw(msg):
+        v = blocks.views(msg["inputs"])
+        vert = geometry(msg)
+        nf = vert.faces.shape[0]
+        if "simple" in v:
+            simple = v["simple"]
+        else:
+            if state["every"] is None or len(state["every"]) != nf:
+                state["every"] = np.arange(nf, dtype=np.int64)
+            simple = state["every"]
+        none = np.zeros(0, dtype=np.int64)
+        clip_out = ClipOut(simple, np.zeros(nf, bool), np.zeros(nf, bool), np.zeros((0, 3, 4)),
+                           np.zeros((0, 3, 3)), none, none)
+        proj = Projected(window=v["window"], X=v["X"], Y=v["Y"], inv_w=None)
+        width, height = msg["size"]
+        shm = blocks.block("depth", 16 * width * height)
+        out_spec, _ = _layout({"best": ((width * height,), np.int64),
+                               "coverage": ((width * height,), np.int64)})
+        out = _views(shm.buf, out_spec)
+        flags, counts, hidden, ms = R._rasterize_and_resolve(
+            vert, clip_out, proj, tuple(msg["size"]), msg["tie_rule"], msg["z_test"],
+            msg["cull"], None, False, later_wins_ties=msg["later_wins_ties"],
+            share=tuple(msg["share"]), buffers=(out["best"], out["coverage"]), resolve=False)
+        return {"out": ("depth", shm.name, out_spec), "hidden": hidden, "ms": ms,
+                "flags": {k: np.packbits(flags[k]) for k in FLAGS},
+                "counts": {k: counts[k] for k in ("rasterized", "fragments", "chunks")}}
+
+    def interpolate(msg):
+        v = blocks.views(msg["inputs"])
+        vert = geometry(msg)
+        n, dtype = len(v["pix"]), v["wx"].dtype
+        shm = blocks.block("gbuffer", 9 * n * dtype.itemsize + 3 * 64)
+        out_spec, _ = _layout({k: ((3, n), dtype) for k in ("position", "normal", "weights")})
+        out = _views(shm.buf, out_spec)
+        R.interpolate_pixels(vert, v, v["pix"], v["face"], v["top_row"], tuple(msg["size"]),
+                             out["position"], out["normal"], out["weights"])
+        return {"out": ("gbuffer", shm.name, out_spec)}
+
+    ops = {"draw": draw, "interpolate": interpolate}
+    try:
+        while True:
+            msg = conn.recv()
+            if msg is None:
+                break
+            t0 = time.perf_counter()
+            try:
+                answer = ops[msg["op"]](msg)
+                answer.update(ok=True, worker_ms=(time.perf_counter() - t0) * 1e3)
+            except Exception as exc:      # reported: the main process does the share itself
+                answer = {"ok": False, "error": f"{type(exc).__name__}: {exc}",
+                          "trace": traceback.format_exc()}
+            conn.send(answer)
+    except (EOFError, OSError, KeyboardInterrupt):     # the main process went away
+        pass
+    finally:
+        blocks.close()
+
+
+class Worker:
+    """The worker process and this process's side of the conversation."""
+
+    def __init__(self):
+        ctx = get_context("spawn")
+        # "spawn", not fork: this process may hold threads (the app's server, VTK) that a
+        # forked child would inherit half-way. The worker's BLAS is single-threaded: two
+        # processes' BLAS threads otherwise spin against each other (measured: 75 instead of
+        # ~50 ms per frame).
+        env = {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                              "MKL_NUM_THREADS")}
+        os.environ.update({k: "1" for k in env})
+        # A spawned child re-runs the parent's main script unless it cannot find it: the
+        # worker needs nothing from it, and a user's script without an
+        # ``if __name__ == "__main__"`` guard would otherwise run again inside the worker.
+        main = sys.modules.get("__main__")
+        saved = {}
+        if main is not None:
+            saved = {k: main.__dict__[k] for k in ("__file__", "__spec__") if k in main.__dict__}
+            main.__dict__.pop("__file__", None)
+            main.__dict__["__spec__"] = None
+        try:
+            self.conn, child = ctx.Pipe()
+            self.process = ctx.Process(target=_serve, args=(child,), daemon=True,
+                                       name="pipeline-worker")
+            self.process.start()
+            child.close()
+        finally:
+            for k, value in env.items():
+                if value is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = value
+            if main is not None:
+                main.__dict__.update(saved)
+                if "__spec__" not in saved:
+                    main.__dict__.pop("__spec__", None)
+        self.blocks = _Blocks()
+        self.faces_sent = None          # the faces_cm array the worker holds
+        self.pending = False
+
+    def alive(self) -> bool:
+        return self.process.is_alive()
+
+    def send(self, msg: dict, vert) -> None:
+        """Send a request; the faces go with it when the worker does not hold these."""
+        if vert.faces_cm is not self.faces_sent:
+            msg["faces"] = self.blocks.put("faces", {"faces_cm": vert.faces_cm})
+            self.faces_sent = vert.faces_cm
+        self.conn.send(msg)
+        self.pending = True
+
+    def answer(self) -> dict:
+        """The answer to the last request; WorkerError if there is none in TIMEOUT s."""
+        try:
+            if not self.conn.poll(TIMEOUT):     # (still pending: it will be stopped)
+                raise WorkerError(f"the worker did not answer within {TIMEOUT:g} s")
+            a = self.conn.recv()
+        except (EOFError, OSError) as exc:
+            raise WorkerError(f"the worker process died ({type(exc).__name__}; exit code "
+                              f"{self.process.exitcode})") from None
+        self.pending = False
+        if not a["ok"]:
+            raise WorkerError(f"the worker raised {a['error']}\n{a['trace']}")
+        return a
+
+    def stop(self) -> None:
+        try:
+            self.conn.send(None)
+        except (OSError, EOFError):
+            pass
+        self.process.join(timeout=2)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(timeout=2)
+        self.conn.close()
+        self.blocks.close()
+
+
+_WORKER: Worker | None = None
+
+
+class _Balance:
+    """This process's share of some work, learned from the times of both processes: after
+    each frame, half-way towards the share at which both would have finished together. (Any
+    share gives the same buffers; only the time changes.)"""
+
+    def __init__(self):
+        self.share = MAIN_SHARE
+
+    def update(self, mine_ms: float, mine_n: int, theirs_ms: float, theirs_n: int) -> None:
+        if min(mine_ms, theirs_ms) <= 0 or min(mine_n, theirs_n) <= 0:
+            return
+        r_mine, r_theirs = mine_ms / mine_n, theirs_ms / theirs_n     # time per item
+        best = r_theirs / (r_mine + r_theirs)
+        self.share = min(0.7, max(0.3, 0.5 * self.share + 0.5 * best))
+
+
+_FACES, _PIXELS = _Balance(), _Balance()
+
+
+def worker() -> Worker:
+    """The worker, started on first use, restarted if it died or was left mid-request."""
+    global _WORKER
+    if _WORKER is not None and (not _WORKER.alive() or _WORKER.pending):
+        stop()
+    if _WORKER is None:
+        _WORKER = Worker()
+    return _WORKER
+
+
+def stop() -> None:
+    """Stop the worker (it restarts on next use)."""
+    global _WORKER
+    if _WORKER is not None:
+        _WORKER.stop()
+        _WORKER = None
+
+
+atexit.register(stop)
+
+
+def _failed(what: str, exc: Exception) -> None:
+    """Warn; stop the worker if its state is unknown (dead, or a request unanswered). A worker
+    that reported an error (or a block that found no room) stays: it is ready for the next
+    request, and starting a new one costs ~1 s."""
+    warnings.warn(f"pipeline.parallel: {exc}; {what} in this process instead", RuntimeWarning,
+                  stacklevel=3)
+    if _WORKER is not None and (_WORKER.pending or not _WORKER.alive()):
+        stop()
+
+
+# -- rasterize + depth ----------------------------------------------------------------------------
+def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties):
+    """Stages 4 and 5 with the unclipped faces split between this process and the worker: the
+    RasterOut of ``render._rasterize_and_resolve`` (same buffers; see the module docstring)."""
+    R = import_module("pipeline.render")
+    nf = len(vert.faces)
+    n = len(clip_out.simple)
+    h = int(round(n * _FACES.share))
+    inputs = {"X": proj.X, "Y": proj.Y, "window": proj.window}
+    if n != nf:
+        inputs["simple"] = clip_out.simple
+    try:
+        w = worker()
+        msg = {"op": "draw", "inputs": w.blocks.put("draw", inputs), "share": (h, n),
+               "size": size, "tie_rule": tie_rule, "z_test": z_test, "cull": cull,
+               "later_wins_ties": later_wins_ties}
+        w.send(msg, vert)
+    except (OSError, WorkerError) as exc:      # no worker, or no shared memory: one process
+        _failed("the frame is drawn", exc)
+        return R._rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
+                                        None, False, later_wins_ties=later_wins_ties)
+    t_sent = time.perf_counter()
+
+    def join(buf, flags, counts):
+        """Merge the worker's share into this process's depth buffer, flags and counts."""
+        t0 = time.perf_counter()
+        try:
+            a = w.answer()
+            _FACES.update((t0 - t_sent) * 1e3, h, a["worker_ms"], n - h)
+            out = w.blocks.views(a["out"])
+            buf.merge(out["best"], out["coverage"])
+            for k in FLAGS:
+                flags[k] |= np.unpackbits(a["flags"][k], count=nf).view(bool)
+            for k, value in a["counts"].items():
+                counts[k] += value
+            hidden = a["hidden"]
+            counts["worker_ms"] = a["worker_ms"]
+        except WorkerError as exc:
+            _failed("its share of the faces is drawn", exc)
+            best, coverage = np.empty_like(buf.best), np.empty_like(buf.coverage)
+            f2, c2, hidden, _ = R._rasterize_and_resolve(
+                vert, clip_out, proj, size, tie_rule, z_test, cull, None, False,
+                later_wins_ties=later_wins_ties, share=(h, n), buffers=(best, coverage),
+                resolve=False)
+            buf.merge(best, coverage)
+            for k in FLAGS:
+                flags[k] |= f2[k]
+            for k in ("rasterized", "fragments", "chunks"):
+                counts[k] += c2[k]
+        counts["join_ms"] = (time.perf_counter() - t0) * 1e3
+        counts["worker_faces"] = n - h
+        return hidden
+
+    try:
+        raster = R._rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
+                                          None, False, later_wins_ties=later_wins_ties,
+                                          share=(0, h), join=join)
+    finally:
+        if w.pending:       # this process failed mid-frame: the answer would be stale
+            stop()
+    raster.counts["processes"] = 2
+    return raster
+
+
+# -- interpolate ----------------------------------------------------------------------------------
+class Split:
+    """The ``split`` of ``render._interpolate_fast``: the last visible pixels go to the
+    worker."""
+
+    def __init__(self, vert, size):
+        self.vert, self.size = vert, size
+
+    def start(self, attrs, pix, face, top_row) -> int:
+        n = len(pix)
+        self.n, self.m = n, (m := int(round(n * _PIXELS.share)))
+        self.rest = (attrs, pix[m:], face[m:], top_row[m:])
+        self.w = None
+        try:
+            w = worker()
+            inputs = dict(attrs, pix=pix[m:], face=face[m:], top_row=top_row[m:])
+            w.send({"op": "interpolate", "inputs": w.blocks.put("interpolate", inputs),
+                    "size": self.size}, self.vert)
+            self.w = w
+            self.t_sent = time.perf_counter()
+        except (OSError, WorkerError) as exc:
+            _failed("the pixels are interpolated", exc)
+        return m
+
+    def finish(self, position, normal, weights) -> None:
+        m = self.m
+        mine = (position[:, m:], normal[:, m:], weights[:, m:])
+        if self.w is not None:
+            try:
+                t0 = time.perf_counter()
+                a = self.w.answer()
+                _PIXELS.update((t0 - self.t_sent) * 1e3, m, a["worker_ms"], self.n - m)
+                out = self.w.blocks.views(a["out"])
+                for dst, k in zip(mine, ("position", "normal", "weights")):
+                    np.copyto(dst, out[k])
+                return
+            except WorkerError as exc:
+                _failed("the pixels are interpolated", exc)
+        attrs, pix, face, top_row = self.rest
+        R = import_module("pipeline.render")
+        R.interpolate_pixels(self.vert, attrs, pix, face, top_row, self.size, *mine)

@@ -1,0 +1,172 @@
+"""``render(..., processes=2)``: the faces and the visible pixels split with a worker process
+(pipeline.parallel) give exactly the serial frame — every buffer, flag and term — and a failing
+worker never reaches the frame."""
+import warnings
+
+import numpy as np
+import pytest
+
+from explorer.scenes import build_scene, lit_scene, torus, translation, uv_sphere
+from pipeline import Camera, DirectionalLight, PointLight, render
+from pipeline import parallel
+
+BUFFERS = ("color", "depth", "face", "mesh", "coverage", "normal", "position", "front", "bary")
+
+
+def assert_same_frame(a, b):
+    """Every buffer of the contract, the per-face flags, each term per light, the 8-bit image
+    and one pixel's story are identical."""
+    for name in BUFFERS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and np.array_equal(x, y), name
+    for k, flags in a.triangles.items():
+        assert np.array_equal(flags, b.triangles[k]), k
+    assert sorted(a.terms) == sorted(b.terms)
+    for k in a.terms:
+        assert np.array_equal(a.terms[k], b.terms[k]), k
+    assert np.array_equal(a.rgb8(), b.rgb8())
+    ys, xs = np.nonzero(a.face >= 0)
+    if len(ys):
+        y, x = ys[len(ys) // 2], xs[len(xs) // 2]
+        assert str(a.explain(x, y)) == str(b.explain(x, y))
+
+
+def both(scene, cam, mode, size, **kw):
+    serial = render(scene, cam, mode, size, cache=False, **kw)
+    split = render(scene, cam, mode, size, cache=False, processes=2, **kw)
+    return serial, split
+
+
+def notes(frame, stage):
+    return " ".join(n for r in frame.stages if r.name == stage for n in r.notes)
+
+
+@pytest.fixture(scope="module")
+def big_sphere():
+    """25,088 faces: above MIN_FACES, so the real threshold is exercised."""
+    return build_scene("sphere", tessellation=56, lights=[PointLight((2, 2.5, 4))])
+
+
+@pytest.mark.parametrize("conventions, precision", [("vtk", "float32"), ("textbook", "float64")])
+def test_split_frame_equals_serial(big_sphere, conventions, precision):
+    scene, cam = big_sphere
+    assert len(scene.meshes[0].faces) >= parallel.MIN_FACES
+    a, b = both(scene, cam, "phong", (160, 128), conventions=conventions, precision=precision)
+    assert_same_frame(a, b)
+    assert "faces split between 2 processes: the worker drew" in notes(b, "rasterize")
+    assert "split between 2 processes" in notes(b, "interpolate")
+    assert "2 processes" not in notes(a, "rasterize")
+    # The counts that do not depend on how the faces were batched are the serial frame's.
+    # (Not "fragments" or "hidden_z_rejected": each share's hierarchical z rejects against
+    # its own depth buffer.)
+    ra, rb = ({r.name: r.counts for r in f.stages} for f in (a, b))
+    for k in ("culled", "degenerate", "no_pixel_centre"):
+        assert ra["rasterize"][k] == rb["rasterize"][k], k
+    assert ra["depth"] == rb["depth"]
+
+
+@pytest.mark.parametrize("mode, cull", [("minimal", False), ("zbuffer", True), ("flat", False),
+                                        ("gouraud", False), ("phong", True)])
+def test_every_mode_and_culling(monkeypatch, mode, cull):
+    """Small scenes (the threshold lowered): the minimal pipeline's last-drawn-wins merge
+    (largest draw key), culling, and two meshes overlapping across the two shares."""
+    monkeypatch.setattr(parallel, "MIN_FACES", 0)
+    a_mesh, b_mesh = torus(tessellation=40), uv_sphere(0.6, tessellation=24)
+    b_mesh.transform = translation((0.3, 0.1, 0.2))
+    scene, cam = lit_scene([a_mesh, b_mesh], lights=[
+        PointLight((2, 2.5, 4)), DirectionalLight((1, -1, -1), color=(0.5, 0.6, 1.0))])
+    a, b = both(scene, cam, mode, (96, 80), cull_backfaces=cull, unlit="face")
+    assert_same_frame(a, b)
+    assert "2 processes" in notes(b, "rasterize")
+
+
+def test_clipped_and_offscreen_faces(monkeypatch):
+    """A camera inside the sphere's near-plane reach: some faces are clipped into
+    sub-triangles (drawn by this process's share), many are off-screen (the shares split
+    ``clip.simple``, not the face ids)."""
+    monkeypatch.setattr(parallel, "MIN_FACES", 0)
+    scene, _ = build_scene("sphere", tessellation=40, lights=[PointLight((0.5, 0.5, 2))])
+    cam = Camera.look_at((0.0, 0.3, 1.02), (0.0, -0.5, 0.0), fov=70, near=0.1, far=10)
+    a, b = both(scene, cam, "phong", (120, 90), conventions="vtk")
+    flags = a.triangles
+    assert flags["clipped"].any() and flags["offscreen"].any()
+    assert_same_frame(a, b)
+
+
+def test_a_failing_worker_never_reaches_the_frame(monkeypatch, big_sphere):
+    """The worker's answer fails (as if it had raised or died): its share of the faces and of
+    the pixels is done in this process, with a warning naming the cause — same frame."""
+    scene, cam = big_sphere
+    serial = render(scene, cam, "phong", (128, 128), cache=False)
+
+    answer = parallel.Worker.answer
+
+    def broken(self):
+        answer(self)              # (consumed, as a real error answer is)
+        raise parallel.WorkerError("the worker raised ValueError: injected")
+
+    monkeypatch.setattr(parallel.Worker, "answer", broken)
+    with pytest.warns(RuntimeWarning, match="injected; .* in this process instead"):
+        split = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
+    assert_same_frame(serial, split)
+
+
+def test_a_dead_worker_is_replaced(big_sphere):
+    scene, cam = big_sphere
+    first = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
+    w = parallel.worker()
+    w.process.kill()
+    w.process.join(timeout=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")        # a dead idle worker is replaced silently
+        again = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
+    assert parallel.worker() is not w and parallel.worker().alive()
+    assert_same_frame(first, again)
+
+
+def test_a_worker_dying_mid_frame(monkeypatch, big_sphere):
+    """Killed after it received the request: this process finds it dead, draws its share."""
+    scene, cam = big_sphere
+    serial = render(scene, cam, "phong", (128, 128), cache=False)
+    send = parallel.Worker.send
+
+    def send_then_die(self, msg, vert):
+        send(self, msg, vert)
+        self.process.kill()
+        self.process.join(timeout=5)
+
+    monkeypatch.setattr(parallel.Worker, "send", send_then_die)
+    with pytest.warns(RuntimeWarning, match="died"):
+        split = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
+    assert_same_frame(serial, split)
+
+
+def test_small_scenes_and_readable_stages_stay_in_one_process(big_sphere):
+    scene, cam = build_scene("sphere", tessellation=16)
+    assert len(scene.meshes[0].faces) < parallel.MIN_FACES
+    f = render(scene, cam, "phong", (64, 64), processes=2)
+    assert "2 processes" not in notes(f, "rasterize")
+    # A substituted raster stage must decide every fragment itself: no split.
+    from pipeline.rasterize import edge_function
+    scene, cam = big_sphere
+    f = render(scene, cam, "zbuffer", (48, 48), processes=2,
+               overrides={"edge_function": edge_function})
+    assert "2 processes" not in notes(f, "rasterize")
+
+
+@pytest.mark.parametrize("bad", [0, 3, True, 1.5, "2"])
+def test_processes_is_validated(bad):
+    scene, cam = build_scene("quad")
+    with pytest.raises(ValueError, match="processes must be 1 or 2"):
+        render(scene, cam, "phong", (16, 16), processes=bad)
+
+
+def test_balance_moves_towards_equal_finish():
+    b = parallel._Balance()
+    b.update(mine_ms=10.0, mine_n=100, theirs_ms=20.0, theirs_n=100)   # the worker is slower
+    assert b.share > parallel.MAIN_SHARE
+    for _ in range(20):
+        b.update(10.0, 100, 20.0, 100)
+    assert b.share == pytest.approx(2 / 3, abs=1e-3)     # 2/3 * 10 == 1/3 * 20
+    b.update(0.0, 100, 5.0, 100)                          # no measurement: unchanged
+    assert b.share == pytest.approx(2 / 3, abs=1e-3)
