@@ -383,11 +383,11 @@ def _headline(cfg, specular, log, use_pyvista=True):
            "mode": "phong", "specular": specular, "conventions": "vtk (same image as PyVista)"}
     fns = {}
     for cull in (False, True):
-        for prec in ("float32", "float64"):
-            fns[f"engine cull={cull} {prec}"] = (
-                lambda c=cull, p=prec: render(scene, cam, "phong", size, cache=False,
-                                              conventions="vtk", specular=specular,
-                                              cull_backfaces=c, precision=p).rgb8())
+        for prec, procs in (("float32", 1), ("float64", 1), ("float32", 2)):
+            name = f"engine cull={cull} {prec}" + (f" processes={procs}" if procs > 1 else "")
+            fns[name] = (lambda c=cull, p=prec, n=procs: render(
+                scene, cam, "phong", size, cache=False, conventions="vtk", specular=specular,
+                cull_backfaces=c, precision=p, processes=n).rgb8())
     pvs = {}
     if use_pyvista:
         try:
@@ -402,7 +402,7 @@ def _headline(cfg, specular, log, use_pyvista=True):
     ratios = {}
     for cull in (False, True):
         pv_ms = out["ms"].get(f"pyvista cull={cull}")
-        for prec in ("float32", "float64"):
+        for prec in ("float32", "float64", "float32 processes=2"):
             if pv_ms:
                 ratios[f"engine/pyvista cull={cull} {prec}"] = (
                     out["ms"][f"engine cull={cull} {prec}"] / pv_ms)
