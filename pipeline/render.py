@@ -389,12 +389,12 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
         t0 = time.perf_counter()
         winner, coverage = buf.winners(), buf.coverage
         ms["depth"] += (time.perf_counter() - t0) * 1e3     # (the winners are depth's result)
-    counts["offscreen"] = int(flags["offscreen"].sum())
-    counts["clipped"] = int(flags["clipped"].sum())
+    counts["offscreen"] = int(np.count_nonzero(flags["offscreen"]))
+    counts["clipped"] = int(np.count_nonzero(flags["clipped"]))
     counts["sub_triangles"] = len(subs)
-    counts["culled"] = int(flags["culled"].sum())
-    counts["degenerate"] = int(flags["degenerate"].sum())
-    counts["no_pixel_centre"] = int(flags["outside"].sum())
+    counts["culled"] = int(np.count_nonzero(flags["culled"]))
+    counts["degenerate"] = int(np.count_nonzero(flags["degenerate"]))
+    counts["no_pixel_centre"] = int(np.count_nonzero(flags["outside"]))
     counts["covered_pixels"] = int(np.count_nonzero(winner >= 0))
     counts["readable_path"] = readable
     hidden = np.concatenate(hidden_parts) if hidden_parts else np.zeros(0, np.int64)
@@ -671,10 +671,11 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype, spli
     position = np.empty((3, n), dtype)
     normal = np.empty((3, n), dtype)
     weights = np.empty((3, n), dtype)
-    clipped_px = raster.flags["clipped"].take(face)
+    # (Gathered only when some face is clipped: 0.2 ms per 512x512 frame otherwise.)
+    clipped_px = raster.flags["clipped"].take(face) if raster.flags["clipped"].any() else None
     top_row = pixel_rows(raster.winner, size)
     attrs = interpolation_inputs(vert, proj, dtype)
-    if not clipped_px.any():
+    if clipped_px is None or not clipped_px.any():
         m = n if split is None else split.start(attrs, pix, face, top_row)
         interpolate_pixels(vert, attrs, pix[:m], face[:m], top_row[:m], size, position[:, :m],
                            normal[:, :m], weights[:, :m])
@@ -981,8 +982,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         meshes, camera.view_matrix(), camera.projection_matrix(aspect)), records,
         lambda v: {"vertices": len(v.world), "faces": len(v.faces)})
     clip_out = store.run("clip", geo_key, lambda: run_clip(vert.clip, vert.faces), records,
-                         lambda c: {"kept": len(c.simple), "clipped": int(c.clipped.sum()),
-                                    "offscreen": int(c.offscreen.sum()),
+                         lambda c: {"kept": len(c.simple), "clipped": int(np.count_nonzero(c.clipped)),
+                                    "offscreen": int(np.count_nonzero(c.offscreen)),
                                     "sub_triangles": len(c.sub_parent)})
     proj = store.run("project", geo_key, lambda: run_project(vert.clip, size), records,
                      lambda p: {"vertices": len(p.X)})
