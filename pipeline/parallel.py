@@ -34,6 +34,7 @@ the main process.
 from __future__ import annotations
 
 import atexit
+import itertools
 import os
 import sys
 import time
@@ -158,6 +159,7 @@ def _close(shm) -> None:
 def _serve(conn) -> None:
     """The worker's loop: one message per request, one answer each; None stops it."""
     R = import_module("pipeline.render")       # (the package's ``render`` is the function)
+    from . import shade
     from .clip import ClipOut
     from .project import Projected
     from .vertex import VertexOut
@@ -209,9 +211,26 @@ def _serve(conn) -> None:
         out = _views(shm.buf, out_spec)
         R.interpolate_pixels(vert, v, v["pix"], v["face"], v["top_row"], tuple(msg["size"]),
                              out["position"], out["normal"], out["weights"])
+        state["pixels"] = (msg["token"], out["position"], out["normal"])
         return {"out": ("gbuffer", shm.name, out_spec)}
 
-    ops = {"draw": draw, "interpolate": interpolate}
+    def held(kind, token):
+        if state.get(kind, (None,))[0] != token:
+            raise RuntimeError(f"the worker no longer holds {kind} {token}")
+        return state[kind][1:]
+
+    def light(msg):
+        """light_factors at this worker's pixels (its share of the last interpolation)."""
+        P, n = held("pixels", msg["token"])
+        if msg["flip"] is not None:          # two-sided lighting: back-facing pixels use -n
+            n = n * np.where(blocks.views(msg["flip"])["flip"], -1, 1).astype(n.dtype)
+        factors = shade.light_factors(P.T, n.T, msg["eye"], msg["forward"], msg["lights"],
+                                      msg["specular"], P.dtype.type)
+        arrays = {f"{k}{i}": f[k] for i, f in enumerate(factors) if f is not None
+                  for k in ("nl", "log_base", "att") if f[k] is not None}
+        return {"out": blocks.put("light", arrays)}
+
+    ops = {"draw": draw, "interpolate": interpolate, "light": light}
     try:
         while True:
             msg = conn.recv()
@@ -271,13 +290,15 @@ class Worker:
         self.blocks = _Blocks()
         self.faces_sent = None          # the faces_cm array the worker holds
         self.pending = False
+        # The token of the worker's share of the last interpolation (see ``light_factors``).
+        self.pixels_token = None
 
     def alive(self) -> bool:
         return self.process.is_alive()
 
-    def send(self, msg: dict, vert) -> None:
+    def send(self, msg: dict, vert=None) -> None:
         """Send a request; the faces go with it when the worker does not hold these."""
-        if vert.faces_cm is not self.faces_sent:
+        if vert is not None and vert.faces_cm is not self.faces_sent:
             msg["faces"] = self.blocks.put("faces", {"faces_cm": vert.faces_cm})
             self.faces_sent = vert.faces_cm
         self.conn.send(msg)
@@ -428,23 +449,27 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
 
 
 # -- interpolate ----------------------------------------------------------------------------------
+_TOKENS = itertools.count(1)
+
+
 class Split:
     """The ``split`` of ``render._interpolate_fast``: the last visible pixels go to the
     worker."""
 
     def __init__(self, vert, size):
         self.vert, self.size = vert, size
+        self.w = self.held = None       # (not started: some face is clipped)
 
     def start(self, attrs, pix, face, top_row) -> int:
         n = len(pix)
         self.n, self.m = n, (m := int(round(n * _PIXELS.share)))
         self.rest = (attrs, pix[m:], face[m:], top_row[m:])
-        self.w = None
+        self.token = next(_TOKENS)
         try:
             w = worker()
             inputs = dict(attrs, pix=pix[m:], face=face[m:], top_row=top_row[m:])
             w.send({"op": "interpolate", "inputs": w.blocks.put("interpolate", inputs),
-                    "size": self.size}, self.vert)
+                    "size": self.size, "token": self.token}, self.vert)
             self.w = w
             self.t_sent = time.perf_counter()
         except (OSError, WorkerError) as exc:
@@ -462,9 +487,56 @@ class Split:
                 out = self.w.blocks.views(a["out"])
                 for dst, k in zip(mine, ("position", "normal", "weights")):
                     np.copyto(dst, out[k])
+                self.w.pixels_token = self.token
+                self.held = (self.token, m)    # the worker holds pixels m.. : GBuffer.split
                 return
             except WorkerError as exc:
                 _failed("the pixels are interpolated", exc)
         attrs, pix, face, top_row = self.rest
         R = import_module("pipeline.render")
         R.interpolate_pixels(self.vert, attrs, pix, face, top_row, self.size, *mine)
+
+
+# -- lighting ----------------------------------------------------------------------------------------
+def _usable(w, token_name, token) -> bool:
+    return (w is not None and token is not None and getattr(w, token_name) == token
+            and not w.pending and w.alive())
+
+
+def light_factors(held, P, n, flip, eye, forward, lights, specular, dtype):
+    """``shade.light_factors(P, n, ...)`` at every visible pixel, the worker computing it at
+    the pixels it interpolated (``held`` = GBuffer.split: (token, m), it holds pixels m..) from
+    the positions and normals it kept — nothing is copied to it but ``flip``, the two-sided
+    flags of its pixels (``n`` here is already flipped). The same arrays as one call."""
+    from . import shade
+    token, m = held
+    w = _WORKER
+    if not _usable(w, "pixels_token", token) or m == 0 or m == len(P):
+        return shade.light_factors(P, n, eye, forward, lights, specular, dtype)
+    try:
+        msg = {"op": "light", "token": token, "eye": tuple(float(e) for e in eye),
+               "forward": forward, "lights": tuple(lights), "specular": specular,
+               "flip": (w.blocks.put("flip", {"flip": flip[m:]})
+                        if flip is not None and flip[m:].any() else None)}
+        w.send(msg)
+    except (OSError, WorkerError) as exc:
+        _failed("the light factors are computed", exc)
+        return shade.light_factors(P, n, eye, forward, lights, specular, dtype)
+    own = shade.light_factors(P[:m], n[:m], eye, forward, lights, specular, dtype)
+    try:
+        a = w.answer()
+        theirs = w.blocks.views(a["out"])
+        tail = lambda i, k: theirs[f"{k}{i}"]                           # noqa: E731
+    except WorkerError as exc:
+        _failed("the light factors are computed", exc)
+        rest = shade.light_factors(P[m:], n[m:], eye, forward, lights, specular, dtype)
+        tail = lambda i, k: rest[i][k]                                  # noqa: E731
+    out = []
+    for i, f in enumerate(own):
+        if f is None:
+            out.append(None)
+            continue
+        out.append({k: (np.concatenate([v, tail(i, k)]) if k != "rgb" and v is not None else v)
+                    for k, v in f.items()})
+    return out
+

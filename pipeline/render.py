@@ -430,6 +430,10 @@ class GBuffer:
       Gouraud's interpolation of vertex colours; None on the readable path (use ``bary``).
     """
 
+    #: (token, m) when a worker process interpolated the pixels from m on and still holds
+    #: them (``pipeline.parallel``), so that it can light them too; else None.
+    split = None
+
     def __init__(self, pix, face, front, position, normal, bary=None, depth=None, lazy=None,
                  weights=None):
         self.pix, self.face, self.front = pix, face, front
@@ -699,8 +703,10 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype, spli
         g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
         return g.bary, g.depth
 
-    return GBuffer(pix, face, ~raster.flags["back"].take(face), position.T, normal.T,
-                   lazy=bary_depth, weights=weights.T)
+    g = GBuffer(pix, face, ~raster.flags["back"].take(face), position.T, normal.T,
+                lazy=bary_depth, weights=weights.T)
+    g.split = None if split is None else split.held
+    return g
 
 
 # ---------------------------------------------------------------------------------------------
@@ -759,9 +765,11 @@ class SiteGroup:
 
 
 def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dtype,
-              flat_per_pixel, custom, local_viewer):
+              flat_per_pixel, custom, local_viewer, split=False):
     """Stage 6a: choose the shading sites for the mode and compute the per-light geometric
-    factors there (everything that does not depend on the material)."""
+    factors there (everything that does not depend on the material). ``split``: when the
+    sites are all the visible pixels and a worker process holds some of them
+    (``GBuffer.split``), it computes the factors there (``parallel.light_factors``)."""
     if mode in ("minimal", "zbuffer"):
         return []
     # v: towards the eye; an orthographic camera has no eye point, so v = -view direction —
@@ -803,7 +811,11 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
             w = g.bary if g.weights is None else g.weights
             grp = SiteGroup(sel, "vertex", P, vert.normal[uv], camera.eye, forward,
                             index=inv.T, bary=np.asarray(w[sel], dtype=dtype), flip=flip)
-        if not custom:
+        if not custom and split and g.split is not None and grp.kind == "pixel" and \
+                isinstance(sel, slice):
+            grp.front = parallel.light_factors(g.split, grp.P, grp.n, flip, camera.eye,
+                                               forward, lights, spec_model, dtype)
+        elif not custom:
             grp.front = shade.light_factors(grp.P, grp.n, camera.eye, forward, lights,
                                             spec_model, dtype)
             if grp.kind == "vertex" and flip.any():
@@ -865,12 +877,17 @@ def _combine(mode, groups, g: GBuffer, vert, lights, materials, Ia, fns, specula
             return val
 
         amb = np.asarray(front["ambient"])
+        whole = isinstance(grp.sel, slice)       # this group is every visible pixel
         if amb.strides[0] == 0 and (back is None or np.asarray(back["ambient"]).strides[0] == 0
                                     and np.array_equal(back["ambient"][0], amb[0])):
-            terms["ambient"][grp.sel] = amb[0]   # one constant: interpolating it changes nothing
+            # one constant: interpolating it changes nothing; for every pixel, a read-only
+            # broadcast view (filling a (P, 3) array cost ~0.9 ms at 512x512)
+            if whole:
+                terms["ambient"] = np.broadcast_to(amb[0].astype(dtype), (npix, 3))
+            else:
+                terms["ambient"][grp.sel] = amb[0]
         else:
             terms["ambient"][grp.sel] = to_pixels(amb, None if back is None else back["ambient"])
-        whole = isinstance(grp.sel, slice)       # this group is every visible pixel
         for key in ("diffuse", "specular"):
             for i, t in enumerate(front[key]):
                 if t is None:
@@ -1041,7 +1058,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     light_key = (raster_key, mode, spec_model, two_sided, precision, flat_per_pixel, lights,
                  tuple(fns[k] for k in stages.SHADING_STAGES))
     groups = store.run("lighting", light_key, lambda: _lighting(
-        mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom, vtk),
+        mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom, vtk,
+        split),
         records, lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})
     if mode in ("minimal", "zbuffer"):
         records[-1].skipped = f"{mode} mode is unlit"

@@ -170,3 +170,33 @@ def test_balance_moves_towards_equal_finish():
     assert b.share == pytest.approx(2 / 3, abs=1e-3)     # 2/3 * 10 == 1/3 * 20
     b.update(0.0, 100, 5.0, 100)                          # no measurement: unchanged
     assert b.share == pytest.approx(2 / 3, abs=1e-3)
+
+
+def test_two_sided_lighting_and_material_updates(monkeypatch):
+    """The worker lights its own pixels from the normals it interpolated, flipping those of
+    back-facing pixels (two-sided lighting: half the faces wound the other way); a later
+    material-only change reuses the cached lighting — both as in one process."""
+    monkeypatch.setattr(parallel, "MIN_FACES", 0)
+    sent = []
+    send = parallel.Worker.send
+    monkeypatch.setattr(parallel.Worker, "send",
+                        lambda self, msg, vert=None: (sent.append(msg["op"]),
+                                                      send(self, msg, vert))[1])
+    mesh = uv_sphere(tessellation=32)
+    faces = mesh.faces.copy()
+    faces[::2] = faces[::2, ::-1]
+    from pipeline import Mesh
+    scenes = [lit_scene([Mesh(mesh.vertices, faces, normals=mesh.vertex_normals)],
+                        lights=[PointLight((2, 2.5, 4)), DirectionalLight((0, 0, -1))])
+              for _ in range(2)]
+    frames = [render(s, c, "phong", (96, 96), conventions="vtk", processes=p)
+              for (s, c), p in zip(scenes, (1, 2))]
+    assert not frames[0].front.all() and frames[0].front[frames[0].face >= 0].any()
+    assert_same_frame(*frames)
+    assert sent.count("light") == 1
+    for s, _ in scenes:
+        s.meshes[0].material = s.meshes[0].material.__class__(ka=0.2, kd=0.5, ks=0.8, n=8.0)
+    updated = [render(s, c, "phong", (96, 96), conventions="vtk", processes=p)
+               for (s, c), p in zip(scenes, (1, 2))]
+    assert "cached" in str(updated[1].stages[-3].skipped)       # lighting reused
+    assert_same_frame(*updated)
