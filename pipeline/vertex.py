@@ -67,13 +67,19 @@ def normalize(v: np.ndarray) -> np.ndarray:
 
 
 def transform(p: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """``p @ M.T`` for rows of points ``p`` (V, k) and a matrix ``M`` (j, k), without BLAS.
+    """``p @ M.T`` for rows of points ``p`` (V, k) and a matrix ``M`` (j, k), never through BLAS.
 
-    ``einsum`` (not ``@``): NumPy's matmul hands this to OpenBLAS, whose threads then busy-wait
-    on the other core for a while after every call — stealing it from a second process drawing
-    the same frame (``pipeline.parallel``; measured: 64 instead of 40 ms per frame). einsum's
-    own loop is no slower here (1.1 vs 1.4 ms for 49k vertices)."""
-    return np.einsum("vk,kj->vj", p, np.ascontiguousarray(M.T))
+    Why not plain ``@``: for some operand layouts (``M.T`` of a C-ordered matrix is one) NumPy
+    hands the product to OpenBLAS, whose threads then busy-wait on the other core after every
+    call — stealing it from a second process drawing the same frame (``pipeline.parallel``;
+    measured: 64 instead of 40 ms per frame). Handing NumPy the matrix as a view with a
+    non-unit stride in both axes makes it use its own matmul loop, which for k = 3 is as fast
+    as BLAS (0.35 ms for 49k vertices; einsum's loop took 1.1 ms) and gives the same numbers."""
+    k, j = M.shape[1], M.shape[0]
+    padded = np.empty((k, 2 * j), dtype=np.result_type(p, M))
+    mt = padded[:, ::2]                    # (k, j), strides (16 j, 16): not BLAS-able
+    mt[...] = M.T
+    return np.matmul(p, mt)
 
 
 def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
