@@ -37,6 +37,7 @@ import atexit
 import itertools
 import os
 import sys
+import threading
 import time
 import traceback
 import warnings
@@ -332,6 +333,9 @@ class Worker:
 
 
 _WORKER: Worker | None = None
+#: Held while one frame's request is out (a request and its answer must not interleave with
+#: another thread's). A thread that finds it taken does its work in its own process.
+_LOCK = threading.Lock()
 
 
 class _Balance:
@@ -395,6 +399,18 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
     inputs = {"X": proj.X, "Y": proj.Y, "window": proj.window}
     if n != nf:
         inputs["simple"] = clip_out.simple
+    if not _LOCK.acquire(blocking=False):      # another thread's frame has the worker
+        return R._rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
+                                        None, False, later_wins_ties=later_wins_ties)
+    try:
+        return _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull,
+                          later_wins_ties, inputs, nf, n, h)
+    finally:
+        _LOCK.release()
+
+
+def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties, inputs,
+               nf, n, h):
     try:
         w = worker()
         msg = {"op": "draw", "inputs": w.blocks.put("draw", inputs), "share": (h, n),
@@ -459,12 +475,16 @@ class Split:
     def __init__(self, vert, size):
         self.vert, self.size = vert, size
         self.w = self.held = None       # (not started: some face is clipped)
+        self.locked = False
 
     def start(self, attrs, pix, face, top_row) -> int:
         n = len(pix)
         self.n, self.m = n, (m := int(round(n * _PIXELS.share)))
         self.rest = (attrs, pix[m:], face[m:], top_row[m:])
         self.token = next(_TOKENS)
+        if not _LOCK.acquire(blocking=False):   # another thread's frame has the worker
+            return n
+        self.locked = True
         try:
             w = worker()
             inputs = dict(attrs, pix=pix[m:], face=face[m:], top_row=top_row[m:])
@@ -477,6 +497,17 @@ class Split:
         return m
 
     def finish(self, position, normal, weights) -> None:
+        """Fill the columns from m on (called also when this process's part failed: the
+        worker's answer must be taken and the lock released)."""
+        if not self.locked:
+            return
+        try:
+            self._finish(position, normal, weights)
+        finally:
+            self.locked = False
+            _LOCK.release()
+
+    def _finish(self, position, normal, weights) -> None:
         m = self.m
         mine = (position[:, m:], normal[:, m:], weights[:, m:])
         if self.w is not None:
@@ -511,8 +542,17 @@ def light_factors(held, P, n, flip, eye, forward, lights, specular, dtype):
     from . import shade
     token, m = held
     w = _WORKER
-    if not _usable(w, "pixels_token", token) or m == 0 or m == len(P):
+    if not _usable(w, "pixels_token", token) or m == 0 or m == len(P) or \
+            not _LOCK.acquire(blocking=False):
         return shade.light_factors(P, n, eye, forward, lights, specular, dtype)
+    try:
+        return _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtype)
+    finally:
+        _LOCK.release()
+
+
+def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtype):
+    from . import shade
     try:
         msg = {"op": "light", "token": token, "eye": tuple(float(e) for e in eye),
                "forward": forward, "lights": tuple(lights), "specular": specular,

@@ -681,10 +681,12 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype, spli
     attrs = interpolation_inputs(vert, proj, dtype)
     if clipped_px is None or not clipped_px.any():
         m = n if split is None else split.start(attrs, pix, face, top_row)
-        interpolate_pixels(vert, attrs, pix[:m], face[:m], top_row[:m], size, position[:, :m],
-                           normal[:, :m], weights[:, :m])
-        if split is not None:
-            split.finish(position, normal, weights)
+        try:
+            interpolate_pixels(vert, attrs, pix[:m], face[:m], top_row[:m], size,
+                               position[:, :m], normal[:, :m], weights[:, :m])
+        finally:
+            if split is not None:
+                split.finish(position, normal, weights)
     else:
         simple = np.flatnonzero(~clipped_px)
         out = [np.empty((3, len(simple)), dtype) for _ in range(3)]
@@ -1047,7 +1049,7 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
                   lambda: _interpolate(raster, vert, proj, size, fns, dtype,
                                        parallel.Split(vert, size) if split else None), records,
                   lambda g: {"visible_pixels": len(g.pix)})
-    if split and records[-1].skipped is None and not custom_bary:
+    if split and records[-1].skipped is None and not custom_bary and g.split is not None:
         records[-1].notes = ["visible pixels split between 2 processes"]
 
     lights = tuple(scene.lights)

@@ -200,3 +200,14 @@ def test_two_sided_lighting_and_material_updates(monkeypatch):
                for (s, c), p in zip(scenes, (1, 2))]
     assert "cached" in str(updated[1].stages[-3].skipped)       # lighting reused
     assert_same_frame(*updated)
+
+
+def test_a_busy_worker_means_this_process(big_sphere):
+    """Another thread's frame holds the worker: this frame is drawn here, not interleaved
+    with that frame's requests."""
+    scene, cam = big_sphere
+    serial = render(scene, cam, "phong", (128, 128), cache=False)
+    with parallel._LOCK:
+        busy = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
+    assert "2 processes" not in notes(busy, "rasterize") + notes(busy, "interpolate")
+    assert_same_frame(serial, busy)
