@@ -157,6 +157,23 @@ def _close(shm) -> None:
 
 
 # -- the worker process ---------------------------------------------------------------------------
+def _keep_freed_memory() -> None:
+    """Make glibc's malloc keep freed memory for reuse instead of returning it to the system:
+    a frame allocates and frees the same ~100 MB of temporaries, and giving them back made
+    ~1,200 page faults per frame (measured: 36.7 -> 35.2 ms per two-process frame with
+    neither process faulting). Only in the worker, which this module owns; the calling
+    process's allocator is its own business (the same setting there is
+    ``MALLOC_MMAP_THRESHOLD_=67108864 MALLOC_TRIM_THRESHOLD_=1073741824`` in the environment,
+    see docs/performance.md). Anything but glibc: nothing to do."""
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None)
+        libc.mallopt(-3, 64 << 20)       # M_MMAP_THRESHOLD: blocks below 64 MB from the heap
+        libc.mallopt(-1, 1 << 30)        # M_TRIM_THRESHOLD: keep up to 1 GB of free heap
+    except (OSError, AttributeError):
+        pass
+
+
 def _serve(conn) -> None:
     """The worker's loop: one message per request, one answer each; None stops it."""
     R = import_module("pipeline.render")       # (the package's ``render`` is the function)
@@ -165,6 +182,7 @@ def _serve(conn) -> None:
     from .project import Projected
     from .vertex import VertexOut
 
+    _keep_freed_memory()
     blocks = _Blocks()
     state = {"faces_cm": None, "every": None}
 
