@@ -211,3 +211,24 @@ def test_a_busy_worker_means_this_process(big_sphere):
         busy = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
     assert "2 processes" not in notes(busy, "rasterize") + notes(busy, "interpolate")
     assert_same_frame(serial, busy)
+
+
+def test_a_script_without_main_guard_runs_once(tmp_path):
+    """The worker is spawned (a fresh interpreter): it must not re-run the user's script,
+    which has no ``if __name__ == "__main__"`` guard."""
+    import subprocess
+    import sys
+    script = tmp_path / "user_script.py"
+    script.write_text(
+        "from explorer.scenes import build_scene\n"
+        "from pipeline import render\n"
+        "print('script body ran')\n"
+        "scene, cam = build_scene('sphere', tessellation=60)\n"
+        "f = render(scene, cam, 'phong', (64, 64), processes=2)\n"
+        "print('split', '2 processes' in ' '.join(n for s in f.stages for n in s.notes))\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.count("script body ran") == 1
+    assert "split True" in out.stdout
+    assert "leaked" not in out.stderr and "Traceback" not in out.stderr
