@@ -420,6 +420,9 @@ def _headline(cfg, specular, log, use_pyvista=True):
     f = render(scene, cam, "phong", size, cache=False, conventions="vtk", specular=specular,
                precision="float32")
     out["stages_ms"] = {r.name: r.ms for r in f.stages}
+    f = render(scene, cam, "phong", size, cache=False, conventions="vtk", specular=specular,
+               precision="float32", processes=2)
+    out["stages_ms_processes2"] = {r.name: r.ms for r in f.stages}
 
     # Shading-only updates vs the engine's own full frame (float32, culling off), interleaved.
     mats = [scene.meshes[0].material, replace(scene.meshes[0].material, ks=0.5, n=24.0)]
@@ -967,6 +970,10 @@ def markdown(result) -> str:
                       f"{e['compared']} pixels.", ""]
         lines += ["Stage breakdown of one engine frame (ms): " + ", ".join(
             f"{k} {_f(v)}" for k, v in h["stages_ms"].items()), ""]
+        if "stages_ms_processes2" in h:
+            lines += ["The same with `processes=2` (rasterize includes waiting for the worker "
+                      "and merging; the worker's own time is in its stage notes): " + ", ".join(
+                          f"{k} {_f(v)}" for k, v in h["stages_ms_processes2"].items()), ""]
     sc = result.get("scaling")
     if sc:
         lines += ["## Scaling", "", "| renderer | axis | triangles | size | median ms |",
