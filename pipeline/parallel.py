@@ -26,10 +26,15 @@ Interpolate (``Split``): the visible pixels (sorted) are cut in two runs; the wo
 interpolates the second from shared-memory copies of the per-vertex attributes while this
 process interpolates the first, then copies the worker's columns in.
 
+Lighting (``light_factors``): when the shading sites are the visible pixels, the worker
+computes the light factors at the pixels it interpolated, from the positions and normals it
+kept (only the two-sided flip flags are sent), while this process does the others.
+
 Failures never reach the frame: if the worker raises, dies or does not answer within
-``TIMEOUT`` seconds, its share is done in this process, a warning says why, and the next frame
-starts a new worker. The worker starts on first use (~1 s, once per process) and stops with
-the main process.
+``TIMEOUT`` seconds, its share is done in this process and a warning says why; a worker that
+died or left a request unanswered is replaced on the next frame. One frame's requests at a
+time (``_LOCK``): a thread that finds the worker busy renders in its own process. The worker
+starts on first use (~1 s, once per process) and stops with the main process.
 """
 from __future__ import annotations
 
@@ -46,9 +51,12 @@ from multiprocessing import get_context, shared_memory
 
 import numpy as np
 
-#: Below this many faces the copies and messages (~1-2 ms) cost more than the second core
-#: saves, and ``render`` stays in one process.
-MIN_FACES = 20000
+#: Below this many faces ``render`` stays in one process: the messages and copies (~0.5 ms)
+#: cost about what the second core saves. (Measured 2026-12-14, medians of 25 interleaved
+#: frames, one process -> two: a 12-face cube at 128x128 2.0 -> 2.7 ms, at 512x512 14.5 ->
+#: 14.0; the 912-face ant at 512x512 8.3 -> 7.9; spheres of 1,792 faces at 256x256 8.3 -> 7.0,
+#: 19,200 faces at 512x512 31.6 -> 24.1, 98,560 faces 51 -> 36.)
+MIN_FACES = 1500
 #: The share of the unclipped faces, and of the visible pixels, that this process keeps at
 #: first. Each frame then moves it towards the split that would have made both processes
 #: finish together (``_Balance``): the worker is measurably slower on the same work (its

@@ -142,7 +142,7 @@ def test_a_worker_dying_mid_frame(monkeypatch, big_sphere):
 
 
 def test_small_scenes_and_readable_stages_stay_in_one_process(big_sphere):
-    scene, cam = build_scene("sphere", tessellation=16)
+    scene, cam = build_scene("sphere", tessellation=12)
     assert len(scene.meshes[0].faces) < parallel.MIN_FACES
     f = render(scene, cam, "phong", (64, 64), processes=2)
     assert "2 processes" not in notes(f, "rasterize")

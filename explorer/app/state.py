@@ -60,8 +60,9 @@ def build_lesson_scene(scene_name: str, tessellation=None, eye=None):
 
 #: Uploaded mesh files: at most this many bytes and triangles (the server must stay responsive).
 #: ``render(..., processes=)`` of the app's frames: 2 on a machine with two or more cores, so
-#: that a big uploaded mesh is drawn by two processes (pipeline.parallel; scenes below
-#: ``parallel.MIN_FACES`` faces, all the lessons' own, stay in the server's process).
+#: that scenes of ``parallel.MIN_FACES`` faces or more (the torus, the overlap scene, uploads)
+#: are drawn by the server's process and one worker process (pipeline.parallel; one worker
+#: for all sessions: a session that finds it busy renders alone).
 PROCESSES = 2 if (os.cpu_count() or 1) >= 2 else 1
 MAX_UPLOAD_BYTES = 20_000_000
 MAX_UPLOAD_FACES = 1_000_000
