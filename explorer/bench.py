@@ -489,7 +489,10 @@ def _scaling(cfg, specular, progress, log, use_pyvista=True):
     def measure(t, sz, axis):
         scene, cam = sphere_scene(t)
         fns = {"engine": lambda: render(scene, cam, "phong", sz, cache=False, specular=specular,
-                                        precision="float32")}
+                                        precision="float32"),
+               "engine processes=2": lambda: render(scene, cam, "phong", sz, cache=False,
+                                                    specular=specular, precision="float32",
+                                                    processes=2)}
         pv = None
         if use_pyvista:
             try:
@@ -513,7 +516,7 @@ def _scaling(cfg, specular, progress, log, use_pyvista=True):
     bar.close()
     fits = {}
     for axis, key in (("triangles", "triangles"), ("pixels", "pixels")):
-        for r in ("engine", "pyvista"):
+        for r in ("engine", "engine processes=2", "pyvista"):
             pts = [(x[key], x["ms"]) for x in rows if x["axis"] == axis and x["renderer"] == r]
             if len(pts) >= 2:
                 x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
@@ -853,7 +856,8 @@ def plot_all(result, out_dir: Path, preset: str) -> list[str]:
     if scal:
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
         for ax, axis, key in ((axes[0], "triangles", "triangles"), (axes[1], "pixels", "pixels")):
-            for r, col in (("engine", "tab:green"), ("pyvista", "tab:purple")):
+            for r, col in (("engine", "tab:green"), ("engine processes=2", "tab:olive"),
+                           ("pyvista", "tab:purple")):
                 sel = [x for x in scal if x["axis"] == axis and x["renderer"] == r]
                 if sel:
                     ax.plot([x[key] for x in sel], [x["ms"] for x in sel], "o-", color=col,
