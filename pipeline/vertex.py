@@ -69,17 +69,14 @@ def normalize(v: np.ndarray) -> np.ndarray:
 def transform(p: np.ndarray, M: np.ndarray) -> np.ndarray:
     """``p @ M.T`` for rows of points ``p`` (V, k) and a matrix ``M`` (j, k), never through BLAS.
 
-    Why not plain ``@``: for some operand layouts (``M.T`` of a C-ordered matrix is one) NumPy
-    hands the product to OpenBLAS, whose threads then busy-wait on the other core after every
-    call — stealing it from a second process drawing the same frame (``pipeline.parallel``;
-    measured: 64 instead of 40 ms per frame). Handing NumPy the matrix as a view with a
-    non-unit stride in both axes makes it use its own matmul loop, which for k = 3 is as fast
-    as BLAS (0.35 ms for 49k vertices; einsum's loop took 1.1 ms) and gives the same numbers."""
-    k, j = M.shape[1], M.shape[0]
-    padded = np.empty((k, 2 * j), dtype=np.result_type(p, M))
-    mt = padded[:, ::2]                    # (k, j), strides (16 j, 16): not BLAS-able
-    mt[...] = M.T
-    return np.matmul(p, mt)
+    Why not ``@``: NumPy hands such products to OpenBLAS, whose threads then busy-wait on the
+    other core after every call — stealing it from a second process drawing the same frame
+    (``pipeline.parallel``; measured: a 202k-face frame took 80 instead of 52 ms with two
+    processes, 64 instead of 40 at 98k). Whether BLAS threads depends on the operands'
+    layout and size (a 49k-vertex product did not, a 101k one did), so no layout trick is
+    safe: ``einsum``'s own loop never calls BLAS (1.1 ms for 49k vertices, BLAS on one thread
+    0.35)."""
+    return np.einsum("vk,jk->vj", p, M)
 
 
 def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
