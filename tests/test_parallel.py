@@ -232,3 +232,24 @@ def test_a_script_without_main_guard_runs_once(tmp_path):
     assert out.stdout.count("script body ran") == 1
     assert "split True" in out.stdout
     assert "leaked" not in out.stderr and "Traceback" not in out.stderr
+
+
+def test_a_frame_keeps_to_one_core():
+    """A one-process frame runs on one thread: no BLAS helper threads busy-waiting on the core
+    the worker needs (NumPy's matmul handed the 100k-vertex transform to OpenBLAS, whose
+    threads spun after each call: a two-process frame took 80 instead of 54 ms). The process's
+    CPU time can exceed its wall time only if some thread ran beside the main one."""
+    import resource
+    import time
+    scene, cam = build_scene("sphere", tessellation=230)        # 105k vertices
+    assert len(scene.meshes[0].vertices) > 100_000
+    render(scene, cam, "phong", (48, 48), cache=False)
+    busy = cpu = 0.0
+    for _ in range(4):
+        r0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+        render(scene, cam, "phong", (48, 48), cache=False)
+        time.sleep(0.02)     # a helper thread would spin here too
+        r1 = resource.getrusage(resource.RUSAGE_SELF)
+        busy += time.perf_counter() - t0 - 0.02
+        cpu += (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    assert cpu < 1.25 * busy + 0.01, (cpu, busy)
