@@ -47,32 +47,40 @@ def unsnapped(window_xy: np.ndarray) -> np.ndarray:
 
 
 def project_points(clip: np.ndarray, size: tuple[int, int]):
-    """Divide and viewport-transform clip coordinates (..., 4) -> (ndc, window, X, Y, inv_w,
-    fx, fy).
-    Points with w <= 0 give 0 everywhere (they must have been clipped away)."""
+    """Divide and viewport-transform clip coordinates (..., 4) -> (window, X, Y, inv_w, fx, fy).
+    Points with w <= 0 give 0 everywhere (they must have been clipped away).
+
+    One coordinate at a time (contiguous when ``clip`` is component-major, as the vertex
+    stage's is): NDC n_c = clip_c / w, then window x = (n_x + 1) W/2, y = (n_y + 1) H/2,
+    z = (n_z + 1)/2. NDC itself is not kept (``Frame.vertices`` derives it)."""
     width, height = size
     w = clip[..., 3]
     ok = w > 0
     inv_w = np.divide(1.0, w, out=np.zeros_like(w), where=ok)
-    ndc = np.empty(clip.shape[:-1] + (3,))
-    for c in range(3):          # one component at a time: a broadcast over a length-3 axis
-        np.multiply(clip[..., c], inv_w, out=ndc[..., c])     # runs 3-element inner loops
-    window = np.empty_like(ndc)
-    window[..., 0] = (ndc[..., 0] + 1) * (width / 2)
-    window[..., 1] = (ndc[..., 1] + 1) * (height / 2)
-    window[..., 2] = (ndc[..., 2] + 1) / 2
-    fx, fy = unsnapped(window[..., 0]), unsnapped(window[..., 1])
+    window = np.empty(clip.shape[:-1] + (3,))
+    for c, half in enumerate((width / 2, height / 2, 0.5)):
+        v = clip[..., c] * inv_w
+        v += 1
+        if c < 2:
+            v *= half
+        else:
+            v /= 2
+        window[..., c] = v
+        if c == 0:
+            fx = unsnapped(v)
+        elif c == 1:
+            fy = unsnapped(v)
     # A vertex with a tiny w (only clipped faces have such) projects out of int64 range: its
     # snapped value is meaningless and never read, so the overflowing cast may stay silent.
     with np.errstate(invalid="ignore"):
         X = np.rint(fx).astype(np.int64)
         Y = np.rint(fy).astype(np.int64)
-    return ndc, window, X, Y, inv_w, fx, fy
+    return window, X, Y, inv_w, fx, fy
 
 
 def run_project(clip: np.ndarray, size: tuple[int, int]) -> Projected:
     """Project all vertices once; simple faces gather from these arrays."""
-    _, window, X, Y, inv_w, _, _ = project_points(clip, size)
+    window, X, Y, inv_w, _, _ = project_points(clip, size)
     return Projected(window=window, X=X, Y=Y, inv_w=inv_w)
 
 

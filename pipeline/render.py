@@ -151,7 +151,7 @@ def _window_cm(proj):
 
 
 def _sub_triangles(clip_out, size) -> RasterTriangles:
-    _, window, X, Y, inv_w, fx, fy = project_points(clip_out.sub_clip, size)
+    window, X, Y, inv_w, fx, fy = project_points(clip_out.sub_clip, size)
     key = clip_out.sub_parent * MAX_SUB + clip_out.sub_index
     return RasterTriangles(X, Y, window[..., 2], inv_w, key, signed_area2(X, Y), fx, fy,
                            bary=clip_out.sub_bary)

@@ -23,7 +23,8 @@ class VertexOut:
     - ``world``  (V, 3) float64 positions in world space.
     - ``normal`` (V, 3) float64 unit normals in world space (0 where the input normal was 0).
     - ``clip``   (V, 4) float64 homogeneous clip coordinates (x, y, z, w), OpenGL convention:
-      a point is inside the view volume when -w <= x, y, z <= w.
+      a point is inside the view volume when -w <= x, y, z <= w. A transposed view of (4, V)
+      storage: ``clip[:, c]`` is contiguous.
     - ``faces``  (F, 3) int64 vertex indices into the concatenated arrays (mesh offsets applied).
     - ``face_offsets`` (M + 1,) int64: faces of mesh i are ids face_offsets[i] .. [i+1] - 1;
       ``mesh_of(ids)`` gives the mesh index of faces (computed, not stored per face).
@@ -96,8 +97,20 @@ def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
         offset += len(mesh.vertices)
     world = world[0] if len(world) == 1 else np.concatenate(world)
     view_proj = projection @ view
-    clip = transform(world, view_proj[:, :3])          # = [world, 1] @ view_proj.T
-    clip += view_proj[:, 3]
+    # clip = [world, 1] @ view_proj.T, computed and stored component-major: row j of the (4, V)
+    # storage is one coordinate of every vertex, contiguous, which is how the clip and project
+    # stages read it (0.6 ms here instead of 1.4 for 49k vertices, and their column copies
+    # vanish). Each row is a sum of three products, in this order: the same numbers as the
+    # matrix product.
+    wt = np.ascontiguousarray(world.T)
+    clip_cm = np.empty((4, len(world)))
+    for j in range(4):
+        row = clip_cm[j]
+        np.multiply(wt[0], view_proj[j, 0], out=row)
+        row += wt[1] * view_proj[j, 1]
+        row += wt[2] * view_proj[j, 2]
+        row += view_proj[j, 3]
+    clip = clip_cm.T
     face_offsets = np.concatenate([[0], np.cumsum([len(f) for f in faces])]).astype(np.int64)
     # One mesh (the common case): its own read-only arrays, no copies.
     one = len(faces) == 1
