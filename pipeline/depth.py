@@ -157,10 +157,15 @@ class DepthBuffer:
 
     def winners(self) -> np.ndarray:
         """(P,) int64 draw key of the visible fragment per pixel, -1 where nothing was drawn."""
-        if not self.z_test:
-            return self.best.copy()
-        mask = np.int64((1 << self.key_bits) - 1)
-        return np.where(self.best == EMPTY, -1, (self.best & mask) ^ self.flip)
+        return winner_keys(self.best, self.key_bits, self.z_test, self.flip)
+
+
+def winner_keys(best: np.ndarray, key_bits: int, z_test: bool, flip: int) -> np.ndarray:
+    """``DepthBuffer.winners`` of a buffer's ``best`` array (another process's included)."""
+    if not z_test:
+        return best.copy()
+    mask = np.int64((1 << key_bits) - 1)
+    return np.where(best == EMPTY, -1, (best & mask) ^ flip)
 
 
 def depth_test_less(z_new: np.ndarray, z_old: np.ndarray) -> np.ndarray:

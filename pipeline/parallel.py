@@ -129,6 +129,11 @@ class _Blocks:
             self.blocks[key] = shm
         return shm
 
+    def views_own(self, ref) -> dict:
+        """The arrays of this process's own block ``ref`` = (key, name, spec)."""
+        key, name, spec = ref
+        return _views(self.blocks[key].buf, spec)
+
     def views(self, ref) -> dict:
         """The arrays of another process's block ``ref`` = (key, name, spec), attached once
         (and the previous block of that key, which its owner replaced, let go)."""
@@ -144,20 +149,27 @@ class _Blocks:
             self.attached[key] = shm
         return _views(shm.buf, spec)
 
-    def close(self):
+    def detach(self):
+        """Let go of the other process's blocks (their views are all transient)."""
         for shm in self.attached.values():
             _close(shm)
+        self.attached.clear()
+
+    def close(self):
+        self.detach()
         for shm in self.blocks.values():
             _close(shm)
             try:
                 shm.unlink()
             except FileNotFoundError:
                 pass
-        self.attached.clear()
         self.blocks.clear()
 
 
 def _close(shm) -> None:
+    """Unmap a block. Only when no array views it: NumPy does not pin the buffer of an array
+    made on a memoryview, so unmapping under a live view does not raise — the next access
+    crashes the process."""
     try:
         shm.close()
     except BufferError:     # a view is still alive somewhere: the mapping goes at exit
@@ -187,6 +199,7 @@ def _serve(conn) -> None:
     R = import_module("pipeline.render")       # (the package's ``render`` is the function)
     from . import shade
     from .clip import ClipOut
+    from .depth import winner_keys
     from .project import Projected
     from .vertex import VertexOut
 
@@ -241,6 +254,37 @@ def _serve(conn) -> None:
         state["pixels"] = (msg["token"], out["position"], out["normal"])
         return {"out": ("gbuffer", shm.name, out_spec)}
 
+    def interpolate_merged(msg):
+        """The last visible pixels of the frame just merged into the calling process's depth
+        buffer (``msg["best"]``): this worker finds them itself — the same pixels, faces,
+        rows and attributes as that process computes, by the same functions — so that it
+        starts while that process is still reading its winners."""
+        v = blocks.views(msg["inputs"])
+        best = blocks.views(msg["best"])["best"]
+        vert = geometry(msg)
+        vert = VertexOut(world=v["world"], normal=v["normal"], clip=None, faces=vert.faces,
+                         face_offsets=None)
+        vert.__dict__["faces_cm"] = state["faces_cm"]
+        proj = Projected(window=v["window"], X=v["X"], Y=v["Y"], inv_w=v["inv_w"])
+        size = tuple(msg["size"])
+        winner = winner_keys(best, msg["key_bits"], msg["z_test"], msg["flip"])
+        pix = np.flatnonzero(winner >= 0)
+        n = len(pix)
+        m = int(round(n * msg["share"]))
+        mine = pix[m:]
+        face = winner.take(mine) >> R.SUB_SHIFT
+        top_row = R.pixel_rows(winner, size)[m:]
+        attrs = R.interpolation_inputs(vert, proj, np.dtype(msg["dtype"]).type)
+        dtype = attrs["wx"].dtype
+        shm = blocks.block("gbuffer", 9 * len(mine) * dtype.itemsize + 3 * 64)
+        out_spec, _ = _layout({k: ((3, len(mine)), dtype)
+                               for k in ("position", "normal", "weights")})
+        out = _views(shm.buf, out_spec)
+        R.interpolate_pixels(vert, attrs, mine, face, top_row, size, out["position"],
+                             out["normal"], out["weights"])
+        state["pixels"] = (msg["token"], out["position"], out["normal"])
+        return {"out": ("gbuffer", shm.name, out_spec), "n": n, "m": m}
+
     def held(kind, token):
         if state.get(kind, (None,))[0] != token:
             raise RuntimeError(f"the worker no longer holds {kind} {token}")
@@ -257,7 +301,8 @@ def _serve(conn) -> None:
                   for k in ("nl", "log_base", "att") if f[k] is not None}
         return {"out": blocks.put("light", arrays)}
 
-    ops = {"draw": draw, "interpolate": interpolate, "light": light}
+    ops = {"draw": draw, "interpolate": interpolate, "interpolate_merged": interpolate_merged,
+           "light": light}
     try:
         while True:
             msg = conn.recv()
@@ -314,9 +359,15 @@ class Worker:
                 main.__dict__.update(saved)
                 if "__spec__" not in saved:
                     main.__dict__.pop("__spec__", None)
-        self.blocks = _Blocks()
+        # This process's blocks outlive any one worker (a frame may still be using its depth
+        # buffer when a failing worker is stopped); they go at exit.
+        self.blocks = _MAIN_BLOCKS
         self.faces_sent = None          # the faces_cm array the worker holds
         self.pending = False
+        # (token, share, dtype, time sent) of an unanswered "interpolate_merged" request:
+        # the interpolation that will follow may take its answer; any other request first
+        # takes (and drops) it.
+        self.prefetch = None
         # The token of the worker's share of the last interpolation (see ``light_factors``).
         self.pixels_token = None
 
@@ -325,6 +376,7 @@ class Worker:
 
     def send(self, msg: dict, vert=None) -> None:
         """Send a request; the faces go with it when the worker does not hold these."""
+        self.drain()                        # an unclaimed prefetch: take and drop it
         if vert is not None and vert.faces_cm is not self.faces_sent:
             msg["faces"] = self.blocks.put("faces", {"faces_cm": vert.faces_cm})
             self.faces_sent = vert.faces_cm
@@ -341,6 +393,7 @@ class Worker:
             raise WorkerError(f"the worker process died ({type(exc).__name__}; exit code "
                               f"{self.process.exitcode})") from None
         self.pending = False
+        self.prefetch = None
         if not a["ok"]:
             raise WorkerError(f"the worker raised {a['error']}\n{a['trace']}")
         return a
@@ -355,13 +408,22 @@ class Worker:
             self.process.kill()
             self.process.join(timeout=2)
         self.conn.close()
-        self.blocks.close()
+        self.blocks.detach()
+
+    def drain(self) -> None:
+        """Take and drop the answer of an unclaimed prefetch (before this process rewrites the
+        blocks that request reads)."""
+        if self.prefetch is not None:
+            self.answer()
 
 
+_MAIN_BLOCKS = _Blocks()
 _WORKER: Worker | None = None
 #: Held while one frame's request is out (a request and its answer must not interleave with
 #: another thread's). A thread that finds it taken does its work in its own process.
-_LOCK = threading.Lock()
+#: Re-entrant, so that a thread may hold it across frames to keep the worker to itself (the
+#: tests do, beside the app's server threads).
+_LOCK = threading.RLock()
 
 
 class _Balance:
@@ -386,7 +448,8 @@ _FACES, _PIXELS = _Balance(), _Balance()
 def worker() -> Worker:
     """The worker, started on first use, restarted if it died or was left mid-request."""
     global _WORKER
-    if _WORKER is not None and (not _WORKER.alive() or _WORKER.pending):
+    if _WORKER is not None and (not _WORKER.alive() or
+                                (_WORKER.pending and _WORKER.prefetch is None)):
         stop()
     if _WORKER is None:
         _WORKER = Worker()
@@ -401,7 +464,12 @@ def stop() -> None:
         _WORKER = None
 
 
-atexit.register(stop)
+def _at_exit() -> None:
+    stop()
+    _MAIN_BLOCKS.close()
+
+
+atexit.register(_at_exit)
 
 
 def _failed(what: str, exc: Exception) -> None:
@@ -410,14 +478,20 @@ def _failed(what: str, exc: Exception) -> None:
     request, and starting a new one costs ~1 s."""
     warnings.warn(f"pipeline.parallel: {exc}; {what} in this process instead", RuntimeWarning,
                   stacklevel=3)
-    if _WORKER is not None and (_WORKER.pending or not _WORKER.alive()):
+    if _WORKER is not None and ((_WORKER.pending and _WORKER.prefetch is None) or
+                                not _WORKER.alive()):
         stop()
 
 
 # -- rasterize + depth ----------------------------------------------------------------------------
-def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties):
+def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties,
+              prefetch=None):
     """Stages 4 and 5 with the unclipped faces split between this process and the worker: the
-    RasterOut of ``render._rasterize_and_resolve`` (same buffers; see the module docstring)."""
+    RasterOut of ``render._rasterize_and_resolve`` (same buffers; see the module docstring).
+
+    ``prefetch``: the shading dtype when the fast interpolation will follow. Then, as soon as
+    the depth buffers are merged, the worker starts interpolating its share of the visible
+    pixels from the merged buffer (``RasterOut.prefetch``; ``Split`` takes the answer)."""
     R = import_module("pipeline.render")
     nf = len(vert.faces)
     n = len(clip_out.simple)
@@ -425,24 +499,37 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
     inputs = {"X": proj.X, "Y": proj.Y, "window": proj.window}
     if n != nf:
         inputs["simple"] = clip_out.simple
+    if clip_out.clipped.any():      # pixels of sub-triangles: the readable path, here
+        prefetch = None
+    if prefetch is not None:        # what the worker's interpolation reads
+        inputs.update(world=vert.world, normal=vert.normal, inv_w=proj.inv_w)
     if not _LOCK.acquire(blocking=False):      # another thread's frame has the worker
         return R._rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
                                         None, False, later_wins_ties=later_wins_ties)
     try:
         return _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull,
-                          later_wins_ties, inputs, nf, n, h)
+                          later_wins_ties, inputs, nf, n, h, prefetch)
     finally:
         _LOCK.release()
 
 
 def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties, inputs,
-               nf, n, h):
+               nf, n, h, prefetch):
+    width, height = size
     try:
         w = worker()
-        msg = {"op": "draw", "inputs": w.blocks.put("draw", inputs), "share": (h, n),
+        w.drain()           # (an unclaimed prefetch still reads the blocks rewritten here)
+        inputs_ref = w.blocks.put("draw", inputs)
+        msg = {"op": "draw", "inputs": inputs_ref, "share": (h, n),
                "size": size, "tie_rule": tie_rule, "z_test": z_test, "cull": cull,
                "later_wins_ties": later_wins_ties}
         w.send(msg, vert)
+        # This process's depth buffer in shared memory, for the prefetched interpolation
+        # (its coverage stays private: the Frame keeps it).
+        best_ref = ("best", w.blocks.block("best", 8 * width * height).name,
+                    _layout({"best": ((width * height,), np.int64)})[0])
+        buffers = (w.blocks.views_own(best_ref)["best"],
+                   np.empty(width * height, dtype=np.int64))
     except (OSError, WorkerError) as exc:      # no worker, or no shared memory: one process
         _failed("the frame is drawn", exc)
         return R._rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
@@ -477,16 +564,29 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
                 counts[k] += c2[k]
         counts["join_ms"] = (time.perf_counter() - t0) * 1e3
         counts["worker_faces"] = n - h
+        if prefetch is not None and "worker_ms" in counts:
+            token, share = next(_TOKENS), _PIXELS.share
+            try:
+                w.send({"op": "interpolate_merged", "inputs": inputs_ref, "best": best_ref,
+                        "key_bits": buf.key_bits, "flip": buf.flip, "z_test": buf.z_test,
+                        "share": share, "dtype": np.dtype(prefetch).str, "size": size,
+                        "token": token})
+                w.prefetch = (token, share, np.dtype(prefetch).str, time.perf_counter())
+                sent.append(w.prefetch)
+            except (OSError, WorkerError):  # then the interpolation asks the worker itself
+                pass
         return hidden
 
+    sent = []
     try:
         raster = R._rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
                                           None, False, later_wins_ties=later_wins_ties,
-                                          share=(0, h), join=join)
+                                          share=(0, h), buffers=buffers, join=join)
     finally:
-        if w.pending:       # this process failed mid-frame: the answer would be stale
-            stop()
+        if w.pending and w.prefetch is None:   # this process failed mid-frame: the answer
+            stop()                             # would be stale
     raster.counts["processes"] = 2
+    raster.prefetch = sent[0] if sent else None
     return raster
 
 
@@ -498,19 +598,27 @@ class Split:
     """The ``split`` of ``render._interpolate_fast``: the last visible pixels go to the
     worker."""
 
-    def __init__(self, vert, size):
-        self.vert, self.size = vert, size
+    def __init__(self, vert, size, raster=None):
+        self.vert, self.size, self.raster = vert, size, raster
         self.w = self.held = None       # (not started: some face is clipped)
-        self.locked = False
+        self.locked = self.prefetched = False
 
     def start(self, attrs, pix, face, top_row) -> int:
         n = len(pix)
-        self.n, self.m = n, (m := int(round(n * _PIXELS.share)))
+        pf = getattr(self.raster, "prefetch", None)
+        share = pf[1] if pf is not None else _PIXELS.share
+        self.n, self.m = n, (m := int(round(n * share)))
         self.rest = (attrs, pix[m:], face[m:], top_row[m:])
         self.token = next(_TOKENS)
         if not _LOCK.acquire(blocking=False):   # another thread's frame has the worker
             return n
         self.locked = True
+        w = _WORKER
+        if (pf is not None and w is not None and w.prefetch is not None
+                and w.prefetch[0] == pf[0] and pf[2] == attrs["wx"].dtype.str):
+            # The worker has been at it since the depth buffers were merged.
+            self.w, self.token, self.t_sent, self.prefetched = w, pf[0], pf[3], True
+            return m
         try:
             w = worker()
             inputs = dict(attrs, pix=pix[m:], face=face[m:], top_row=top_row[m:])
@@ -540,6 +648,9 @@ class Split:
             try:
                 t0 = time.perf_counter()
                 a = self.w.answer()
+                if self.prefetched and (a["n"], a["m"]) != (self.n, m):
+                    raise WorkerError(f"the worker found {a['n']} visible pixels and split at "
+                                      f"{a['m']}, this process {self.n} and {m}")
                 _PIXELS.update((t0 - self.t_sent) * 1e3, m, a["worker_ms"], self.n - m)
                 out = self.w.blocks.views(a["out"])
                 for dst, k in zip(mine, ("position", "normal", "weights")):

@@ -121,6 +121,9 @@ class RasterOut:
     ms: dict = field(default_factory=dict)
     #: () -> (H*W,) int64 fragments of the triangles rejected by hierarchical z, or None.
     hidden_coverage: object = None
+    #: (token, share, dtype, time sent) when a worker process is already interpolating the
+    #: last visible pixels of this frame (``pipeline.parallel``), else None.
+    prefetch: tuple | None = None
 
     @property
     def coverage(self) -> np.ndarray:
@@ -1015,7 +1018,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         "perspective_barycentrics"]
     split = processes == 2 and len(vert.faces) >= parallel.MIN_FACES
     raster = store.run("rasterize", raster_key, lambda: parallel.rasterize(
-        vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, vtk)
+        vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, vtk,
+        prefetch=None if custom_bary else dtype)
         if split and not user_raster else _rasterize_and_resolve(
         vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, fns, bool(user_raster),
         later_wins_ties=vtk),
@@ -1047,7 +1051,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
 
     g = store.run("interpolate", raster_key + (precision,),
                   lambda: _interpolate(raster, vert, proj, size, fns, dtype,
-                                       parallel.Split(vert, size) if split else None), records,
+                                       parallel.Split(vert, size, raster) if split else None),
+                  records,
                   lambda g: {"visible_pixels": len(g.pix)})
     if split and records[-1].skipped is None and not custom_bary and g.split is not None:
         records[-1].notes = ["visible pixels split between 2 processes"]

@@ -13,6 +13,15 @@ from pipeline import parallel
 BUFFERS = ("color", "depth", "face", "mesh", "coverage", "normal", "position", "front", "bary")
 
 
+@pytest.fixture(autouse=True)
+def own_worker():
+    """This thread keeps the worker while a test runs: other threads of the test process (the
+    browser tests' in-process app server renders with processes=2) then render alone instead
+    of using — or meeting the patched methods of — the worker a test is checking."""
+    with parallel._LOCK:
+        yield
+
+
 def assert_same_frame(a, b):
     """Every buffer of the contract, the per-face flags, each term per light, the 8-bit image
     and one pixel's story are identical."""
@@ -130,7 +139,7 @@ def test_a_worker_dying_mid_frame(monkeypatch, big_sphere):
     serial = render(scene, cam, "phong", (128, 128), cache=False)
     send = parallel.Worker.send
 
-    def send_then_die(self, msg, vert):
+    def send_then_die(self, msg, vert=None):
         send(self, msg, vert)
         self.process.kill()
         self.process.join(timeout=5)
@@ -205,10 +214,26 @@ def test_two_sided_lighting_and_material_updates(monkeypatch):
 def test_a_busy_worker_means_this_process(big_sphere):
     """Another thread's frame holds the worker: this frame is drawn here, not interleaved
     with that frame's requests."""
+    import threading
     scene, cam = big_sphere
     serial = render(scene, cam, "phong", (128, 128), cache=False)
-    with parallel._LOCK:
+    held, done = threading.Event(), threading.Event()
+
+    def other_frame():            # another thread's frame holds the worker
+        with parallel._LOCK:
+            held.set()
+            done.wait(60)
+
+    parallel._LOCK.release()      # (the fixture's hold: let the other thread take it)
+    t = threading.Thread(target=other_frame)
+    t.start()
+    try:
+        assert held.wait(10)
         busy = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
+    finally:
+        done.set()
+        t.join(10)
+        parallel._LOCK.acquire()
     assert "2 processes" not in notes(busy, "rasterize") + notes(busy, "interpolate")
     assert_same_frame(serial, busy)
 
@@ -253,3 +278,35 @@ def test_a_frame_keeps_to_one_core():
         busy += time.perf_counter() - t0 - 0.02
         cpu += (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     assert cpu < 1.25 * busy + 0.01, (cpu, busy)
+
+
+def test_prefetched_interpolation_dying_or_unclaimed(monkeypatch, big_sphere):
+    """The worker starts interpolating as soon as the depth buffers are merged. If it dies
+    then, this process interpolates its pixels (same frame, a warning). If nobody claims that
+    answer, the next request takes and drops it first — it never reaches another frame."""
+    scene, cam = big_sphere
+    serial = render(scene, cam, "phong", (128, 128), cache=False)
+    send = parallel.Worker.send
+
+    def die_after_prefetch(self, msg, vert=None):
+        send(self, msg, vert)
+        if msg["op"] == "interpolate_merged":
+            self.process.kill()
+            self.process.join(timeout=5)
+
+    monkeypatch.setattr(parallel.Worker, "send", die_after_prefetch)
+    with pytest.warns(RuntimeWarning, match="died"):
+        split = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
+    assert_same_frame(serial, split)
+    monkeypatch.setattr(parallel.Worker, "send", send)
+
+    # An unclaimed prefetch (the interpolation never asked for it), then another scene.
+    f = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
+    raster = parallel.rasterize(f._vert, f._clip, f._proj, f.size, "top-left", True, False,
+                                False, prefetch=np.float64)
+    assert raster.prefetch is not None and parallel.worker().prefetch is not None
+    other, cam2 = build_scene("torus", tessellation=60)
+    a = render(other, cam2, "phong", (96, 96), cache=False)
+    b = render(other, cam2, "phong", (96, 96), cache=False, processes=2)
+    assert_same_frame(a, b)
+    assert "split between 2 processes" in notes(b, "interpolate")
