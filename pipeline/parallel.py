@@ -311,7 +311,8 @@ def _serve(conn) -> None:
             t0 = time.perf_counter()
             try:
                 answer = ops[msg["op"]](msg)
-                answer.update(ok=True, worker_ms=(time.perf_counter() - t0) * 1e3)
+                answer.update(ok=True, worker_ms=(time.perf_counter() - t0) * 1e3,
+                              t_done=time.perf_counter())
             except Exception as exc:      # reported: the main process does the share itself
                 answer = {"ok": False, "error": f"{type(exc).__name__}: {exc}",
                           "trace": traceback.format_exc()}
@@ -362,7 +363,7 @@ class Worker:
         # This process's blocks outlive any one worker (a frame may still be using its depth
         # buffer when a failing worker is stopped); they go at exit.
         self.blocks = _MAIN_BLOCKS
-        self.faces_sent = None          # the faces_cm array the worker holds
+        self.faces_sent = None          # the faces array whose copy the worker holds
         self.pending = False
         # (token, share, dtype, time sent) of an unanswered "interpolate_merged" request:
         # the interpolation that will follow may take its answer; any other request first
@@ -377,9 +378,12 @@ class Worker:
     def send(self, msg: dict, vert=None) -> None:
         """Send a request; the faces go with it when the worker does not hold these."""
         self.drain()                        # an unclaimed prefetch: take and drop it
-        if vert is not None and vert.faces_cm is not self.faces_sent:
+        # The same faces array is the same faces: a mesh's arrays are read-only, and assigning
+        # new ones makes new arrays. (One mesh: ``vert.faces`` is the mesh's own array, so a
+        # frame from scratch does not send them again.)
+        if vert is not None and vert.faces is not self.faces_sent:
             msg["faces"] = self.blocks.put("faces", {"faces_cm": vert.faces_cm})
-            self.faces_sent = vert.faces_cm
+            self.faces_sent = vert.faces
         self.conn.send(msg)
         self.pending = True
 
@@ -443,6 +447,14 @@ class _Balance:
 
 
 _FACES, _PIXELS = _Balance(), _Balance()
+
+
+def _since(t_sent: float, answer: dict) -> float:
+    """ms from sending a request to the worker finishing it, messages included: both processes'
+    ``perf_counter`` is the system's monotonic clock on Linux. (Elsewhere, if the clocks
+    disagree, the worker's own time.)"""
+    ms = (answer["t_done"] - t_sent) * 1e3
+    return ms if answer["worker_ms"] <= ms < answer["worker_ms"] + 1e3 else answer["worker_ms"]
 
 
 def worker() -> Worker:
@@ -541,7 +553,7 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
         t0 = time.perf_counter()
         try:
             a = w.answer()
-            _FACES.update((t0 - t_sent) * 1e3, h, a["worker_ms"], n - h)
+            _FACES.update((t0 - t_sent) * 1e3, h, _since(t_sent, a), n - h)
             out = w.blocks.views(a["out"])
             buf.merge(out["best"], out["coverage"])
             for k in FLAGS:
@@ -651,7 +663,7 @@ class Split:
                 if self.prefetched and (a["n"], a["m"]) != (self.n, m):
                     raise WorkerError(f"the worker found {a['n']} visible pixels and split at "
                                       f"{a['m']}, this process {self.n} and {m}")
-                _PIXELS.update((t0 - self.t_sent) * 1e3, m, a["worker_ms"], self.n - m)
+                _PIXELS.update((t0 - self.t_sent) * 1e3, m, _since(self.t_sent, a), self.n - m)
                 out = self.w.blocks.views(a["out"])
                 for dst, k in zip(mine, ("position", "normal", "weights")):
                     np.copyto(dst, out[k])
