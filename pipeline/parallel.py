@@ -23,8 +23,11 @@ Rasterize + depth (``rasterize``):
    and ``hidden_z_rejected`` (each share's hierarchical z sees only its own depth buffer).
 
 Interpolate (``Split``): the visible pixels (sorted) are cut in two runs; the worker
-interpolates the second from shared-memory copies of the per-vertex attributes while this
-process interpolates the first, then copies the worker's columns in.
+interpolates the second while this process interpolates the first, then copies the worker's
+columns in. The worker starts as soon as the depth buffers are merged (this process's buffer
+is in shared memory): it finds its pixels, faces and attributes itself, by the same functions,
+while this process reads its winners (``interpolate_merged``, the "prefetch"). Without that —
+a substituted stage, clipped faces — the pixels and attributes are copied to it.
 
 Lighting (``light_factors``): when the shading sites are the visible pixels, the worker
 computes the light factors at the pixels it interpolated, from the positions and normals it
@@ -677,7 +680,7 @@ class Split:
         R.interpolate_pixels(self.vert, attrs, pix, face, top_row, self.size, *mine)
 
 
-# -- lighting ----------------------------------------------------------------------------------------
+# -- lighting -------------------------------------------------------------------------------------
 def _usable(w, token_name, token) -> bool:
     return (w is not None and token is not None and getattr(w, token_name) == token
             and not w.pending and w.alive())

@@ -1004,7 +1004,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         meshes, camera.view_matrix(), camera.projection_matrix(aspect)), records,
         lambda v: {"vertices": len(v.world), "faces": len(v.faces)})
     clip_out = store.run("clip", geo_key, lambda: run_clip(vert.clip, vert.faces), records,
-                         lambda c: {"kept": len(c.simple), "clipped": int(np.count_nonzero(c.clipped)),
+                         lambda c: {"kept": len(c.simple),
+                                    "clipped": int(np.count_nonzero(c.clipped)),
                                     "offscreen": int(np.count_nonzero(c.offscreen)),
                                     "sub_triangles": len(c.sub_parent)})
     proj = store.run("project", geo_key, lambda: run_project(vert.clip, size), records,

@@ -1,6 +1,8 @@
 """``render(..., processes=2)``: the faces and the visible pixels split with a worker process
 (pipeline.parallel) give exactly the serial frame — every buffer, flag and term — and a failing
 worker never reaches the frame."""
+import os
+import signal
 import warnings
 
 import numpy as np
@@ -133,20 +135,27 @@ def test_a_dead_worker_is_replaced(big_sphere):
     assert_same_frame(first, again)
 
 
-def test_a_worker_dying_mid_frame(monkeypatch, big_sphere):
-    """Killed after it received the request: this process finds it dead, draws its share."""
+@pytest.mark.parametrize("op", ["draw", "interpolate_merged", "light"])
+def test_a_worker_dying_mid_frame(monkeypatch, big_sphere, op):
+    """Killed right after it received a request — to draw its faces, to interpolate its pixels
+    (sent as soon as the depth buffers are merged), to light them: this process finds it
+    dead and does that share itself. Same frame, a warning."""
     scene, cam = big_sphere
-    serial = render(scene, cam, "phong", (128, 128), cache=False)
+    serial = render(scene, cam, "phong", (128, 128), cache=False, conventions="vtk")
     send = parallel.Worker.send
 
     def send_then_die(self, msg, vert=None):
+        if msg["op"] == op:        # stopped first: it cannot answer before it dies
+            os.kill(self.process.pid, signal.SIGSTOP)
         send(self, msg, vert)
-        self.process.kill()
-        self.process.join(timeout=5)
+        if msg["op"] == op:
+            self.process.kill()
+            self.process.join(timeout=5)
 
     monkeypatch.setattr(parallel.Worker, "send", send_then_die)
     with pytest.warns(RuntimeWarning, match="died"):
-        split = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
+        split = render(scene, cam, "phong", (128, 128), cache=False, conventions="vtk",
+                       processes=2)
     assert_same_frame(serial, split)
 
 
@@ -280,26 +289,10 @@ def test_a_frame_keeps_to_one_core():
     assert cpu < 1.25 * busy + 0.01, (cpu, busy)
 
 
-def test_prefetched_interpolation_dying_or_unclaimed(monkeypatch, big_sphere):
-    """The worker starts interpolating as soon as the depth buffers are merged. If it dies
-    then, this process interpolates its pixels (same frame, a warning). If nobody claims that
-    answer, the next request takes and drops it first — it never reaches another frame."""
+def test_an_unclaimed_prefetch_never_reaches_another_frame(big_sphere):
+    """The worker starts interpolating as soon as the depth buffers are merged. If nobody
+    claims that answer, the next request takes and drops it first."""
     scene, cam = big_sphere
-    serial = render(scene, cam, "phong", (128, 128), cache=False)
-    send = parallel.Worker.send
-
-    def die_after_prefetch(self, msg, vert=None):
-        send(self, msg, vert)
-        if msg["op"] == "interpolate_merged":
-            self.process.kill()
-            self.process.join(timeout=5)
-
-    monkeypatch.setattr(parallel.Worker, "send", die_after_prefetch)
-    with pytest.warns(RuntimeWarning, match="died"):
-        split = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
-    assert_same_frame(serial, split)
-    monkeypatch.setattr(parallel.Worker, "send", send)
-
     # An unclaimed prefetch (the interpolation never asked for it), then another scene.
     f = render(scene, cam, "phong", (128, 128), cache=False, processes=2)
     raster = parallel.rasterize(f._vert, f._clip, f._proj, f.size, "top-left", True, False,
