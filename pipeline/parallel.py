@@ -246,6 +246,7 @@ def _serve(conn) -> None:
                 "counts": {k: counts[k] for k in ("rasterized", "fragments", "chunks")}}
 
     def interpolate(msg):
+        state["pixels"] = None      # (its views may be of a block about to be replaced)
         v = blocks.views(msg["inputs"])
         vert = geometry(msg)
         n, dtype = len(v["pix"]), v["wx"].dtype
@@ -262,6 +263,7 @@ def _serve(conn) -> None:
         buffer (``msg["best"]``): this worker finds them itself — the same pixels, faces,
         rows and attributes as that process computes, by the same functions — so that it
         starts while that process is still reading its winners."""
+        state["pixels"] = None      # (its views may be of a block about to be replaced)
         v = blocks.views(msg["inputs"])
         best = blocks.views(msg["best"])["best"]
         vert = geometry(msg)
@@ -289,7 +291,7 @@ def _serve(conn) -> None:
         return {"out": ("gbuffer", shm.name, out_spec), "n": n, "m": m}
 
     def held(kind, token):
-        if state.get(kind, (None,))[0] != token:
+        if (state.get(kind) or (None,))[0] != token:
             raise RuntimeError(f"the worker no longer holds {kind} {token}")
         return state[kind][1:]
 
