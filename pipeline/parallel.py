@@ -383,6 +383,8 @@ class Worker:
     def send(self, msg: dict, vert=None) -> None:
         """Send a request; the faces go with it when the worker does not hold these."""
         self.drain()                        # an unclaimed prefetch: take and drop it
+        if msg["op"] in ("interpolate", "interpolate_merged"):
+            self.pixels_token = None        # the pixels it holds are about to be replaced
         # The same faces array is the same faces: a mesh's arrays are read-only, and assigning
         # new ones makes new arrays. (One mesh: ``vert.faces`` is the mesh's own array, so a
         # frame from scratch does not send them again.)

@@ -205,9 +205,9 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     How ``pipeline.parallel`` splits a frame between two processes (the defaults draw it all):
     ``share`` (a, b) draws only the unclipped faces ``clip_out.simple[a:b]`` (the clipped
     faces' sub-triangles only when a == 0); ``buffers`` (best, coverage) are the depth buffer's
-    arrays to accumulate into (shared memory); ``join(buf, flags)``, called after drawing and
-    before the winners are read, merges the other share into ``buf``, ``flags`` and ``counts`` and
-    returns its hierarchical-z-rejected face ids; ``resolve=False`` stops there and returns
+    arrays to accumulate into (shared memory); ``join(buf, flags, counts)``, called after
+    drawing and before the winners are read, merges the other share into them and returns its
+    hierarchical-z-rejected face ids; ``resolve=False`` stops there and returns
     (flags, counts, rejected ids, ms) instead of a RasterOut.
     """
     width, height = size

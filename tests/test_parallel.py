@@ -268,25 +268,41 @@ def test_a_script_without_main_guard_runs_once(tmp_path):
     assert "leaked" not in out.stderr and "Traceback" not in out.stderr
 
 
+def _native_thread_cpu() -> dict:
+    """{thread id: CPU seconds} of this process's threads that Python did not start (OpenBLAS's
+    pool is such; the app server's threads of the browser tests are Python's)."""
+    import threading
+    python = {t.native_id for t in threading.enumerate()}
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for tid in os.listdir("/proc/self/task"):
+        if int(tid) in python:
+            continue
+        try:
+            fields = open(f"/proc/self/task/{tid}/stat").read().rsplit(")", 1)[1].split()
+        except OSError:                  # the thread ended meanwhile
+            continue
+        out[tid] = (int(fields[11]) + int(fields[12])) / tick      # utime + stime
+    return out
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux's /proc")
 def test_a_frame_keeps_to_one_core():
-    """A one-process frame runs on one thread: no BLAS helper threads busy-waiting on the core
-    the worker needs (NumPy's matmul handed the 100k-vertex transform to OpenBLAS, whose
-    threads spun after each call: a two-process frame took 80 instead of 54 ms). The process's
-    CPU time can exceed its wall time only if some thread ran beside the main one."""
-    import resource
+    """A frame runs on the calling thread alone: no BLAS helper threads busy-waiting on the
+    core the worker needs (NumPy's matmul handed the 100k-vertex transform to OpenBLAS, whose
+    threads spun after each call: a two-process frame took 80 instead of 54 ms)."""
     import time
     scene, cam = build_scene("sphere", tessellation=230)        # 105k vertices
     assert len(scene.meshes[0].vertices) > 100_000
     render(scene, cam, "phong", (48, 48), cache=False)
-    busy = cpu = 0.0
+    before, t0 = _native_thread_cpu(), time.perf_counter()
     for _ in range(4):
-        r0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
         render(scene, cam, "phong", (48, 48), cache=False)
-        time.sleep(0.02)     # a helper thread would spin here too
-        r1 = resource.getrusage(resource.RUSAGE_SELF)
-        busy += time.perf_counter() - t0 - 0.02
-        cpu += (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-    assert cpu < 1.25 * busy + 0.01, (cpu, busy)
+        time.sleep(0.02)     # a spinning helper thread keeps spinning here too
+    wall = time.perf_counter() - t0
+    after = _native_thread_cpu()
+    helpers = sum(after[t] - before.get(t, 0.0) for t in after)
+    assert helpers < 0.1 * wall + 0.02, (helpers, wall)
 
 
 def test_an_unclaimed_prefetch_never_reaches_another_frame(big_sphere):
@@ -303,3 +319,30 @@ def test_an_unclaimed_prefetch_never_reaches_another_frame(big_sphere):
     b = render(other, cam2, "phong", (96, 96), cache=False, processes=2)
     assert_same_frame(a, b)
     assert "split between 2 processes" in notes(b, "interpolate")
+
+
+def test_moving_a_light_relights_a_cached_frame(big_sphere):
+    """A light-only change re-runs lighting on the cached G-buffer: the worker lights the
+    pixels it still holds, and after other frames replaced them this process does — without
+    a warning either way, and as in one process."""
+    import copy
+    scene, cam = big_sphere
+    scenes = [copy.deepcopy(scene) for _ in range(2)]
+    for s, p in zip(scenes, (1, 2)):
+        render(s, cam, "phong", (128, 128), processes=p)
+    other, cam2 = build_scene("torus", tessellation=60)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for k in range(3):
+            for s in scenes:
+                s.lights[0] = PointLight((-2 + k, 2.5, 4))
+            frames = [render(s, cam, "phong", (128, 128), processes=p)
+                      for s, p in zip(scenes, (1, 2))]
+            assert "cached" in str(frames[1].stages[5].skipped)     # interpolate reused
+            assert_same_frame(*frames)
+            if k == 0:      # other frames replace the pixels the worker holds
+                render(other, cam2, "phong", (96, 96), processes=2)
+            else:           # ... or an interpolation nobody claims does
+                f = render(other, cam2, "phong", (96, 96), cache=False, processes=2)
+                parallel.rasterize(f._vert, f._clip, f._proj, f.size, "top-left", True, False,
+                                   False, prefetch=np.float64)
