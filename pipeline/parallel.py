@@ -471,7 +471,11 @@ def worker() -> Worker:
                                 (_WORKER.pending and _WORKER.prefetch is None)):
         stop()
     if _WORKER is None:
-        _WORKER = Worker()
+        try:
+            _WORKER = Worker()
+        except Exception as exc:      # (an embedded interpreter, no fork/spawn, limits...)
+            raise WorkerError(f"could not start the worker process: "
+                              f"{type(exc).__name__}: {exc}") from exc
     return _WORKER
 
 

@@ -346,3 +346,21 @@ def test_moving_a_light_relights_a_cached_frame(big_sphere):
                 f = render(other, cam2, "phong", (96, 96), cache=False, processes=2)
                 parallel.rasterize(f._vert, f._clip, f._proj, f.size, "top-left", True, False,
                                    False, prefetch=np.float64)
+
+
+def test_a_worker_that_cannot_start(monkeypatch, big_sphere):
+    """No worker process can be started: the frame is drawn in this process, with a warning
+    that says why."""
+    scene, cam = big_sphere
+    serial = render(scene, cam, "phong", (96, 96), cache=False)
+    parallel.stop()
+
+    def refuse(self):
+        raise RuntimeError("no processes here")
+
+    monkeypatch.setattr(parallel.Worker, "__init__", refuse)
+    with pytest.warns(RuntimeWarning, match="could not start the worker process: "
+                                            "RuntimeError: no processes here"):
+        split = render(scene, cam, "phong", (96, 96), cache=False, processes=2)
+    assert_same_frame(serial, split)
+    assert "2 processes" not in notes(split, "rasterize")
