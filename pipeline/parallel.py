@@ -245,18 +245,23 @@ def _serve(conn) -> None:
                 "flags": {k: np.packbits(flags[k]) for k in FLAGS},
                 "counts": {k: counts[k] for k in ("rasterized", "fragments", "chunks")}}
 
-    def interpolate(msg):
-        state["pixels"] = None      # (its views may be of a block about to be replaced)
-        v = blocks.views(msg["inputs"])
-        vert = geometry(msg)
-        n, dtype = len(v["pix"]), v["wx"].dtype
+    def interpolate_into_block(vert, attrs, pix, face, top_row, size, token):
+        """``interpolate_pixels`` into this worker's "gbuffer" block, kept as the pixels it
+        holds (for ``light``); returns the block's reference for the answer."""
+        n, dtype = len(pix), attrs["wx"].dtype
         shm = blocks.block("gbuffer", 9 * n * dtype.itemsize + 3 * 64)
         out_spec, _ = _layout({k: ((3, n), dtype) for k in ("position", "normal", "weights")})
         out = _views(shm.buf, out_spec)
-        R.interpolate_pixels(vert, v, v["pix"], v["face"], v["top_row"], tuple(msg["size"]),
-                             out["position"], out["normal"], out["weights"])
-        state["pixels"] = (msg["token"], out["position"], out["normal"])
-        return {"out": ("gbuffer", shm.name, out_spec)}
+        R.interpolate_pixels(vert, attrs, pix, face, top_row, size, out["position"],
+                             out["normal"], out["weights"])
+        state["pixels"] = (token, out["position"], out["normal"])
+        return ("gbuffer", shm.name, out_spec)
+
+    def interpolate(msg):
+        state["pixels"] = None      # (its views may be of a block about to be replaced)
+        v = blocks.views(msg["inputs"])
+        return {"out": interpolate_into_block(geometry(msg), v, v["pix"], v["face"],
+                                              v["top_row"], tuple(msg["size"]), msg["token"])}
 
     def interpolate_merged(msg):
         """The last visible pixels of the frame just merged into the calling process's depth
@@ -280,15 +285,8 @@ def _serve(conn) -> None:
         face = winner.take(mine) >> R.SUB_SHIFT
         top_row = R.pixel_rows(winner, size)[m:]
         attrs = R.interpolation_inputs(vert, proj, np.dtype(msg["dtype"]).type)
-        dtype = attrs["wx"].dtype
-        shm = blocks.block("gbuffer", 9 * len(mine) * dtype.itemsize + 3 * 64)
-        out_spec, _ = _layout({k: ((3, len(mine)), dtype)
-                               for k in ("position", "normal", "weights")})
-        out = _views(shm.buf, out_spec)
-        R.interpolate_pixels(vert, attrs, mine, face, top_row, size, out["position"],
-                             out["normal"], out["weights"])
-        state["pixels"] = (msg["token"], out["position"], out["normal"])
-        return {"out": ("gbuffer", shm.name, out_spec), "n": n, "m": m}
+        return {"out": interpolate_into_block(vert, attrs, mine, face, top_row, size,
+                                              msg["token"]), "n": n, "m": m}
 
     def held(kind, token):
         if (state.get(kind) or (None,))[0] != token:
@@ -689,8 +687,9 @@ class Split:
 
 
 # -- lighting -------------------------------------------------------------------------------------
-def _usable(w, token_name, token) -> bool:
-    return (w is not None and token is not None and getattr(w, token_name) == token
+def _holds(w, token) -> bool:
+    """The worker is idle, alive and still holds the pixels of interpolation ``token``."""
+    return (w is not None and token is not None and w.pixels_token == token
             and not w.pending and w.alive())
 
 
@@ -702,7 +701,7 @@ def light_factors(held, P, n, flip, eye, forward, lights, specular, dtype):
     from . import shade
     token, m = held
     w = _WORKER
-    if not _usable(w, "pixels_token", token) or m == 0 or m == len(P) or \
+    if not _holds(w, token) or m == 0 or m == len(P) or \
             not _LOCK.acquire(blocking=False):
         return shade.light_factors(P, n, eye, forward, lights, specular, dtype)
     try:
