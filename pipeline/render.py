@@ -816,7 +816,9 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
             w = g.bary if g.weights is None else g.weights
             grp = SiteGroup(sel, "vertex", P, vert.normal[uv], camera.eye, forward,
                             index=inv.T, bary=np.asarray(w[sel], dtype=dtype), flip=flip)
-        if not custom and split and g.split is not None and grp.kind == "pixel" and \
+        # (The worker holds the G-buffer's positions and normals: phong's sites and normals,
+        # not VTK flat's face normals.)
+        if not custom and split and g.split is not None and mode == "phong" and \
                 isinstance(sel, slice):
             grp.front = parallel.light_factors(g.split, grp.P, grp.n, flip, camera.eye,
                                                forward, lights, spec_model, dtype)

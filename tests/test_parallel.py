@@ -91,6 +91,17 @@ def test_every_mode_and_culling(monkeypatch, mode, cull):
     assert "2 processes" in notes(b, "rasterize")
 
 
+@pytest.mark.parametrize("mode", ["flat", "gouraud", "phong"])
+def test_every_lit_mode_in_vtk_conventions(big_sphere, mode):
+    """VTK's flat lights every pixel with its face normal: the worker, which holds the
+    interpolated normals of its pixels, must not light them (it did, once: the split frame's
+    flat colours were off by up to 0.017)."""
+    scene, cam = big_sphere
+    a, b = both(scene, cam, mode, (160, 128), conventions="vtk", precision="float32")
+    assert_same_frame(a, b)
+    assert "2 processes" in notes(b, "rasterize")
+
+
 def test_clipped_and_offscreen_faces(monkeypatch):
     """A camera inside the sphere's near-plane reach: some faces are clipped into
     sub-triangles (drawn by this process's share), many are off-screen (the shares split
