@@ -245,15 +245,17 @@ def _serve(conn) -> None:
                 "flags": {k: np.packbits(flags[k]) for k in FLAGS},
                 "counts": {k: counts[k] for k in ("rasterized", "fragments", "chunks")}}
 
-    def interpolate_into_block(vert, attrs, pix, face, top_row, size, token):
-        """``interpolate_pixels`` into this worker's "gbuffer" block, kept as the pixels it
-        holds (for ``light``); returns the block's reference for the answer."""
+    def interpolate_into_block(vert, attrs, pix, face, top_row, size, token, weights):
+        """``interpolate_pixels`` into this worker's "gbuffer" block (the weights only if
+        ``weights``), kept as the pixels it holds (for ``light``); returns the block's
+        reference for the answer."""
         n, dtype = len(pix), attrs["wx"].dtype
+        keys = ("position", "normal", "weights") if weights else ("position", "normal")
         shm = blocks.block("gbuffer", 9 * n * dtype.itemsize + 3 * 64)
-        out_spec, _ = _layout({k: ((3, n), dtype) for k in ("position", "normal", "weights")})
+        out_spec, _ = _layout({k: ((3, n), dtype) for k in keys})
         out = _views(shm.buf, out_spec)
         R.interpolate_pixels(vert, attrs, pix, face, top_row, size, out["position"],
-                             out["normal"], out["weights"])
+                             out["normal"], out.get("weights"))
         state["pixels"] = (token, out["position"], out["normal"])
         return ("gbuffer", shm.name, out_spec)
 
@@ -261,7 +263,8 @@ def _serve(conn) -> None:
         state["pixels"] = None      # (its views may be of a block about to be replaced)
         v = blocks.views(msg["inputs"])
         return {"out": interpolate_into_block(geometry(msg), v, v["pix"], v["face"],
-                                              v["top_row"], tuple(msg["size"]), msg["token"])}
+                                              v["top_row"], tuple(msg["size"]), msg["token"],
+                                              msg["weights"])}
 
     def interpolate_merged(msg):
         """The last visible pixels of the frame just merged into the calling process's depth
@@ -286,7 +289,7 @@ def _serve(conn) -> None:
         top_row = R.pixel_rows(winner, size)[m:]
         attrs = R.interpolation_inputs(vert, proj, np.dtype(msg["dtype"]).type)
         return {"out": interpolate_into_block(vert, attrs, mine, face, top_row, size,
-                                              msg["token"]), "n": n, "m": m}
+                                              msg["token"], msg["weights"]), "n": n, "m": m}
 
     def held(kind, token):
         if (state.get(kind) or (None,))[0] != token:
@@ -506,13 +509,14 @@ def _failed(what: str, exc: Exception) -> None:
 
 # -- rasterize + depth ----------------------------------------------------------------------------
 def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties,
-              prefetch=None):
+              prefetch=None, weights=True):
     """Stages 4 and 5 with the unclipped faces split between this process and the worker: the
     RasterOut of ``render._rasterize_and_resolve`` (same buffers; see the module docstring).
 
     ``prefetch``: the shading dtype when the fast interpolation will follow. Then, as soon as
     the depth buffers are merged, the worker starts interpolating its share of the visible
-    pixels from the merged buffer (``RasterOut.prefetch``; ``Split`` takes the answer)."""
+    pixels from the merged buffer (``RasterOut.prefetch``; ``Split`` takes the answer), and
+    keeps their barycentric weights when ``weights``."""
     R = import_module("pipeline.render")
     nf = len(vert.faces)
     n = len(clip_out.simple)
@@ -529,13 +533,13 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
                                         None, False, later_wins_ties=later_wins_ties)
     try:
         return _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull,
-                          later_wins_ties, inputs, nf, n, h, prefetch)
+                          later_wins_ties, inputs, nf, n, h, prefetch, weights)
     finally:
         _LOCK.release()
 
 
 def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties, inputs,
-               nf, n, h, prefetch):
+               nf, n, h, prefetch, weights):
     width, height = size
     try:
         w = worker()
@@ -591,8 +595,9 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
                 w.send({"op": "interpolate_merged", "inputs": inputs_ref, "best": best_ref,
                         "key_bits": buf.key_bits, "flip": buf.flip, "z_test": buf.z_test,
                         "share": share, "dtype": np.dtype(prefetch).str, "size": size,
-                        "token": token})
-                w.prefetch = (token, share, np.dtype(prefetch).str, time.perf_counter())
+                        "token": token, "weights": weights})
+                w.prefetch = (token, share, np.dtype(prefetch).str, time.perf_counter(),
+                              weights)
                 sent.append(w.prefetch)
             except (OSError, WorkerError):  # then the interpolation asks the worker itself
                 pass
@@ -624,7 +629,7 @@ class Split:
         self.w = self.held = None       # (not started: some face is clipped)
         self.locked = self.prefetched = False
 
-    def start(self, attrs, pix, face, top_row) -> int:
+    def start(self, attrs, pix, face, top_row, weights=True) -> int:
         n = len(pix)
         pf = getattr(self.raster, "prefetch", None)
         share = pf[1] if pf is not None else _PIXELS.share
@@ -636,7 +641,8 @@ class Split:
         self.locked = True
         w = _WORKER
         if (pf is not None and w is not None and w.prefetch is not None
-                and w.prefetch[0] == pf[0] and pf[2] == attrs["wx"].dtype.str):
+                and w.prefetch[0] == pf[0] and pf[2] == attrs["wx"].dtype.str
+                and pf[4] == weights):
             # The worker has been at it since the depth buffers were merged.
             self.w, self.token, self.t_sent, self.prefetched = w, pf[0], pf[3], True
             return m
@@ -644,7 +650,7 @@ class Split:
             w = worker()
             inputs = dict(attrs, pix=pix[m:], face=face[m:], top_row=top_row[m:])
             w.send({"op": "interpolate", "inputs": w.blocks.put("interpolate", inputs),
-                    "size": self.size, "token": self.token}, self.vert)
+                    "size": self.size, "token": self.token, "weights": weights}, self.vert)
             self.w = w
             self.t_sent = time.perf_counter()
         except (OSError, WorkerError) as exc:
@@ -653,7 +659,7 @@ class Split:
 
     def finish(self, position, normal, weights) -> None:
         """Fill the columns from m on (called also when this process's part failed: the
-        worker's answer must be taken and the lock released)."""
+        worker's answer must be taken and the lock released); ``weights`` None: not kept."""
         if not self.locked:
             return
         try:
@@ -664,7 +670,7 @@ class Split:
 
     def _finish(self, position, normal, weights) -> None:
         m = self.m
-        mine = (position[:, m:], normal[:, m:], weights[:, m:])
+        mine = (position[:, m:], normal[:, m:], None if weights is None else weights[:, m:])
         if self.w is not None:
             try:
                 t0 = time.perf_counter()
@@ -675,7 +681,8 @@ class Split:
                 _PIXELS.update((t0 - self.t_sent) * 1e3, m, _since(self.t_sent, a), self.n - m)
                 out = self.w.blocks.views(a["out"])
                 for dst, k in zip(mine, ("position", "normal", "weights")):
-                    np.copyto(dst, out[k])
+                    if dst is not None:
+                        np.copyto(dst, out[k])
                 self.w.pixels_token = self.token
                 self.held = (self.token, m)    # the worker holds pixels m.. : GBuffer.split
                 return

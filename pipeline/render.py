@@ -430,7 +430,8 @@ class GBuffer:
       only when first read (the Frame's bary / depth buffers, ``explain``).
     - ``weights`` (P, 3) the same barycentrics in the shading precision, as the fast path
       computed them on the way to position and normal (a transposed view of (3, P)), for
-      Gouraud's interpolation of vertex colours; None on the readable path (use ``bary``).
+      Gouraud's interpolation of vertex colours — kept when the mode needs them, else computed
+      again when first read; None on the readable path (use ``bary``).
     """
 
     #: (token, m) when a worker process interpolated the pixels from m on and still holds
@@ -438,12 +439,19 @@ class GBuffer:
     split = None
 
     def __init__(self, pix, face, front, position, normal, bary=None, depth=None, lazy=None,
-                 weights=None):
+                 weights=None, lazy_weights=None):
         self.pix, self.face, self.front = pix, face, front
         self.position, self.normal = position, normal
         self._bary, self._depth, self._lazy = bary, depth, lazy
-        self.weights = weights
+        self._weights, self._lazy_weights = weights, lazy_weights
         _readonly(*(a for a in (pix, face, front, position, normal, weights) if a is not None))
+
+    @property
+    def weights(self) -> np.ndarray | None:
+        if self._weights is None and self._lazy_weights is not None:
+            self._weights, self._lazy_weights = self._lazy_weights(), None
+            _readonly(self._weights)
+        return self._weights
 
     def _fill(self):
         if self._bary is None:
@@ -515,7 +523,7 @@ def interpolate3(b: np.ndarray, values: np.ndarray, f: np.ndarray) -> np.ndarray
 
 
 def _interpolate(raster: RasterOut, vert, proj, size, fns, dtype=np.float64,
-                 split=None) -> GBuffer:
+                 split=None, weights=True) -> GBuffer:
     """Stage "interpolate": the G-buffer of the visible fragments (see GBuffer).
 
     Two paths, same result (tests check it): ``_interpolate_fast`` (component-major, in the
@@ -526,7 +534,7 @@ def _interpolate(raster: RasterOut, vert, proj, size, fns, dtype=np.float64,
     custom = fns["perspective_barycentrics"] is not stages.DEFAULTS["perspective_barycentrics"]
     if custom:
         return _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
-    return _interpolate_fast(raster, vert, proj, size, fns, pix, dtype, split)
+    return _interpolate_fast(raster, vert, proj, size, fns, pix, dtype, split, weights)
 
 
 def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns, pix) -> GBuffer:
@@ -587,7 +595,9 @@ def interpolate_pixels(vert, attrs: dict, pix, face, top_row, size, position, no
     (n,) int64 their visible faces, ``top_row`` (n,) int their top-down rows (the caller has them
     cheaper than ``pix // width``); ``position``, ``normal``, ``weights`` (3, n) arrays (or views)
     of the shading dtype to fill: world position, unit normal (0 where it vanishes) and the
-    perspective-correct barycentrics. Block by block (cache-sized temporaries)."""
+    perspective-correct barycentrics — or None, for what is not wanted (the weights are found
+    first: with position and normal None, nothing else is computed). Block by block
+    (cache-sized temporaries)."""
     width, height = size
     wx, wy, inv_w = attrs["wx"], attrs["wy"], attrs["inv_w"]
     P = [attrs[f"P{c}"] for c in range(3)]
@@ -618,8 +628,11 @@ def interpolate_pixels(vert, attrs: dict, pix, face, top_row, size, position, no
             bad = ~np.isfinite(inv)
             for wk in w:
                 wk[bad] = 1 / 3
-        for k in range(3):
-            weights[k, sl] = w[k]
+        if weights is not None:
+            for k in range(3):
+                weights[k, sl] = w[k]
+        if position is None and normal is None:
+            return
 
         def interp(a):
             v = a.take(fk[0]) * w[0]
@@ -627,8 +640,11 @@ def interpolate_pixels(vert, attrs: dict, pix, face, top_row, size, position, no
             v += a.take(fk[2]) * w[2]
             return v
 
-        for c in range(3):
-            position[c, sl] = interp(P[c])
+        if position is not None:
+            for c in range(3):
+                position[c, sl] = interp(P[c])
+        if normal is None:
+            return
         nv = [interp(N[c]) for c in range(3)]
         # 1 / |n|, and 0 for a vanishing normal: a zero vector times a finite number stays 0.
         length = nv[0] * nv[0]
@@ -653,7 +669,8 @@ def pixel_rows(winner: np.ndarray, size) -> np.ndarray:
     return np.repeat(np.arange(height, dtype=np.int32), per_row)
 
 
-def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype, split=None) -> GBuffer:
+def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype, split=None,
+                      weights=True) -> GBuffer:
     """Fast per-pixel interpolation of position and normal, component-major, in ``dtype``.
 
     The same mathematics as ``_interpolate_per_pixel``, arranged for speed
@@ -668,50 +685,69 @@ def _interpolate_fast(raster: RasterOut, vert, proj, size, fns, pix, dtype, spli
       readable path) only if someone reads them.
     Pixels of clipped faces (sub-triangles) go through the readable path.
 
+    ``weights``: keep the barycentrics computed on the way (Gouraud's interpolation uses them);
+    else they are computed again only if read (``GBuffer.weights``): storing them costs
+    ~0.5 ms per 512x512 frame with two processes, for nothing in the other modes.
+
     ``split`` (``pipeline.parallel``), used only when no pixel is of a clipped face:
-    ``split.start(attrs, pix, face, top_row)`` hands the pixels from some m on to another
-    process and returns m; this process interpolates the first m; then
-    ``split.finish(position, normal, weights)`` fills the columns from m on.
+    ``split.start(attrs, pix, face, top_row, weights)`` hands the pixels from some m on to
+    another process and returns m; this process interpolates the first m; then
+    ``split.finish(position, normal, weights)`` fills the columns from m on (weights None:
+    not wanted).
     """
-    n = len(pix)
     face = raster.winner.take(pix) >> SUB_SHIFT     # draw key -> face (MAX_SUB is 2^SUB_SHIFT)
-    position = np.empty((3, n), dtype)
-    normal = np.empty((3, n), dtype)
-    weights = np.empty((3, n), dtype)
-    # (Gathered only when some face is clipped: 0.2 ms per 512x512 frame otherwise.)
-    clipped_px = raster.flags["clipped"].take(face) if raster.flags["clipped"].any() else None
-    top_row = pixel_rows(raster.winner, size)
-    attrs = interpolation_inputs(vert, proj, dtype)
-    if clipped_px is None or not clipped_px.any():
-        m = n if split is None else split.start(attrs, pix, face, top_row)
-        try:
-            interpolate_pixels(vert, attrs, pix[:m], face[:m], top_row[:m], size,
-                               position[:, :m], normal[:, :m], weights[:, :m])
-        finally:
-            if split is not None:
-                split.finish(position, normal, weights)
-    else:
-        simple = np.flatnonzero(~clipped_px)
-        out = [np.empty((3, len(simple)), dtype) for _ in range(3)]
-        interpolate_pixels(vert, attrs, pix.take(simple), face.take(simple),
-                           top_row.take(simple), size, *out)
-        for a, o in zip((position, normal, weights), out):
-            a[:, simple] = o
-        # the clipped faces' pixels: readable path, then copied in
-        other = np.flatnonzero(clipped_px)
-        g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix[other])
-        position[:, other] = g.position.T
-        normal[:, other] = g.normal.T
-        weights[:, other] = g.bary.T
+    position, normal, w = _fast_arrays(raster, vert, proj, size, fns, pix, face, dtype, True,
+                                       weights, split)
 
     def bary_depth():
         g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
         return g.bary, g.depth
 
+    def lazy_weights():     # (the same numbers as computed with position and normal)
+        return _fast_arrays(raster, vert, proj, size, fns, pix, face, dtype, False, True)[2].T
+
     g = GBuffer(pix, face, ~raster.flags["back"].take(face), position.T, normal.T,
-                lazy=bary_depth, weights=weights.T)
+                lazy=bary_depth, weights=None if w is None else w.T,
+                lazy_weights=None if w is not None else lazy_weights)
     g.split = None if split is None else split.held
     return g
+
+
+def _fast_arrays(raster, vert, proj, size, fns, pix, face, dtype, surface, weights, split=None):
+    """(position, normal, weights) (3, P) in ``dtype`` of ``_interpolate_fast``, the first
+    two only when ``surface``, the last only when ``weights`` (else None)."""
+    n = len(pix)
+    position = np.empty((3, n), dtype) if surface else None
+    normal = np.empty((3, n), dtype) if surface else None
+    w = np.empty((3, n), dtype) if weights else None
+    wanted = (position, normal, w)
+    # (Gathered only when some face is clipped: 0.2 ms per 512x512 frame otherwise.)
+    clipped_px = raster.flags["clipped"].take(face) if raster.flags["clipped"].any() else None
+    top_row = pixel_rows(raster.winner, size)
+    attrs = interpolation_inputs(vert, proj, dtype)
+    if clipped_px is None or not clipped_px.any():
+        m = n if split is None else split.start(attrs, pix, face, top_row, weights)
+        try:
+            interpolate_pixels(vert, attrs, pix[:m], face[:m], top_row[:m], size,
+                               *(None if a is None else a[:, :m] for a in wanted))
+        finally:
+            if split is not None:
+                split.finish(*wanted)
+    else:
+        simple = np.flatnonzero(~clipped_px)
+        out = [None if a is None else np.empty((3, len(simple)), dtype) for a in wanted]
+        interpolate_pixels(vert, attrs, pix.take(simple), face.take(simple),
+                           top_row.take(simple), size, *out)
+        for a, o in zip(wanted, out):
+            if a is not None:
+                a[:, simple] = o
+        # the clipped faces' pixels: readable path, then copied in
+        other = np.flatnonzero(clipped_px)
+        g = _interpolate_per_pixel(raster, vert, proj, size, fns, pix[other])
+        for a, v in zip(wanted, (g.position, g.normal, g.bary)):
+            if a is not None:
+                a[:, other] = v.T
+    return wanted
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1022,7 +1058,7 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     split = processes == 2 and len(vert.faces) >= parallel.MIN_FACES
     raster = store.run("rasterize", raster_key, lambda: parallel.rasterize(
         vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, vtk,
-        prefetch=None if custom_bary else dtype)
+        prefetch=None if custom_bary else dtype, weights=mode == "gouraud")
         if split and not user_raster else _rasterize_and_resolve(
         vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, fns, bool(user_raster),
         later_wins_ties=vtk),
@@ -1054,7 +1090,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
 
     g = store.run("interpolate", raster_key + (precision,),
                   lambda: _interpolate(raster, vert, proj, size, fns, dtype,
-                                       parallel.Split(vert, size, raster) if split else None),
+                                       parallel.Split(vert, size, raster) if split else None,
+                                       weights=mode == "gouraud"),
                   records,
                   lambda g: {"visible_pixels": len(g.pix)})
     if split and records[-1].skipped is None and not custom_bary and g.split is not None:

@@ -100,6 +100,28 @@ def test_cached_results_equal_fresh_ones():
     np.testing.assert_array_equal(cached.color, fresh.color)
 
 
+@pytest.mark.parametrize("conventions, precision", [("textbook", "float64"), ("vtk", "float32")])
+def test_gouraud_after_phong_reuses_the_gbuffer_and_is_the_gouraud_frame(conventions, precision):
+    """Only Gouraud keeps the barycentric weights the interpolation finds on its way; a Phong
+    frame's cached G-buffer computes them when Gouraud first reads them — the same numbers
+    (clipped faces included: the camera is inside the sphere's near-plane reach)."""
+    for clipped, cam in ((False, build_scene("sphere", tessellation=24)[1]),
+                         (True, Camera.look_at((0.0, 0.3, 1.02), (0.0, -0.5, 0.0), fov=70,
+                                               near=0.1, far=10))):
+        scene, _ = build_scene("sphere", tessellation=24)
+        kw = dict(conventions=conventions, precision=precision)
+        phong = render(scene, cam, "phong", (72, 60), **kw)
+        assert phong.triangles["clipped"].any() == clipped
+        assert phong._g._weights is None             # not kept: Phong does not read them
+        cached = render(scene, cam, "gouraud", (72, 60), **kw)
+        assert "cached" in str(records(cached)["interpolate"].skipped)
+        fresh = render(scene, cam, "gouraud", (72, 60), cache=False, **kw)
+        assert fresh._g._weights is not None
+        np.testing.assert_array_equal(cached._g.weights, fresh._g.weights)
+        np.testing.assert_array_equal(cached.color, fresh.color)
+        np.testing.assert_array_equal(cached.rgb8(), fresh.rgb8())
+
+
 def test_zero_terms_and_dark_lights_are_not_computed():
     scene, cam = build_scene("sphere", tessellation=16,
                              lights=[DirectionalLight((0, 0, -1)), PointLight((1, 1, 3), intensity=0)])

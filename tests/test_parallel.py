@@ -102,6 +102,20 @@ def test_every_lit_mode_in_vtk_conventions(big_sphere, mode):
     assert "2 processes" in notes(b, "rasterize")
 
 
+def test_gouraud_after_phong_with_two_processes(big_sphere):
+    """Phong's split G-buffer keeps no barycentric weights (the worker sends none); Gouraud,
+    reusing it from the cache, computes them here: the one-process Gouraud frame."""
+    import copy
+    scene, cam = big_sphere
+    scene = copy.deepcopy(scene)
+    phong = render(scene, cam, "phong", (160, 128), processes=2)
+    assert "split between 2 processes" in notes(phong, "interpolate")
+    assert phong._g._weights is None
+    cached = render(scene, cam, "gouraud", (160, 128), processes=2)
+    assert "cached" in str(cached.stages[5].skipped)
+    assert_same_frame(render(scene, cam, "gouraud", (160, 128), cache=False), cached)
+
+
 def test_clipped_and_offscreen_faces(monkeypatch):
     """A camera inside the sphere's near-plane reach: some faces are clipped into
     sub-triangles (drawn by this process's share), many are off-screen (the shares split
