@@ -35,15 +35,18 @@ LEVELS = 3                       # tiles of 4, 16 and 64 pixels
 class DepthBuffer:
     """Accumulates fragments chunk by chunk into per-pixel winners for an image of P pixels.
 
-    ``buffers``: optional (best, coverage) (P,) int64 arrays to use (they are cleared).
+    ``buffers``: optional (best, coverage) (P,) int64 arrays to use (they are cleared; (best,)
+    without ``count``).
     ``merge`` adds another buffer's fragments of the same frame (another share of the faces).
+    ``count``: keep ``coverage``, the fragments per pixel (False: None, and no work — the
+    renderer counts them only when someone reads them).
 
     ``key_bits``: bits of the draw key (parent_face * MAX_SUB + sub) — the rest of the 63 bits hold
     the quantised depth.
     """
 
     def __init__(self, n_pixels: int, key_bits: int, z_test: bool, later_wins_ties=False,
-                 buffers=None):
+                 buffers=None, count: bool = True):
         self.z_test = z_test
         self.key_bits = key_bits
         # For GL_LEQUAL the low bits hold (max key - draw key): on equal depth, later is smaller.
@@ -51,11 +54,13 @@ class DepthBuffer:
         self.depth_scale = float((1 << (63 - key_bits)) - 1)
         if buffers is None:
             self.best = np.full(n_pixels, EMPTY if z_test else -1, dtype=np.int64)
-            self.coverage = np.zeros(n_pixels, dtype=np.int64)
+            self.coverage = np.zeros(n_pixels, dtype=np.int64) if count else None
         else:               # (P,) int64 arrays to accumulate into (e.g. in shared memory)
-            self.best, self.coverage = buffers
+            self.best, self.coverage = buffers[0], (buffers[1] if count else None)
+            # (``buffers`` may be (best,) alone when not counting)
             self.best.fill(EMPTY if z_test else -1)
-            self.coverage.fill(0)
+            if count:
+                self.coverage.fill(0)
 
     def pack(self, z: np.ndarray, draw_key: np.ndarray) -> np.ndarray:
         """``z`` (N,) float64 window depth in [0, 1] and ``draw_key`` (N,) int64 of fragments ->
@@ -76,7 +81,8 @@ class DepthBuffer:
         order."""
         # ufunc.at with matching dtypes: ~5x faster than a bincount over the whole image per
         # piece (measured here: 0.05 vs 0.25 ms for 27k fragments at 512x512).
-        np.add.at(self.coverage, pix, 1)
+        if self.coverage is not None:
+            np.add.at(self.coverage, pix, 1)
         if self.z_test:
             np.minimum.at(self.best, pix, key)
         else:
@@ -87,7 +93,8 @@ class DepthBuffer:
         triangles) into this one: the same result as if its fragments had been added here —
         the smallest key (z test) or largest draw key (minimal) wins, coverage adds."""
         (np.minimum if self.z_test else np.maximum)(self.best, best, out=self.best)
-        self.coverage += coverage
+        if self.coverage is not None and coverage is not None:
+            self.coverage += coverage
 
     def tile_max(self, width: int, height: int) -> list:
         """The coarse levels of a hierarchical z-buffer: for tiles of TILE, TILE^2, ... pixels

@@ -16,11 +16,12 @@ Rasterize + depth (``rasterize``):
    share runs exactly the serial code (``render._rasterize_and_resolve``: set-up, pieces, the
    back faces last through hierarchical z against the share's own depth buffer).
 3. This process merges the worker's buffer into its own (``DepthBuffer.merge``: the smaller
-   key wins, coverage adds; the per-face flags are OR-ed) and reads the winners. That is the
+   key wins; the per-face flags are OR-ed) and reads the winners. That is the
    buffer drawing every fragment in one process gives, because the depth test is
    order-independent (see depth.py): every buffer of the frame is identical to the serial
-   frame's (tests check it). Only the counts that depend on the batching differ: ``chunks``,
-   and ``hidden_z_rejected`` (each share's hierarchical z sees only its own depth buffer).
+   frame's (tests check it; the coverage is counted only when read, from the merged flags).
+   Only the counts that depend on the batching differ: ``chunks``, and
+   ``hidden_z_rejected`` (each share's hierarchical z sees only its own depth buffer).
 
 Interpolate (``Split``): the visible pixels (sorted) are cut in two runs; the worker
 interpolates the second while this process interpolates the first, then copies the worker's
@@ -233,14 +234,13 @@ def _serve(conn) -> None:
                            np.zeros((0, 3, 3)), none, none)
         proj = Projected(window=v["window"], X=v["X"], Y=v["Y"], inv_w=None)
         width, height = msg["size"]
-        shm = blocks.block("depth", 16 * width * height)
-        out_spec, _ = _layout({"best": ((width * height,), np.int64),
-                               "coverage": ((width * height,), np.int64)})
+        shm = blocks.block("depth", 8 * width * height)
+        out_spec, _ = _layout({"best": ((width * height,), np.int64)})
         out = _views(shm.buf, out_spec)
         flags, counts, hidden, ms = R._rasterize_and_resolve(
             vert, clip_out, proj, tuple(msg["size"]), msg["tie_rule"], msg["z_test"],
             msg["cull"], None, False, later_wins_ties=msg["later_wins_ties"],
-            share=tuple(msg["share"]), buffers=(out["best"], out["coverage"]), resolve=False)
+            share=tuple(msg["share"]), buffers=(out["best"],), resolve=False)
         return {"out": ("depth", shm.name, out_spec), "hidden": hidden, "ms": ms,
                 "flags": {k: np.packbits(flags[k]) for k in FLAGS},
                 "counts": {k: counts[k] for k in ("rasterized", "fragments", "chunks")}}
@@ -549,12 +549,10 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
                "size": size, "tie_rule": tie_rule, "z_test": z_test, "cull": cull,
                "later_wins_ties": later_wins_ties}
         w.send(msg, vert)
-        # This process's depth buffer in shared memory, for the prefetched interpolation
-        # (its coverage stays private: the Frame keeps it).
+        # This process's depth buffer in shared memory, for the prefetched interpolation.
         best_ref = ("best", w.blocks.block("best", 8 * width * height).name,
                     _layout({"best": ((width * height,), np.int64)})[0])
-        buffers = (w.blocks.views_own(best_ref)["best"],
-                   np.empty(width * height, dtype=np.int64))
+        buffers = (w.blocks.views_own(best_ref)["best"],)
     except (OSError, WorkerError) as exc:      # no worker, or no shared memory: one process
         _failed("the frame is drawn", exc)
         return R._rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
@@ -568,7 +566,7 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
             a = w.answer()
             _FACES.update((t0 - t_sent) * 1e3, h, _since(t_sent, a), n - h)
             out = w.blocks.views(a["out"])
-            buf.merge(out["best"], out["coverage"])
+            buf.merge(out["best"], None)
             for k in FLAGS:
                 flags[k] |= np.unpackbits(a["flags"][k], count=nf).view(bool)
             for k, value in a["counts"].items():
@@ -577,12 +575,12 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
             counts["worker_ms"] = a["worker_ms"]
         except WorkerError as exc:
             _failed("its share of the faces is drawn", exc)
-            best, coverage = np.empty_like(buf.best), np.empty_like(buf.coverage)
+            best = np.empty_like(buf.best)
             f2, c2, hidden, _ = R._rasterize_and_resolve(
                 vert, clip_out, proj, size, tie_rule, z_test, cull, None, False,
-                later_wins_ties=later_wins_ties, share=(h, n), buffers=(best, coverage),
+                later_wins_ties=later_wins_ties, share=(h, n), buffers=(best,),
                 resolve=False)
-            buf.merge(best, coverage)
+            buf.merge(best, None)
             for k in FLAGS:
                 flags[k] |= f2[k]
             for k in ("rasterized", "fragments", "chunks"):

@@ -106,7 +106,9 @@ class RasterOut:
     """What rasterize + depth leave behind (all that later stages and ``explain`` need).
 
     - ``winner`` (H*W,) int64 draw key of the visible fragment, -1 background (top-down order).
-    - ``coverage`` (H*W,) int64 fragments per pixel before the depth test.
+    - ``coverage`` (H*W,) int64 fragments per pixel before the depth test: counted when first
+      read on the fast path (``lazy_coverage``; only the overdraw view needs it), while drawing
+      on the readable one (``drawn_coverage``).
     - ``flags`` dict of (F,) bool per face: culled, clipped, degenerate, offscreen, outside (no
       pixel centre), back (clockwise on screen).
     - ``subs`` RasterTriangles of the clipped faces' sub-triangles (keys sorted).
@@ -114,24 +116,23 @@ class RasterOut:
     """
 
     winner: np.ndarray
-    drawn_coverage: np.ndarray
+    drawn_coverage: np.ndarray | None
     flags: dict
     subs: RasterTriangles
     counts: dict
     ms: dict = field(default_factory=dict)
-    #: () -> (H*W,) int64 fragments of the triangles rejected by hierarchical z, or None.
-    hidden_coverage: object = None
+    #: () -> (H*W,) int64 the coverage, counted from scratch (``drawn_coverage`` None).
+    lazy_coverage: object = None
     #: (token, share, dtype, time sent) when a worker process is already interpolating the
     #: last visible pixels of this frame (``pipeline.parallel``), else None.
     prefetch: tuple | None = None
 
     @property
     def coverage(self) -> np.ndarray:
-        """(H*W,) int64 fragments per pixel before the depth test, rejected triangles included
-        (their fragments are counted on first use: only the overdraw view needs them)."""
-        if self.hidden_coverage is not None:
-            self.drawn_coverage = self.drawn_coverage + self.hidden_coverage()
-            self.hidden_coverage = None
+        """(H*W,) int64 fragments per pixel before the depth test, the triangles hierarchical
+        z rejected included."""
+        if self.drawn_coverage is None:
+            self.drawn_coverage, self.lazy_coverage = self.lazy_coverage(), None
         return self.drawn_coverage
 
 
@@ -200,15 +201,18 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
        depth of its screen tiles (4, 16 or 64 px); only those that may still win a pixel are
        rasterized. The result is the same as drawing everything in one pass: the depth test
        is order-independent (see depth.py) and only triangles that cannot win are rejected.
-       Their fragments are counted in ``coverage`` when someone first reads it.
+    The coverage (fragments per pixel, the overdraw) is not counted while drawing: it is
+    counted, every kept face and sub-triangle rasterized again, when someone first reads it
+    (``count_coverage``) — drawing saves the ``add.at`` per fragment (~0.7 ms per 512x512
+    frame with two processes) for a buffer only the overdraw view reads.
 
     How ``pipeline.parallel`` splits a frame between two processes (the defaults draw it all):
     ``share`` (a, b) draws only the unclipped faces ``clip_out.simple[a:b]`` (the clipped
-    faces' sub-triangles only when a == 0); ``buffers`` (best, coverage) are the depth buffer's
-    arrays to accumulate into (shared memory); ``join(buf, flags, counts)``, called after
-    drawing and before the winners are read, merges the other share into them and returns its
-    hierarchical-z-rejected face ids; ``resolve=False`` stops there and returns
-    (flags, counts, rejected ids, ms) instead of a RasterOut.
+    faces' sub-triangles only when a == 0); ``buffers`` (best,) holds the depth buffer's array
+    to accumulate into (shared memory); ``join(buf, flags, counts)``, called after drawing and
+    before the winners are read, merges the other share into it and returns how many faces
+    its hierarchical z rejected; ``resolve=False`` stops there and returns (flags, counts,
+    rejected faces, ms) instead of a RasterOut.
     """
     width, height = size
     nf = len(vert.faces)
@@ -220,9 +224,9 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     a_share, b_share = share if share is not None else (0, len(simple))
     subs = _sub_triangles(clip_out, size)
     draw_subs = a_share == 0 and len(subs)
-    buf = DepthBuffer(width * height, key_bits, z_test, later_wins_ties, buffers)
+    buf = DepthBuffer(width * height, key_bits, z_test, later_wins_ties, buffers, count=False)
     all_frags = []  # only for the readable resolve (small homework scenes)
-    hidden_parts = []  # face ids rejected by hierarchical z
+    hidden_parts = []  # how many faces hierarchical z rejected, per chunk
     counts = {"triangles_in": nf, "rasterized": 0, "fragments": 0, "chunks": 0}
     ms = {"rasterize": 0.0, "depth": 0.0}
     window_cm = _window_cm(proj)
@@ -360,7 +364,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
             # extrapolation by one unit per axis.
             zmin = min3(z) - (np.abs(zx) + np.abs(zy)) - 1e-12
             hidden = buf.hidden(tiles, zmin, *bb, height)
-            hidden_parts.append(ids[hidden])
+            hidden_parts.append(int(np.count_nonzero(hidden)))
             survivors.append(np.flatnonzero(~hidden) + a)
         # The back faces that may still win a pixel: drawn like the front faces.
         keep = cat(survivors)
@@ -370,9 +374,8 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     if join is not None:
         hidden_parts.append(join(buf, flags, counts))
     if not resolve:
-        hidden = np.concatenate(hidden_parts) if hidden_parts else np.zeros(0, np.int64)
         ms["rasterize"] = (time.perf_counter() - t_start) * 1e3 - ms["depth"]
-        return flags, counts, hidden, ms
+        return flags, counts, sum(hidden_parts), ms
     if not readable:
         ms["rasterize"] = (time.perf_counter() - t_start) * 1e3 - ms["depth"]
 
@@ -390,7 +393,7 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
         ms["depth"] += (time.perf_counter() - t0) * 1e3
     else:
         t0 = time.perf_counter()
-        winner, coverage = buf.winners(), buf.coverage
+        winner, coverage = buf.winners(), None
         ms["depth"] += (time.perf_counter() - t0) * 1e3     # (the winners are depth's result)
     counts["offscreen"] = int(np.count_nonzero(flags["offscreen"]))
     counts["clipped"] = int(np.count_nonzero(flags["clipped"]))
@@ -400,19 +403,33 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     counts["no_pixel_centre"] = int(np.count_nonzero(flags["outside"]))
     counts["covered_pixels"] = int(np.count_nonzero(winner >= 0))
     counts["readable_path"] = readable
-    hidden = np.concatenate(hidden_parts) if hidden_parts else np.zeros(0, np.int64)
-    counts["hidden_z_rejected"] = len(hidden)
-
-    def hidden_coverage():
-        """The fragments the rejected triangles would have made, counted per pixel."""
-        extra = np.zeros(width * height, dtype=np.int64)
-        for a in range(0, len(hidden), CHUNK_TRIANGLES):
-            for f in rasterize_parts(gather(hidden[a:a + CHUNK_TRIANGLES]), size, tie_rule):
-                np.add.at(extra, f.pix, 1)
-        return extra
-
+    counts["hidden_z_rejected"] = sum(hidden_parts)
     return RasterOut(winner, coverage, flags, subs, counts, ms,
-                     hidden_coverage if len(hidden) else None)
+                     None if coverage is not None else
+                     partial(count_coverage, vert, clip_out, proj, size, tie_rule, cull, flags))
+
+
+def count_coverage(vert, clip_out, proj, size, tie_rule, cull, flags) -> np.ndarray:
+    """(H*W,) int64 the fragments per pixel of a frame before the depth test: every unclipped
+    face that set-up kept (not culled, degenerate or without a pixel centre: ``flags``) and
+    every kept sub-triangle of the clipped ones, rasterized again and counted — what drawing
+    them made, the faces hierarchical z rejected included."""
+    width, height = size
+    simple = clip_out.simple
+    dropped = flags["culled"] | flags["degenerate"] | flags["outside"]
+    kept = simple[~dropped.take(simple)]
+    window_cm = _window_cm(proj)
+    out = np.zeros(width * height, dtype=np.int64)
+    pieces = [_simple_triangles(vert, proj, window_cm, kept[a:a + CHUNK_TRIANGLES])
+              for a in range(0, len(kept), CHUNK_TRIANGLES)]
+    subs = _sub_triangles(clip_out, size)
+    if len(subs):
+        keep = setup_triangles(subs, size, cull)[0]
+        pieces.append(subs.take(np.flatnonzero(keep)))
+    for tris in pieces:
+        for f in rasterize_parts(tris, size, tie_rule):
+            np.add.at(out, f.pix, 1)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------

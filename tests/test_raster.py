@@ -130,6 +130,22 @@ def test_closed_convex_mesh_covers_each_pixel_zero_or_two_times(rule, strategy):
     assert (f.coverage == 2).sum() > 1500
 
 
+@pytest.mark.parametrize("processes", [1, 2])
+def test_coverage_counts_the_faces_hierarchical_z_rejected(processes):
+    """The coverage is counted when first read, from every kept face: with the z test most
+    back faces of a fine sphere are never drawn (hierarchical z), yet each interior pixel
+    still counts its two fragments — the minimal pipeline's coverage, which draws them all."""
+    scene = Scene([icosphere(1.0, 5)], [])
+    cam = Camera.look_at((0.4, 0.3, 3.2), (0, 0, 0), fov=45)
+    z = render(scene, cam, "zbuffer", (384, 320), cache=False, processes=processes)
+    assert z.stage("rasterize").counts["hidden_z_rejected"] > 5000
+    assert z._raster.drawn_coverage is None          # not counted while drawing
+    m = render(scene, cam, "minimal", (384, 320), cache=False, processes=processes)
+    assert m.stage("rasterize").counts["hidden_z_rejected"] == 0
+    np.testing.assert_array_equal(z.coverage, m.coverage)
+    assert set(np.unique(z.coverage).tolist()) == {0, 2}
+
+
 @pytest.mark.parametrize("rule", RULES)
 def test_fast_rasterizer_equals_readable_one(rule, strategy):
     rng = np.random.default_rng(7)
