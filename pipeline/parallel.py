@@ -209,11 +209,14 @@ def _serve(conn) -> None:
 
     _keep_freed_memory()
     blocks = _Blocks()
-    state = {"faces_cm": None, "every": None}
+    state = {"faces_cm": None, "every": None, "world": None, "normal": None}
 
     def geometry(msg):
         if msg.get("faces") is not None:
             state["faces_cm"] = blocks.views(msg["faces"])["faces_cm"].copy()
+        if msg.get("vertices") is not None:     # world positions and normals, when new
+            v = blocks.views(msg["vertices"])
+            state["world"], state["normal"] = v["world"].copy(), v["normal"].copy()
         fc = state["faces_cm"]
         vert = VertexOut(world=None, normal=None, clip=None, faces=fc.T, face_offsets=None)
         vert.__dict__["faces_cm"] = fc           # (a cached_property: set, not computed)
@@ -275,7 +278,8 @@ def _serve(conn) -> None:
         v = blocks.views(msg["inputs"])
         best = blocks.views(msg["best"])["best"]
         vert = geometry(msg)
-        vert = VertexOut(world=v["world"], normal=v["normal"], clip=None, faces=vert.faces,
+        vert = VertexOut(world=state["world"], normal=state["normal"], clip=None,
+                         faces=vert.faces,
                          face_offsets=None)
         vert.__dict__["faces_cm"] = state["faces_cm"]
         proj = Projected(window=v["window"], X=v["X"], Y=v["Y"], inv_w=v["inv_w"])
@@ -370,6 +374,7 @@ class Worker:
         # buffer when a failing worker is stopped); they go at exit.
         self.blocks = _MAIN_BLOCKS
         self.faces_sent = None          # the faces array whose copy the worker holds
+        self.vertices_sent = (None, None)   # and the world positions and normals
         self.pending = False
         # (token, share, dtype, time sent) of an unanswered "interpolate_merged" request:
         # the interpolation that will follow may take its answer; any other request first
@@ -381,8 +386,9 @@ class Worker:
     def alive(self) -> bool:
         return self.process.is_alive()
 
-    def send(self, msg: dict, vert=None) -> None:
-        """Send a request; the faces go with it when the worker does not hold these."""
+    def send(self, msg: dict, vert=None, vertices=False) -> None:
+        """Send a request; the faces go with it when the worker does not hold these (and the
+        world positions and normals, with ``vertices``)."""
         self.drain()                        # an unclaimed prefetch: take and drop it
         if msg["op"] in ("interpolate", "interpolate_merged"):
             self.pixels_token = None        # the pixels it holds are about to be replaced
@@ -392,6 +398,11 @@ class Worker:
         if vert is not None and vert.faces is not self.faces_sent:
             msg["faces"] = self.blocks.put("faces", {"faces_cm": vert.faces_cm})
             self.faces_sent = vert.faces
+        if vertices and not (vert.world is self.vertices_sent[0] and
+                             vert.normal is self.vertices_sent[1]):
+            msg["vertices"] = self.blocks.put("vertices", {"world": vert.world,
+                                                           "normal": vert.normal})
+            self.vertices_sent = (vert.world, vert.normal)
         self.conn.send(msg)
         self.pending = True
 
@@ -526,8 +537,8 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
         inputs["simple"] = clip_out.simple
     if clip_out.clipped.any():      # pixels of sub-triangles: the readable path, here
         prefetch = None
-    if prefetch is not None:        # what the worker's interpolation reads
-        inputs.update(world=vert.world, normal=vert.normal, inv_w=proj.inv_w)
+    if prefetch is not None:        # what the worker's interpolation reads (and the world
+        inputs["inv_w"] = proj.inv_w    # positions and normals when it does not hold them)
     if not _LOCK.acquire(blocking=False):      # another thread's frame has the worker
         return R._rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
                                         None, False, later_wins_ties=later_wins_ties)
@@ -548,7 +559,7 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
         msg = {"op": "draw", "inputs": inputs_ref, "share": (h, n),
                "size": size, "tie_rule": tie_rule, "z_test": z_test, "cull": cull,
                "later_wins_ties": later_wins_ties}
-        w.send(msg, vert)
+        w.send(msg, vert, vertices=prefetch is not None)
         # This process's depth buffer in shared memory, for the prefetched interpolation.
         best_ref = ("best", w.blocks.block("best", 8 * width * height).name,
                     _layout({"best": ((width * height,), np.int64)})[0])

@@ -102,6 +102,34 @@ def test_every_lit_mode_in_vtk_conventions(big_sphere, mode):
     assert "2 processes" in notes(b, "rasterize")
 
 
+def test_the_worker_follows_moved_vertices(big_sphere):
+    """The worker keeps the world positions and normals it was sent while they are the same
+    arrays (a mesh's arrays are read-only: new values are new arrays); moved vertices, or a
+    model transform (new world positions every frame), reach it."""
+    import copy
+    scene, cam = big_sphere
+    scene = copy.deepcopy(scene)
+    mesh = scene.meshes[0]
+    sent = []
+    send = parallel.Worker.send
+
+    def counting(self, msg, vert=None, **kw):
+        send(self, msg, vert, **kw)
+        sent.append("vertices" in msg)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(parallel.Worker, "send", counting)
+        for step in range(4):
+            if step == 2:
+                mesh.vertices = mesh.vertices * 0.8
+            if step == 3:
+                mesh.transform = translation((0.1, -0.2, 0.0))
+            sent.clear()
+            split = render(scene, cam, "phong", (160, 128), cache=False, processes=2)
+            assert_same_frame(render(scene, cam, "phong", (160, 128), cache=False), split)
+            assert sent[0] == (step != 1), step      # sent with the draw request, or held
+
+
 def test_gouraud_after_phong_with_two_processes(big_sphere):
     """Phong's split G-buffer keeps no barycentric weights (the worker sends none); Gouraud,
     reusing it from the cache, computes them here: the one-process Gouraud frame."""
@@ -169,10 +197,10 @@ def test_a_worker_dying_mid_frame(monkeypatch, big_sphere, op):
     serial = render(scene, cam, "phong", (128, 128), cache=False, conventions="vtk")
     send = parallel.Worker.send
 
-    def send_then_die(self, msg, vert=None):
+    def send_then_die(self, msg, vert=None, **kw):
         if msg["op"] == op:        # stopped first: it cannot answer before it dies
             os.kill(self.process.pid, signal.SIGSTOP)
-        send(self, msg, vert)
+        send(self, msg, vert, **kw)
         if msg["op"] == op:
             self.process.kill()
             self.process.join(timeout=5)
@@ -223,8 +251,8 @@ def test_two_sided_lighting_and_material_updates(monkeypatch):
     sent = []
     send = parallel.Worker.send
     monkeypatch.setattr(parallel.Worker, "send",
-                        lambda self, msg, vert=None: (sent.append(msg["op"]),
-                                                      send(self, msg, vert))[1])
+                        lambda self, msg, vert=None, **kw: (sent.append(msg["op"]),
+                                                            send(self, msg, vert, **kw))[1])
     mesh = uv_sphere(tessellation=32)
     faces = mesh.faces.copy()
     faces[::2] = faces[::2, ::-1]
