@@ -102,6 +102,12 @@ def outcodes(clip: np.ndarray):
     GUARD w is exact, GUARD being a power of 2; tests check it against the plane form.) One
     comparison per plane over contiguous (V,) arrays."""
     x, y, z, w = (np.ascontiguousarray(clip[:, c]) for c in range(4))
+    # The common case first: every vertex inside the frustum (|x|, |y|, |z| <= w: the same
+    # tests — a float difference is never rounded across 0), hence inside the guard band.
+    # Three passes per coordinate instead of twelve comparisons and their shifts.
+    if len(clip) and all(np.max(np.abs(c) - w) <= 0 for c in (x, y, z)):
+        none = np.zeros(len(clip), dtype=np.uint8)
+        return none, none.copy()
     nw, gw = -w, GUARD * w
     ngw = -gw
     codes = []

@@ -80,6 +80,27 @@ def transform(p: np.ndarray, M: np.ndarray) -> np.ndarray:
     return np.einsum("vk,jk->vj", p, M)
 
 
+#: (world, its (3, V) copy): the last world positions made component-major. A static mesh's
+#: are the same read-only array frame after frame (new values are a new array), and the
+#: transposing copy was a fifth of this stage. (One tuple, replaced whole: threads see one
+#: pair or the other, never a mix.)
+_LAST_CM = (None, None)
+
+
+def _component_major(world: np.ndarray) -> np.ndarray:
+    """(3, V) contiguous copy of ``world`` (V, 3), reused while ``world`` is the same
+    read-only array."""
+    global _LAST_CM
+    last = _LAST_CM
+    if last[0] is world and not world.flags.writeable:
+        return last[1]
+    cm = np.ascontiguousarray(world.T)
+    if not world.flags.writeable:       # (a transformed mesh's positions are new each frame)
+        cm.flags.writeable = False
+        _LAST_CM = (world, cm)
+    return cm
+
+
 def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
     """Transform every mesh's vertices and normals; concatenate meshes in scene order."""
     world, normal, faces = [], [], []
@@ -102,7 +123,7 @@ def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
     # stages read it (0.6 ms here instead of 1.4 for 49k vertices, and their column copies
     # vanish). Each row is a sum of three products, in this order: the same numbers as the
     # matrix product.
-    wt = np.ascontiguousarray(world.T)
+    wt = _component_major(world)
     clip_cm = np.empty((4, len(world)))
     for j in range(4):
         row = clip_cm[j]

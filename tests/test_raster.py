@@ -458,6 +458,16 @@ def test_outcodes_equal_the_plane_form():
     scale = np.where(i % 4 < 2, 1.0, GUARD)
     on[i, i % 3] = on[:, 3] * sign * scale
     P = np.concatenate([P, on])
-    for planes, code in zip((FRUSTUM_PLANES, CLIP_PLANES), outcodes(P)):
-        expect = ((P @ planes.T < 0) * (1 << np.arange(6))).sum(axis=1)
-        np.testing.assert_array_equal(code, expect)
+    # ... and sets of points all inside the frustum, some exactly on its planes (the stage's
+    # shortcut for them), one with a single point just outside.
+    w = rng.uniform(1e-3, 1e3, size=(3000, 1))
+    inside = np.hstack([rng.uniform(-1, 1, size=(3000, 3)) * w, w])
+    inside[:300, 0], inside[300:600, 1], inside[600:900, 2] = (
+        inside[:300, 3], -inside[300:600, 3], inside[600:900, 3])
+    outside = inside.copy()
+    outside[7, 1] = np.nextafter(outside[7, 3], np.inf)
+    for points in (P, inside, outside):
+        for planes, code in zip((FRUSTUM_PLANES, CLIP_PLANES), outcodes(points)):
+            expect = ((points @ planes.T < 0) * (1 << np.arange(6))).sum(axis=1)
+            np.testing.assert_array_equal(code, expect)
+    assert not outcodes(inside)[0].any() and outcodes(outside)[0][7] == 8
