@@ -235,7 +235,7 @@ def _serve(conn) -> None:
         none = np.zeros(0, dtype=np.int64)
         clip_out = ClipOut(simple, np.zeros(nf, bool), np.zeros(nf, bool), np.zeros((0, 3, 4)),
                            np.zeros((0, 3, 3)), none, none)
-        proj = Projected(window=v["window"], X=v["X"], Y=v["Y"], inv_w=None)
+        proj = Projected(window=v["window_cm"].T, X=v["X"], Y=v["Y"], inv_w=None)
         width, height = msg["size"]
         shm = blocks.block("depth", 8 * width * height)
         out_spec, _ = _layout({"best": ((width * height,), np.int64)})
@@ -282,7 +282,7 @@ def _serve(conn) -> None:
                          faces=vert.faces,
                          face_offsets=None)
         vert.__dict__["faces_cm"] = state["faces_cm"]
-        proj = Projected(window=v["window"], X=v["X"], Y=v["Y"], inv_w=v["inv_w"])
+        proj = Projected(window=v["window_cm"].T, X=v["X"], Y=v["Y"], inv_w=v["inv_w"])
         size = tuple(msg["size"])
         winner = winner_keys(best, msg["key_bits"], msg["z_test"], msg["flip"])
         pix = np.flatnonzero(winner >= 0)
@@ -532,7 +532,7 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
     nf = len(vert.faces)
     n = len(clip_out.simple)
     h = int(round(n * _FACES.share))
-    inputs = {"X": proj.X, "Y": proj.Y, "window": proj.window}
+    inputs = {"X": proj.X, "Y": proj.Y, "window_cm": proj.window.T}   # (window: (3, V) rows)
     if n != nf:
         inputs["simple"] = clip_out.simple
     if clip_out.clipped.any():      # pixels of sub-triangles: the readable path, here

@@ -27,7 +27,9 @@ class Projected:
     """Per-vertex outputs of the projection stage (V vertices; rows for vertices with w <= 0,
     which only clipped faces use, hold 0).
 
-    - ``window`` (V, 3) float64 window coordinates (x, y in pixels, y up; z depth in [0, 1]).
+    - ``window`` (V, 3) float64 window coordinates (x, y in pixels, y up; z depth in [0, 1]),
+      a transposed view of (3, V) storage: each coordinate is contiguous, as the rasterizer
+      and the interpolation read it (``window.T``).
     - ``X``, ``Y`` (V,) int64 snapped window x, y in 1/256 pixel, relative to pixel centres.
     - ``inv_w``  (V,) float64 1 / w_clip (for perspective-correct interpolation; 1 for an
       orthographic camera).
@@ -52,12 +54,16 @@ def project_points(clip: np.ndarray, size: tuple[int, int]):
 
     One coordinate at a time (contiguous when ``clip`` is component-major, as the vertex
     stage's is): NDC n_c = clip_c / w, then window x = (n_x + 1) W/2, y = (n_y + 1) H/2,
-    z = (n_z + 1)/2. NDC itself is not kept (``Frame.vertices`` derives it)."""
+    z = (n_z + 1)/2. NDC itself is not kept (``Frame.vertices`` derives it). ``window`` is a
+    view of coordinate-major storage (its last axis first)."""
     width, height = size
     w = clip[..., 3]
     ok = w > 0
-    inv_w = np.divide(1.0, w, out=np.zeros_like(w), where=ok)
-    window = np.empty(clip.shape[:-1] + (3,))
+    if ok.all():            # (the common case: no vertex behind the eye)
+        inv_w = np.divide(1.0, w)
+    else:
+        inv_w = np.divide(1.0, w, out=np.zeros_like(w), where=ok)
+    window = np.moveaxis(np.empty((3,) + clip.shape[:-1]), 0, -1)
     for c, half in enumerate((width / 2, height / 2, 0.5)):
         v = clip[..., c] * inv_w
         v += 1

@@ -149,9 +149,10 @@ def _simple_triangles(vert, proj, window_cm, ids) -> RasterTriangles:
 
 
 def _window_cm(proj):
-    """Per-vertex unsnapped x, y (sub-pixel units) and depth, each (V,) contiguous."""
-    return (unsnapped(proj.window[:, 0]), unsnapped(proj.window[:, 1]),
-            np.ascontiguousarray(proj.window[:, 2]))
+    """Per-vertex unsnapped x, y (sub-pixel units) and depth, each (V,) contiguous (reading
+    the window coordinates' own rows: ``Projected.window`` is a view of (3, V) storage)."""
+    wx, wy, z = proj.window.T
+    return unsnapped(wx), unsnapped(wy), np.ascontiguousarray(z)
 
 
 def _sub_triangles(clip_out, size) -> RasterTriangles:
