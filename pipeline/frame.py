@@ -127,10 +127,20 @@ class Frame:
         else:  # summed channel by channel, in place: (3, P) rows, no (P, 3) temporaries,
             # in the shading precision (the colour buffer is float64 when read)
             amb = np.asarray(terms["ambient"])
-            lit = np.array(amb.T, dtype=np.float32 if amb.dtype == np.float32 else np.float64)
-            for t in terms["diffuse"] + terms["specular"]:
-                if t is None:
-                    continue
+            dt = np.float32 if amb.dtype == np.float32 else np.float64
+            todo = [t for t in terms["diffuse"] + terms["specular"] if t is not None]
+            if amb.strides[0] == 0 and todo and isinstance(todo[0], ScaledColor):
+                # One ambient colour (the usual case): the first term written, then the
+                # ambient added to it — a + t is t + a, so the same numbers, one pass fewer
+                # per channel than copying the ambient out first.
+                first = todo.pop(0)
+                lit = np.empty((3, len(amb)), dtype=dt)
+                for c in range(3):
+                    np.multiply(first.scale, float(first.rgb[c]), out=lit[c])
+                    lit[c] += amb[0, c]
+            else:
+                lit = np.array(amb.T, dtype=dt)
+            for t in todo:
                 if isinstance(t, ScaledColor):
                     for c in range(3):
                         lit[c] += t.scale * float(t.rgb[c])
