@@ -52,6 +52,7 @@ import traceback
 import warnings
 from importlib import import_module
 from multiprocessing import get_context, shared_memory
+from typing import NamedTuple
 
 import numpy as np
 
@@ -202,10 +203,10 @@ def _serve(conn) -> None:
     """The worker's loop: one message per request, one answer each; None stops it."""
     R = import_module("pipeline.render")       # (the package's ``render`` is the function)
     from . import shade
-    from .clip import ClipOut
+    from .clip import ClipOut, run_clip
     from .depth import winner_keys
-    from .project import Projected
-    from .vertex import VertexOut
+    from .project import Projected, run_project
+    from .vertex import VertexOut, clip_coordinates
 
     _keep_freed_memory()
     blocks = _Blocks()
@@ -222,20 +223,37 @@ def _serve(conn) -> None:
         vert.__dict__["faces_cm"] = fc           # (a cached_property: set, not computed)
         return vert
 
+    def project(msg, vert):
+        """The vertex, clip and project stages of the one mesh it holds (``start_draw``): the
+        calling process's functions on the same arrays, so the same numbers. Returns (the
+        unclipped faces, the projection); the share of the faces as the caller computes it."""
+        early = msg["early"]
+        size = tuple(msg["size"])
+        clip = clip_coordinates(state["world"], np.asarray(early["view_proj"]))
+        simple = run_clip(clip, vert.faces).simple
+        proj = run_project(clip, size)
+        state["proj"] = proj
+        n = len(simple)
+        return simple, proj, (int(round(n * early["share"])), n)
+
     def draw(msg):
-        v = blocks.views(msg["inputs"])
         vert = geometry(msg)
         nf = vert.faces.shape[0]
-        if "simple" in v:
-            simple = v["simple"]
+        if msg.get("early") is not None:
+            simple, proj, share = project(msg, vert)
         else:
-            if state["every"] is None or len(state["every"]) != nf:
-                state["every"] = np.arange(nf, dtype=np.int64)
-            simple = state["every"]
+            v = blocks.views(msg["inputs"])
+            if "simple" in v:
+                simple = v["simple"]
+            else:
+                if state["every"] is None or len(state["every"]) != nf:
+                    state["every"] = np.arange(nf, dtype=np.int64)
+                simple = state["every"]
+            proj = Projected(window=v["window_cm"].T, X=v["X"], Y=v["Y"], inv_w=None)
+            share = tuple(msg["share"])
         none = np.zeros(0, dtype=np.int64)
         clip_out = ClipOut(simple, np.zeros(nf, bool), np.zeros(nf, bool), np.zeros((0, 3, 4)),
                            np.zeros((0, 3, 3)), none, none)
-        proj = Projected(window=v["window_cm"].T, X=v["X"], Y=v["Y"], inv_w=None)
         width, height = msg["size"]
         shm = blocks.block("depth", 8 * width * height)
         out_spec, _ = _layout({"best": ((width * height,), np.int64)})
@@ -243,7 +261,7 @@ def _serve(conn) -> None:
         flags, counts, hidden, ms = R._rasterize_and_resolve(
             vert, clip_out, proj, tuple(msg["size"]), msg["tie_rule"], msg["z_test"],
             msg["cull"], None, False, later_wins_ties=msg["later_wins_ties"],
-            share=tuple(msg["share"]), buffers=(out["best"],), resolve=False)
+            share=share, buffers=(out["best"],), resolve=False)
         return {"out": ("depth", shm.name, out_spec), "hidden": hidden, "ms": ms,
                 "flags": {k: np.packbits(flags[k]) for k in FLAGS},
                 "counts": {k: counts[k] for k in ("rasterized", "fragments", "chunks")}}
@@ -275,14 +293,17 @@ def _serve(conn) -> None:
         rows and attributes as that process computes, by the same functions — so that it
         starts while that process is still reading its winners."""
         state["pixels"] = None      # (its views may be of a block about to be replaced)
-        v = blocks.views(msg["inputs"])
         best = blocks.views(msg["best"])["best"]
         vert = geometry(msg)
         vert = VertexOut(world=state["world"], normal=state["normal"], clip=None,
                          faces=vert.faces,
                          face_offsets=None)
         vert.__dict__["faces_cm"] = state["faces_cm"]
-        proj = Projected(window=v["window_cm"].T, X=v["X"], Y=v["Y"], inv_w=v["inv_w"])
+        if msg["inputs"] is None:       # (it projected the vertices itself)
+            proj = state["proj"]
+        else:
+            v = blocks.views(msg["inputs"])
+            proj = Projected(window=v["window_cm"].T, X=v["X"], Y=v["Y"], inv_w=v["inv_w"])
         size = tuple(msg["size"])
         winner = winner_keys(best, msg["key_bits"], msg["z_test"], msg["flip"])
         pix = np.flatnonzero(winner >= 0)
@@ -380,6 +401,10 @@ class Worker:
         # the interpolation that will follow may take its answer; any other request first
         # takes (and drops) it.
         self.prefetch = None
+        # The Early of an unanswered draw request sent before this process's vertex stage
+        # (``start_draw``): the frame's rasterize takes it; any other request first takes
+        # (and drops) its answer.
+        self.early = None
         # The token of the worker's share of the last interpolation (see ``light_factors``).
         self.pixels_token = None
 
@@ -434,9 +459,10 @@ class Worker:
         self.blocks.detach()
 
     def drain(self) -> None:
-        """Take and drop the answer of an unclaimed prefetch (before this process rewrites the
-        blocks that request reads)."""
-        if self.prefetch is not None:
+        """Take and drop the answer of an unclaimed prefetch or early draw (before this
+        process rewrites the blocks that request reads, or sends another)."""
+        if self.prefetch is not None or self.early is not None:
+            self.early = None
             self.answer()
 
 
@@ -479,6 +505,11 @@ def _since(t_sent: float, answer: dict) -> float:
 def worker() -> Worker:
     """The worker, started on first use, restarted if it died or was left mid-request."""
     global _WORKER
+    if _WORKER is not None and _WORKER.early is not None:
+        try:
+            _WORKER.drain()
+        except WorkerError:
+            pass
     if _WORKER is not None and (not _WORKER.alive() or
                                 (_WORKER.pending and _WORKER.prefetch is None)):
         stop()
@@ -519,18 +550,80 @@ def _failed(what: str, exc: Exception) -> None:
 
 
 # -- rasterize + depth ----------------------------------------------------------------------------
+class Early(NamedTuple):
+    """A draw request sent before this process's vertex stage (``start_draw``)."""
+
+    w: "Worker"
+    share: float            # this process's share of the unclipped faces, as sent
+    t_sent: float
+
+
+def start_draw(mesh, view_proj, size, tie_rule, z_test, cull, later_wins_ties):
+    """Send the worker its share of the faces before this process runs the vertex stage: for
+    a frame of one mesh without a model transform, whose positions and normals (the mesh's own
+    read-only arrays) it holds — it projects them itself, with the vertex, clip and project
+    stages' functions, and starts drawing while this process projects them too. Returns the
+    ``Early`` that ``rasterize`` takes, or None (then it sends the projection itself). The
+    lock is held until then: ``release`` lets it go if the frame did not get there."""
+    from .vertex import VertexOut
+    if not _LOCK.acquire(blocking=False):
+        return None
+    try:
+        w = worker()
+        w.drain()
+        vert = VertexOut(world=mesh.vertices, normal=mesh.vertex_normals, clip=None,
+                         faces=mesh.faces, face_offsets=None)
+        share = _FACES.share
+        w.send({"op": "draw", "early": {"view_proj": np.asarray(view_proj), "share": share},
+                "size": size, "tie_rule": tie_rule, "z_test": z_test, "cull": cull,
+                "later_wins_ties": later_wins_ties}, vert, vertices=True)
+        early = Early(w, share, time.perf_counter())
+        w.early = early
+        return early
+    except (OSError, WorkerError) as exc:
+        _failed("the frame is drawn", exc)
+    except BaseException:
+        _LOCK.release()
+        raise
+    _LOCK.release()
+    return None
+
+
+def release(early) -> None:
+    """After the frame's rasterize: an ``Early`` it did not take (an error on the way, or a
+    raster found in the cache after all) has its answer dropped and the lock released."""
+    if early is None or early.w.early is not early:
+        return
+    try:
+        early.w.drain()
+    except WorkerError:
+        pass
+    finally:
+        _LOCK.release()
+
+
 def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties,
-              prefetch=None, weights=True):
+              prefetch=None, weights=True, early=None):
     """Stages 4 and 5 with the unclipped faces split between this process and the worker: the
     RasterOut of ``render._rasterize_and_resolve`` (same buffers; see the module docstring).
 
     ``prefetch``: the shading dtype when the fast interpolation will follow. Then, as soon as
     the depth buffers are merged, the worker starts interpolating its share of the visible
     pixels from the merged buffer (``RasterOut.prefetch``; ``Split`` takes the answer), and
-    keeps their barycentric weights when ``weights``."""
+    keeps their barycentric weights when ``weights``. ``early``: the ``start_draw`` of this
+    frame, whose request the worker is already drawing (the lock is held since)."""
     R = import_module("pipeline.render")
     nf = len(vert.faces)
     n = len(clip_out.simple)
+    if early is not None and early.w.early is early:
+        early.w.early = None        # (taken: its answer is this frame's)
+        try:
+            return _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull,
+                              later_wins_ties, None, nf, n, int(round(n * early.share)),
+                              prefetch if not clip_out.clipped.any() else None, weights,
+                              early)
+        finally:
+            _LOCK.release()
     h = int(round(n * _FACES.share))
     inputs = {"X": proj.X, "Y": proj.Y, "window_cm": proj.window.T}   # (window: (3, V) rows)
     if n != nf:
@@ -550,25 +643,34 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
 
 
 def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties, inputs,
-               nf, n, h, prefetch, weights):
+               nf, n, h, prefetch, weights, early=None):
     width, height = size
     try:
-        w = worker()
-        w.drain()           # (an unclaimed prefetch still reads the blocks rewritten here)
-        inputs_ref = w.blocks.put("draw", inputs)
-        msg = {"op": "draw", "inputs": inputs_ref, "share": (h, n),
-               "size": size, "tie_rule": tie_rule, "z_test": z_test, "cull": cull,
-               "later_wins_ties": later_wins_ties}
-        w.send(msg, vert, vertices=prefetch is not None)
+        if early is None:
+            w = worker()
+            w.drain()       # (an unclaimed prefetch still reads the blocks rewritten here)
+            inputs_ref = w.blocks.put("draw", inputs)
+            msg = {"op": "draw", "inputs": inputs_ref, "share": (h, n),
+                   "size": size, "tie_rule": tie_rule, "z_test": z_test, "cull": cull,
+                   "later_wins_ties": later_wins_ties}
+            w.send(msg, vert, vertices=prefetch is not None)
+        else:               # sent before the vertex stage: it projects the vertices itself
+            w, inputs_ref = early.w, None
         # This process's depth buffer in shared memory, for the prefetched interpolation.
         best_ref = ("best", w.blocks.block("best", 8 * width * height).name,
                     _layout({"best": ((width * height,), np.int64)})[0])
         buffers = (w.blocks.views_own(best_ref)["best"],)
     except (OSError, WorkerError) as exc:      # no worker, or no shared memory: one process
         _failed("the frame is drawn", exc)
+        if early is not None:       # its request is out: take (and drop) the answer
+            w.early = early
+            try:
+                w.drain()
+            except WorkerError:
+                pass
         return R._rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
                                         None, False, later_wins_ties=later_wins_ties)
-    t_sent = time.perf_counter()
+    t_sent = time.perf_counter() if early is None else early.t_sent
 
     def join(buf, flags, counts):
         """Merge the worker's share into this process's depth buffer, flags and counts."""

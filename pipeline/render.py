@@ -69,6 +69,10 @@ class StageCache:
         self.keep = keep
         self.entries: dict = {}           # stage name -> list of (key, value), newest last
 
+    def has(self, name, key) -> bool:
+        """Whether stage ``name`` holds an output for ``key`` (``run`` would reuse it)."""
+        return any(k == key for k, _ in self.entries.get(name, ()))
+
     def run(self, name, key, compute, records, counts=None):
         slot = self.entries.setdefault(name, [])
         for i, (k, value) in enumerate(slot):
@@ -1050,100 +1054,113 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     specular_fn = shade.SPECULAR_MODELS[specular]
 
     store = _scene_cache(scene) if cache else StageCache()
-    records: list[StageRecord] = []
     width, height = size
     meshes = list(scene.meshes)
     geo_key = (tuple((m, m.version) for m in meshes), camera, size)
 
     aspect = width / height
-    vert = store.run("vertex", geo_key, lambda: run_vertex(
-        meshes, camera.view_matrix(), camera.projection_matrix(aspect)), records,
-        lambda v: {"vertices": len(v.world), "faces": len(v.faces)})
-    clip_out = store.run("clip", geo_key, lambda: run_clip(vert.clip, vert.faces), records,
-                         lambda c: {"kept": len(c.simple),
-                                    "clipped": int(np.count_nonzero(c.clipped)),
-                                    "offscreen": int(np.count_nonzero(c.offscreen)),
-                                    "sub_triangles": len(c.sub_parent)})
-    proj = store.run("project", geo_key, lambda: run_project(vert.clip, size), records,
-                     lambda p: {"vertices": len(p.X)})
-
     z_test = mode != "minimal"
     raster_key = geo_key + (tie_rule, z_test, cull_backfaces, vtk,
                             tuple((k, fns[k]) for k in user_raster))
-    n_before = len(records)
-    custom_bary = fns["perspective_barycentrics"] is not stages.DEFAULTS[
-        "perspective_barycentrics"]
-    split = processes == 2 and len(vert.faces) >= parallel.MIN_FACES
-    raster = store.run("rasterize", raster_key, lambda: parallel.rasterize(
-        vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, vtk,
-        prefetch=None if custom_bary else dtype, weights=mode == "gouraud")
-        if split and not user_raster else _rasterize_and_resolve(
-        vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, fns, bool(user_raster),
-        later_wins_ties=vtk),
-        records, lambda r: {k: r.counts[k] for k in ("rasterized", "fragments", "culled",
-                                                      "degenerate", "no_pixel_centre",
-                                                      "hidden_z_rejected", "chunks",
-                                                      "readable_path")})
-    rec = records[n_before]
-    depth_counts = {"covered_pixels": raster.counts["covered_pixels"],
-                    "test": "nearest wins" if z_test else "none: last drawn wins"}
-    if rec.skipped is None:  # rasterize and depth ran interleaved: split the time
-        rec.ms = raster.ms["rasterize"]
-        hidden = raster.counts["hidden_z_rejected"]
-        if hidden:
-            rec.notes = [f"hierarchical z: {hidden} back faces not rasterized, each behind the "
-                         f"depth already in its screen tiles (coverage counts their fragments "
-                         f"when read)"]
-        if raster.counts.get("processes") == 2:
-            rec.notes.append(f"faces split between 2 processes: the worker drew "
-                             f"{raster.counts['worker_faces']} of the unclipped faces "
-                             f"({raster.counts['worker_ms']:.1f} ms there); waiting for it "
-                             f"and merging took {raster.counts['join_ms']:.1f} ms here"
-                             if "worker_ms" in raster.counts else
-                             "faces split between 2 processes: the worker failed, its share "
-                             "was drawn here")
-        records.append(StageRecord("depth", raster.ms["depth"], depth_counts, None))
-    else:
-        records.append(StageRecord("depth", 0.0, depth_counts, rec.skipped))
+    # Two processes, one mesh without a model transform: the worker is sent its faces now, and
+    # projects the vertices itself while this process does (``parallel.start_draw``).
+    early = None
+    if (processes == 2 and len(meshes) == 1 and not user_raster
+            and len(meshes[0].faces) >= parallel.MIN_FACES
+            and np.array_equal(meshes[0].transform, np.eye(4))
+            and not store.has("rasterize", raster_key)):
+        early = parallel.start_draw(meshes[0], camera.projection_matrix(aspect) @
+                                    camera.view_matrix(), size, tie_rule, z_test,
+                                    cull_backfaces, vtk)
+    try:
+        records: list[StageRecord] = []
+        vert = store.run("vertex", geo_key, lambda: run_vertex(
+            meshes, camera.view_matrix(), camera.projection_matrix(aspect)), records,
+            lambda v: {"vertices": len(v.world), "faces": len(v.faces)})
+        clip_out = store.run("clip", geo_key, lambda: run_clip(vert.clip, vert.faces), records,
+                             lambda c: {"kept": len(c.simple),
+                                        "clipped": int(np.count_nonzero(c.clipped)),
+                                        "offscreen": int(np.count_nonzero(c.offscreen)),
+                                        "sub_triangles": len(c.sub_parent)})
+        proj = store.run("project", geo_key, lambda: run_project(vert.clip, size), records,
+                         lambda p: {"vertices": len(p.X)})
 
-    g = store.run("interpolate", raster_key + (precision,),
-                  lambda: _interpolate(raster, vert, proj, size, fns, dtype,
-                                       parallel.Split(vert, size, raster) if split else None,
-                                       weights=mode == "gouraud"),
-                  records,
-                  lambda g: {"visible_pixels": len(g.pix)})
-    if split and records[-1].skipped is None and not custom_bary and g.split is not None:
-        records[-1].notes = ["visible pixels split between 2 processes"]
+        n_before = len(records)
+        custom_bary = fns["perspective_barycentrics"] is not stages.DEFAULTS[
+            "perspective_barycentrics"]
+        split = processes == 2 and len(vert.faces) >= parallel.MIN_FACES
+        raster = store.run("rasterize", raster_key, lambda: parallel.rasterize(
+            vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, vtk,
+            prefetch=None if custom_bary else dtype, weights=mode == "gouraud", early=early)
+            if split and not user_raster else _rasterize_and_resolve(
+            vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, fns, bool(user_raster),
+            later_wins_ties=vtk),
+            records, lambda r: {k: r.counts[k] for k in ("rasterized", "fragments", "culled",
+                                                          "degenerate", "no_pixel_centre",
+                                                          "hidden_z_rejected", "chunks",
+                                                          "readable_path")})
+        rec = records[n_before]
+        depth_counts = {"covered_pixels": raster.counts["covered_pixels"],
+                        "test": "nearest wins" if z_test else "none: last drawn wins"}
+        if rec.skipped is None:  # rasterize and depth ran interleaved: split the time
+            rec.ms = raster.ms["rasterize"]
+            hidden = raster.counts["hidden_z_rejected"]
+            if hidden:
+                rec.notes = [f"hierarchical z: {hidden} back faces not rasterized, each behind "
+                             f"the depth already in its screen tiles (coverage counts their "
+                             f"fragments when read)"]
+            if raster.counts.get("processes") == 2:
+                rec.notes.append(f"faces split between 2 processes: the worker drew "
+                                 f"{raster.counts['worker_faces']} of the unclipped faces "
+                                 f"({raster.counts['worker_ms']:.1f} ms there); waiting for it "
+                                 f"and merging took {raster.counts['join_ms']:.1f} ms here"
+                                 if "worker_ms" in raster.counts else
+                                 "faces split between 2 processes: the worker failed, its share "
+                                 "was drawn here")
+            records.append(StageRecord("depth", raster.ms["depth"], depth_counts, None))
+        else:
+            records.append(StageRecord("depth", 0.0, depth_counts, rec.skipped))
 
-    lights = tuple(scene.lights)
-    materials = tuple(m.material for m in meshes)
-    custom = any(k in (overrides or {}) for k in stages.SHADING_STAGES)
-    spec_model = "vtk" if (vtk and specular == "phong") else specular
-    flat_per_pixel = vtk
-    light_key = (raster_key, mode, spec_model, two_sided, precision, flat_per_pixel, lights,
-                 tuple(fns[k] for k in stages.SHADING_STAGES))
-    groups = store.run("lighting", light_key, lambda: _lighting(
-        mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom, vtk,
-        split),
-        records, lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})
-    if mode in ("minimal", "zbuffer"):
-        records[-1].skipped = f"{mode} mode is unlit"
-    elif custom:
-        records[-1].notes = ["substituted shading stages: all terms evaluated in 'shade'"]
-    state = (lights, materials, tuple(scene.ambient))
-    shade_key = (light_key, materials, tuple(scene.ambient), unlit)
-    terms, notes = store.run("shade", shade_key, lambda: _combine(
-        mode, groups, g, vert, lights, materials, tuple(scene.ambient), fns, specular_fn, dtype,
-        unlit), records, lambda tn: {"pixels": len(g.pix), "lights": len(lights)})
-    records[-1].notes = list(notes)
+        g = store.run("interpolate", raster_key + (precision,),
+                      lambda: _interpolate(raster, vert, proj, size, fns, dtype,
+                                           parallel.Split(vert, size, raster) if split else None,
+                                           weights=mode == "gouraud"),
+                      records,
+                      lambda g: {"visible_pixels": len(g.pix)})
+        if split and records[-1].skipped is None and not custom_bary and g.split is not None:
+            records[-1].notes = ["visible pixels split between 2 processes"]
 
-    t0 = time.perf_counter()
-    frame = Frame._build(size, scene, camera, mode, g, raster, vert, proj, clip_out, terms,
-                         state, dict(mode=mode, specular=specular, conventions=conventions,
-                                     tie_rule=tie_rule, cull_backfaces=cull_backfaces,
-                                     two_sided=two_sided, precision=precision, unlit=unlit,
-                                     flat_per_pixel=flat_per_pixel, local_viewer=vtk),
-                         fns, specular_fn, records)
-    records.append(StageRecord("output", (time.perf_counter() - t0) * 1e3,
-                               {"pixels": width * height}, None))
-    return frame
+        lights = tuple(scene.lights)
+        materials = tuple(m.material for m in meshes)
+        custom = any(k in (overrides or {}) for k in stages.SHADING_STAGES)
+        spec_model = "vtk" if (vtk and specular == "phong") else specular
+        flat_per_pixel = vtk
+        light_key = (raster_key, mode, spec_model, two_sided, precision, flat_per_pixel, lights,
+                     tuple(fns[k] for k in stages.SHADING_STAGES))
+        groups = store.run("lighting", light_key, lambda: _lighting(
+            mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom,
+            vtk, split),
+            records, lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})
+        if mode in ("minimal", "zbuffer"):
+            records[-1].skipped = f"{mode} mode is unlit"
+        elif custom:
+            records[-1].notes = ["substituted shading stages: all terms evaluated in 'shade'"]
+        state = (lights, materials, tuple(scene.ambient))
+        shade_key = (light_key, materials, tuple(scene.ambient), unlit)
+        terms, notes = store.run("shade", shade_key, lambda: _combine(
+            mode, groups, g, vert, lights, materials, tuple(scene.ambient), fns, specular_fn,
+            dtype, unlit), records, lambda tn: {"pixels": len(g.pix), "lights": len(lights)})
+        records[-1].notes = list(notes)
+
+        t0 = time.perf_counter()
+        frame = Frame._build(size, scene, camera, mode, g, raster, vert, proj, clip_out, terms,
+                             state, dict(mode=mode, specular=specular, conventions=conventions,
+                                         tie_rule=tie_rule, cull_backfaces=cull_backfaces,
+                                         two_sided=two_sided, precision=precision, unlit=unlit,
+                                         flat_per_pixel=flat_per_pixel, local_viewer=vtk),
+                             fns, specular_fn, records)
+        records.append(StageRecord("output", (time.perf_counter() - t0) * 1e3,
+                                   {"pixels": width * height}, None))
+        return frame
+    finally:
+        parallel.release(early)     # (not taken by the rasterize stage: let it go)

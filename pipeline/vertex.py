@@ -101,6 +101,23 @@ def _component_major(world: np.ndarray) -> np.ndarray:
     return cm
 
 
+def clip_coordinates(world: np.ndarray, view_proj: np.ndarray) -> np.ndarray:
+    """(V, 4) clip coordinates [world, 1] @ view_proj.T of world positions (V, 3), as a
+    transposed view of component-major storage: row j of the (4, V) array is one coordinate of
+    every vertex, contiguous, which is how the clip and project stages read it (0.6 ms here
+    instead of 1.4 for 49k vertices, and their column copies vanish). Each row is a sum of
+    three products, in this order: the same numbers as the matrix product."""
+    wt = _component_major(world)
+    clip_cm = np.empty((4, len(world)))
+    for j in range(4):
+        row = clip_cm[j]
+        np.multiply(wt[0], view_proj[j, 0], out=row)
+        row += wt[1] * view_proj[j, 1]
+        row += wt[2] * view_proj[j, 2]
+        row += view_proj[j, 3]
+    return clip_cm.T
+
+
 def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
     """Transform every mesh's vertices and normals; concatenate meshes in scene order."""
     world, normal, faces = [], [], []
@@ -117,21 +134,7 @@ def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
         faces.append(mesh.faces + offset if offset else mesh.faces)
         offset += len(mesh.vertices)
     world = world[0] if len(world) == 1 else np.concatenate(world)
-    view_proj = projection @ view
-    # clip = [world, 1] @ view_proj.T, computed and stored component-major: row j of the (4, V)
-    # storage is one coordinate of every vertex, contiguous, which is how the clip and project
-    # stages read it (0.6 ms here instead of 1.4 for 49k vertices, and their column copies
-    # vanish). Each row is a sum of three products, in this order: the same numbers as the
-    # matrix product.
-    wt = _component_major(world)
-    clip_cm = np.empty((4, len(world)))
-    for j in range(4):
-        row = clip_cm[j]
-        np.multiply(wt[0], view_proj[j, 0], out=row)
-        row += wt[1] * view_proj[j, 1]
-        row += wt[2] * view_proj[j, 2]
-        row += view_proj[j, 3]
-    clip = clip_cm.T
+    clip = clip_coordinates(world, projection @ view)
     face_offsets = np.concatenate([[0], np.cumsum([len(f) for f in faces])]).astype(np.int64)
     # One mesh (the common case): its own read-only arrays, no copies.
     one = len(faces) == 1

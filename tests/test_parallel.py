@@ -130,6 +130,58 @@ def test_the_worker_follows_moved_vertices(big_sphere):
             assert sent[0] == (step != 1), step      # sent with the draw request, or held
 
 
+def test_the_worker_projects_a_single_static_mesh_itself(monkeypatch, big_sphere):
+    """One mesh without a model transform: its faces go to the worker before this process's
+    vertex stage, and the worker projects the vertices itself — the same frame."""
+    scene, cam = big_sphere
+    early = []
+    start = parallel.start_draw
+    monkeypatch.setattr(parallel, "start_draw", lambda *a: (early.append(start(*a)),
+                                                            early[-1])[1])
+    a, b = both(scene, cam, "phong", (160, 128), conventions="vtk", precision="float32")
+    assert len(early) == 1 and early[0] is not None
+    assert_same_frame(a, b)
+
+
+def test_a_frame_that_fails_after_the_early_request_leaves_the_worker_usable(monkeypatch,
+                                                                           big_sphere):
+    """The vertex stage raises after the faces went to the worker: the error reaches the
+    caller, the request's answer is dropped and the lock released — another thread can use
+    the worker, and the next frame is the serial one, without a warning."""
+    import threading
+    scene, cam = big_sphere
+    R = __import__("pipeline.render", fromlist=["run_vertex"])
+    run_vertex = R.run_vertex
+
+    def broken(*a, **k):
+        raise RuntimeError("vertex stage broke")
+
+    monkeypatch.setattr(R, "run_vertex", broken)
+    with pytest.raises(RuntimeError, match="vertex stage broke"):
+        render(scene, cam, "phong", (160, 128), cache=False, processes=2)
+    monkeypatch.setattr(R, "run_vertex", run_vertex)
+    assert parallel._WORKER is not None and parallel._WORKER.early is None
+    assert not parallel._WORKER.pending
+    got = []
+
+    def other_thread():
+        got.append(parallel._LOCK.acquire(timeout=2))
+        if got[-1]:
+            parallel._LOCK.release()
+
+    parallel._LOCK.release()        # (the fixture's hold: no other level may be left)
+    try:
+        t = threading.Thread(target=other_thread)
+        t.start()
+        t.join()
+    finally:
+        parallel._LOCK.acquire()
+    assert got == [True]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert_same_frame(*both(scene, cam, "phong", (160, 128)))
+
+
 def test_gouraud_after_phong_with_two_processes(big_sphere):
     """Phong's split G-buffer keeps no barycentric weights (the worker sends none); Gouraud,
     reusing it from the cache, computes them here: the one-process Gouraud frame."""
