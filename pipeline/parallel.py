@@ -491,7 +491,20 @@ class _Balance:
         self.share = min(0.7, max(0.3, 0.5 * self.share + 0.5 * best))
 
 
-_FACES, _PIXELS = _Balance(), _Balance()
+#: The balances learned per kind of frame — (faces, size, culling, z test) for the faces,
+#: (faces, size) for the pixels: the best share differs between them (culling halves the
+#: faces drawn), and the app and the benchmarks switch between such frames all the time.
+_FACES: dict = {}
+_PIXELS: dict = {}
+
+
+def _balance(table: dict, key) -> _Balance:
+    """The balance of ``key`` in ``table`` (the 16 most recent kinds are kept)."""
+    bal = table.pop(key, None) or _Balance()
+    table[key] = bal                    # (most recent last)
+    while len(table) > 16:
+        del table[next(iter(table))]
+    return bal
 
 
 def _since(t_sent: float, answer: dict) -> float:
@@ -573,7 +586,7 @@ def start_draw(mesh, view_proj, size, tie_rule, z_test, cull, later_wins_ties):
         w.drain()
         vert = VertexOut(world=mesh.vertices, normal=mesh.vertex_normals, clip=None,
                          faces=mesh.faces, face_offsets=None)
-        share = _FACES.share
+        share = _balance(_FACES, (len(mesh.faces), tuple(size), cull, z_test)).share
         w.send({"op": "draw", "early": {"view_proj": np.asarray(view_proj), "share": share},
                 "size": size, "tie_rule": tie_rule, "z_test": z_test, "cull": cull,
                 "later_wins_ties": later_wins_ties}, vert, vertices=True)
@@ -624,7 +637,7 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
                               early)
         finally:
             _LOCK.release()
-    h = int(round(n * _FACES.share))
+    h = int(round(n * _balance(_FACES, (nf, tuple(size), cull, z_test)).share))
     inputs = {"X": proj.X, "Y": proj.Y, "window_cm": proj.window.T}   # (window: (3, V) rows)
     if n != nf:
         inputs["simple"] = clip_out.simple
@@ -677,7 +690,8 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
         t0 = time.perf_counter()
         try:
             a = w.answer()
-            _FACES.update((t0 - t_sent) * 1e3, h, _since(t_sent, a), n - h)
+            _balance(_FACES, (nf, tuple(size), cull, z_test)).update(
+                (t0 - t_sent) * 1e3, h, _since(t_sent, a), n - h)
             out = w.blocks.views(a["out"])
             buf.merge(out["best"], None)
             for k in FLAGS:
@@ -701,7 +715,7 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
         counts["join_ms"] = (time.perf_counter() - t0) * 1e3
         counts["worker_faces"] = n - h
         if prefetch is not None and "worker_ms" in counts:
-            token, share = next(_TOKENS), _PIXELS.share
+            token, share = next(_TOKENS), _balance(_PIXELS, (nf, tuple(size))).share
             try:
                 w.send({"op": "interpolate_merged", "inputs": inputs_ref, "best": best_ref,
                         "key_bits": buf.key_bits, "flip": buf.flip, "z_test": buf.z_test,
@@ -740,10 +754,13 @@ class Split:
         self.w = self.held = None       # (not started: some face is clipped)
         self.locked = self.prefetched = False
 
+    def balance(self) -> _Balance:
+        return _balance(_PIXELS, (len(self.vert.faces), tuple(self.size)))
+
     def start(self, attrs, pix, face, top_row, weights=True) -> int:
         n = len(pix)
         pf = getattr(self.raster, "prefetch", None)
-        share = pf[1] if pf is not None else _PIXELS.share
+        share = pf[1] if pf is not None else self.balance().share
         self.n, self.m = n, (m := int(round(n * share)))
         self.rest = (attrs, pix[m:], face[m:], top_row[m:])
         self.token = next(_TOKENS)
@@ -789,7 +806,8 @@ class Split:
                 if self.prefetched and (a["n"], a["m"]) != (self.n, m):
                     raise WorkerError(f"the worker found {a['n']} visible pixels and split at "
                                       f"{a['m']}, this process {self.n} and {m}")
-                _PIXELS.update((t0 - self.t_sent) * 1e3, m, _since(self.t_sent, a), self.n - m)
+                self.balance().update((t0 - self.t_sent) * 1e3, m, _since(self.t_sent, a),
+                                      self.n - m)
                 out = self.w.blocks.views(a["out"])
                 for dst, k in zip(mine, ("position", "normal", "weights")):
                     if dst is not None:

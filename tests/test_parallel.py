@@ -295,6 +295,20 @@ def test_balance_moves_towards_equal_finish():
     assert b.share == pytest.approx(2 / 3, abs=1e-3)
 
 
+def test_each_kind_of_frame_keeps_its_balance():
+    """Frames of another kind (culling on, another size) learn their own shares; the 16 most
+    recent kinds are kept."""
+    table = {}
+    a = parallel._balance(table, "a")
+    a.update(10.0, 1, 30.0, 1)      # this process 3x as fast: it should take more
+    assert a.share > parallel.MAIN_SHARE
+    assert parallel._balance(table, "b").share == parallel.MAIN_SHARE
+    assert parallel._balance(table, "a") is a
+    for k in range(20):
+        parallel._balance(table, k)
+    assert len(table) == 16 and "a" not in table and 19 in table
+
+
 def test_two_sided_lighting_and_material_updates(monkeypatch):
     """The worker lights its own pixels from the normals it interpolated, flipping those of
     back-facing pixels (two-sided lighting: half the faces wound the other way); a later
