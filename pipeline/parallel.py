@@ -218,6 +218,8 @@ def _serve(conn) -> None:
         if msg.get("vertices") is not None:     # world positions and normals, when new
             v = blocks.views(msg["vertices"])
             state["world"], state["normal"] = v["world"].copy(), v["normal"].copy()
+            for a in (state["world"], state["normal"]):     # (read-only, as the mesh's are:
+                a.flags.writeable = False                   # their float32 copies are kept)
         fc = state["faces_cm"]
         vert = VertexOut(world=None, normal=None, clip=None, faces=fc.T, face_offsets=None)
         vert.__dict__["faces_cm"] = fc           # (a cached_property: set, not computed)

@@ -602,12 +602,34 @@ def _interpolate_per_pixel(raster: RasterOut, vert, proj, size, fns, pix) -> GBu
 def interpolation_inputs(vert, proj, dtype) -> dict:
     """What the fast interpolation reads per vertex, component-major, in ``dtype``, each (V,):
     window x, y of the vertex minus 0.5 (so that subtracting a pixel's column and GL row gives
-    its offset from the pixel centre, in pixels), 1/w, world position P0..P2 and normal N0..N2."""
+    its offset from the pixel centre, in pixels), 1/w, world position P0..P2 and normal N0..N2
+    (the last six kept while they are a static mesh's: the same read-only arrays)."""
     return {"wx": (proj.window[:, 0] - 0.5).astype(dtype),
             "wy": (proj.window[:, 1] - 0.5).astype(dtype),
-            "inv_w": proj.inv_w.astype(dtype),
-            **{f"P{c}": np.ascontiguousarray(vert.world[:, c], dtype=dtype) for c in range(3)},
-            **{f"N{c}": np.ascontiguousarray(vert.normal[:, c], dtype=dtype) for c in range(3)}}
+            "inv_w": proj.inv_w.astype(dtype), **_surface_inputs(vert.world, vert.normal, dtype)}
+
+
+#: (world, normal, {dtype: their component-major copies}) of the last frame's mesh (one
+#: tuple, replaced whole: threads see one or the other).
+_LAST_SURFACE = (None, None, {})
+
+
+def _surface_inputs(world, normal, dtype) -> dict:
+    """P0..P2, N0..N2 of ``interpolation_inputs``: reused while ``world`` and ``normal`` are
+    the same read-only arrays (a static mesh's, frame after frame), in either precision."""
+    global _LAST_SURFACE
+    static = not (world.flags.writeable or normal.flags.writeable)
+    last = _LAST_SURFACE
+    same = static and last[0] is world and last[1] is normal
+    out = last[2].get(np.dtype(dtype)) if same else None
+    if out is None:
+        out = {**{f"P{c}": np.ascontiguousarray(world[:, c], dtype=dtype) for c in range(3)},
+               **{f"N{c}": np.ascontiguousarray(normal[:, c], dtype=dtype) for c in range(3)}}
+        if static:
+            _readonly(*out.values())
+            _LAST_SURFACE = (world, normal, {**(last[2] if same else {}),
+                                             np.dtype(dtype): out})
+    return out
 
 
 def interpolate_pixels(vert, attrs: dict, pix, face, top_row, size, position, normal, weights):

@@ -122,6 +122,28 @@ def test_gouraud_after_phong_reuses_the_gbuffer_and_is_the_gouraud_frame(convent
         np.testing.assert_array_equal(cached.rgb8(), fresh.rgb8())
 
 
+def test_interpolation_follows_new_vertices_in_either_precision():
+    """The float copies of a static mesh's positions and normals are kept between frames: new
+    vertices (a new array) are seen at once, and float32 and float64 frames keep their own."""
+    scene, cam = build_scene("sphere", tessellation=24)
+    frames = {}
+    for step in range(2):
+        if step:
+            scene.meshes[0].vertices = scene.meshes[0].vertices * 1.1
+        for precision in ("float32", "float64", "float32"):
+            frames[step, precision] = render(scene, cam, "phong", (64, 64), cache=False,
+                                             precision=precision)
+    fresh, _ = build_scene("sphere", tessellation=24)
+    fresh.meshes[0].vertices = np.array(fresh.meshes[0].vertices) * 1.1
+    R = sys.modules["pipeline.render"]
+    for precision in ("float32", "float64"):
+        R._LAST_SURFACE = (None, None, {})          # (computed afresh: nothing kept)
+        expect = render(fresh, cam, "phong", (64, 64), cache=False, precision=precision)
+        np.testing.assert_array_equal(frames[1, precision].position, expect.position)
+        np.testing.assert_array_equal(frames[1, precision].normal, expect.normal)
+        assert not np.array_equal(frames[0, precision].position, expect.position)
+
+
 def test_zero_terms_and_dark_lights_are_not_computed():
     scene, cam = build_scene("sphere", tessellation=16,
                              lights=[DirectionalLight((0, 0, -1)), PointLight((1, 1, 3), intensity=0)])
