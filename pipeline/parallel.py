@@ -479,17 +479,23 @@ _LOCK = threading.RLock()
 
 class _Balance:
     """This process's share of some work, learned from the times of both processes: after
-    each frame, half-way towards the share at which both would have finished together. (Any
-    share gives the same buffers; only the time changes.)"""
+    each frame, half-way towards the share at which this process would have finished just as
+    the worker's answer arrived (``lag`` ms after the worker finished: the answer's way here,
+    learned from the frames where this process was waiting for it). (Any share gives the
+    same buffers; only the time changes.)"""
 
     def __init__(self):
         self.share = MAIN_SHARE
+        self.lag = 0.0
 
-    def update(self, mine_ms: float, mine_n: int, theirs_ms: float, theirs_n: int) -> None:
+    def update(self, mine_ms: float, mine_n: int, theirs_ms: float, theirs_n: int,
+               lag_ms: float | None = None) -> None:
+        if lag_ms is not None and 0 <= lag_ms < 10:
+            self.lag = 0.5 * self.lag + 0.5 * lag_ms
         if min(mine_ms, theirs_ms) <= 0 or min(mine_n, theirs_n) <= 0:
             return
         r_mine, r_theirs = mine_ms / mine_n, theirs_ms / theirs_n     # time per item
-        best = r_theirs / (r_mine + r_theirs)
+        best = (r_theirs + self.lag / (mine_n + theirs_n)) / (r_mine + r_theirs)
         self.share = min(0.7, max(0.3, 0.5 * self.share + 0.5 * best))
 
 
@@ -507,6 +513,12 @@ def _balance(table: dict, key) -> _Balance:
     while len(table) > 16:
         del table[next(iter(table))]
     return bal
+
+
+def _lag(t_wait: float, answer: dict) -> float | None:
+    """ms from the worker finishing to its answer being here, when this process was already
+    waiting for it at ``t_wait`` (else unknown: None)."""
+    return (time.perf_counter() - answer["t_done"]) * 1e3 if t_wait < answer["t_done"] else None
 
 
 def _since(t_sent: float, answer: dict) -> float:
@@ -693,7 +705,7 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
         try:
             a = w.answer()
             _balance(_FACES, (nf, tuple(size), cull, z_test)).update(
-                (t0 - t_sent) * 1e3, h, _since(t_sent, a), n - h)
+                (t0 - t_sent) * 1e3, h, _since(t_sent, a), n - h, _lag(t0, a))
             out = w.blocks.views(a["out"])
             buf.merge(out["best"], None)
             for k in FLAGS:
@@ -809,7 +821,7 @@ class Split:
                     raise WorkerError(f"the worker found {a['n']} visible pixels and split at "
                                       f"{a['m']}, this process {self.n} and {m}")
                 self.balance().update((t0 - self.t_sent) * 1e3, m, _since(self.t_sent, a),
-                                      self.n - m)
+                                      self.n - m, _lag(t0, a))
                 out = self.w.blocks.views(a["out"])
                 for dst, k in zip(mine, ("position", "normal", "weights")):
                     if dst is not None:

@@ -293,6 +293,12 @@ def test_balance_moves_towards_equal_finish():
     assert b.share == pytest.approx(2 / 3, abs=1e-3)     # 2/3 * 10 == 1/3 * 20
     b.update(0.0, 100, 5.0, 100)                          # no measurement: unchanged
     assert b.share == pytest.approx(2 / 3, abs=1e-3)
+    # The worker's answer takes 2 ms to arrive: this process takes more, to finish as it does
+    # (110 items x 0.1 ms = 90 x 0.1 + 2).
+    b = parallel._Balance()
+    for _ in range(30):
+        b.update(10.0, 100, 10.0, 100, lag_ms=2.0)
+    assert b.lag == pytest.approx(2.0) and b.share == pytest.approx(0.55, abs=1e-3)
 
 
 def test_each_kind_of_frame_keeps_its_balance():
