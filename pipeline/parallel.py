@@ -204,7 +204,7 @@ def _serve(conn) -> None:
     R = import_module("pipeline.render")       # (the package's ``render`` is the function)
     from . import shade
     from .clip import ClipOut, run_clip
-    from .depth import winner_keys
+    from .depth import EMPTY, winner_keys
     from .project import Projected, run_project
     from .vertex import VertexOut, clip_coordinates
 
@@ -307,13 +307,21 @@ def _serve(conn) -> None:
             v = blocks.views(msg["inputs"])
             proj = Projected(window=v["window_cm"].T, X=v["X"], Y=v["Y"], inv_w=v["inv_w"])
         size = tuple(msg["size"])
-        winner = winner_keys(best, msg["key_bits"], msg["z_test"], msg["flip"])
-        pix = np.flatnonzero(winner >= 0)
-        n = len(pix)
+        width, height = size
+        # Its pixels are the last visible ones: counted per row over the whole buffer, the
+        # winners read only from the row of the first of them on.
+        visible = (best != EMPTY) if msg["z_test"] else (best >= 0)
+        per_row = np.count_nonzero(visible.reshape(height, width), axis=1)
+        cum = np.cumsum(per_row)
+        n = int(cum[-1])
         m = int(round(n * msg["share"]))
-        mine = pix[m:]
+        r0 = int(np.searchsorted(cum, m, side="right"))     # the row holding pixel m
+        skip = m - (int(cum[r0 - 1]) if r0 else 0)          # its visible pixels before m
+        winner = winner_keys(best[r0 * width:], msg["key_bits"], msg["z_test"], msg["flip"])
+        mine = np.flatnonzero(winner >= 0)[skip:]
         face = winner.take(mine) >> R.SUB_SHIFT
-        top_row = R.pixel_rows(winner, size)[m:]
+        mine = mine + r0 * width
+        top_row = np.repeat(np.arange(r0, height, dtype=np.int32), per_row[r0:])[skip:]
         attrs = R.interpolation_inputs(vert, proj, np.dtype(msg["dtype"]).type)
         return {"out": interpolate_into_block(vert, attrs, mine, face, top_row, size,
                                               msg["token"], msg["weights"]), "n": n, "m": m}
