@@ -84,7 +84,10 @@ PRESETS = {
         modes=("flat", "gouraud", "phong"), tessellations=(8, 16, 32, 64, 112),
         sizes=((128, 128), (256, 256)), precisions=("float32", "float64"), ss=(1, 2),
         warmup=1, repeats=3, truth_samples=6, reference=True, ref_repeats=3,
-        headline=dict(tess=112, size=(512, 512), repeats=5, big_tess=354, big_size=(1024, 768)),
+        # (15 interleaved rounds of the 8 headline frames, ~6 s: the same-run ratio of a
+        # median of 5 moved by +-6 % between runs on this machine)
+        headline=dict(tess=112, size=(512, 512), repeats=15, big_tess=354,
+                      big_size=(1024, 768)),
         scaling=dict(tess=(16, 32, 64, 112, 160, 224), size=(512, 512), tess_px=64,
                      sizes=((128, 128), (256, 256), (512, 512), (1024, 768)), repeats=3),
         skips=dict(scenes=("sphere", "torus", "overlap", "ant"), size=(512, 512), repeats=5),
@@ -94,7 +97,8 @@ PRESETS = {
         modes=("flat", "gouraud", "phong"), tessellations=(4, 8, 16, 32, 64, 112, 160, 224),
         sizes=((128, 128), (256, 256), (512, 512)), precisions=("float32", "float64"),
         ss=(1, 2, 3), warmup=1, repeats=5, truth_samples=6, reference=True, ref_repeats=5,
-        headline=dict(tess=112, size=(512, 512), repeats=9, big_tess=354, big_size=(1024, 768)),
+        headline=dict(tess=112, size=(512, 512), repeats=25, big_tess=354,
+                      big_size=(1024, 768)),
         scaling=dict(tess=(8, 16, 32, 64, 112, 160, 224, 354), size=(512, 512), tess_px=64,
                      sizes=((64, 64), (128, 128), (256, 256), (512, 512), (1024, 768),
                             (1024, 1024), (2048, 1536)), repeats=5),
