@@ -695,7 +695,7 @@ def interpolate_pixels(vert, attrs: dict, pix, face, top_row, size, position, no
         length += nv[1] * nv[1]
         length += nv[2] * nv[2]
         np.sqrt(length, out=length)
-        np.maximum(length, tiny, out=length)
+        np.clip(length, tiny, np.inf, out=length)     # (faster than np.maximum here)
         inv = np.divide(1.0, length, out=length)
         for c, v in enumerate(nv):
             np.multiply(v, inv, out=normal[c, sl])

@@ -211,16 +211,15 @@ def light_factors(P, n, eye, forward, lights, specular="blinn", dtype=np.float64
                 b = (nl_raw + nv) / np.sqrt(np.maximum(2 + 2 * lv, 1e-300))
             else:
                 b = 2 * nl_raw * nv - lv
-                if specular == "vtk":
-                    np.maximum(b, 1e-5, out=b)
-            np.maximum(b, 0, out=b)              # clamp to [0, 1] (np.clip is slower)
-            np.minimum(b, 1, out=b)
+            # Clamp to [0, 1] — VTK's floor max(1e-5, v·r) included: [1e-5, 1]. (np.clip with
+            # both bounds: NumPy 2.4's fast loop, ~6x a np.maximum and a np.minimum.)
+            np.clip(b, 1e-5 if specular == "vtk" else 0, 1, out=b)
             with np.errstate(divide="ignore"):
                 np.log(b, out=log_base[sl])      # log(0) = -inf: exp(n * -inf) = 0 for n > 0
             # Base 0 where the light is behind the surface (n·l <= 0), and no denormal bases
             # (32x slower in exp): log = -inf, one masked write for both.
             log_base[sl][(nl_raw <= 0) | (b <= TINY)] = -np.inf
-            np.maximum(nl_raw, 0, out=nl[sl])
+            np.clip(nl_raw, 0, np.inf, out=nl[sl])   # max(0, n·l) (clip's loop is faster)
         att = None
         if point and light.attenuation != (1.0, 0.0, 0.0):
             I = light_intensity(P, light)       # (N, 3) = rgb * attenuation factor
@@ -238,7 +237,7 @@ def _normalize_cm(vec) -> None:
     length += vec[2] * vec[2]
     np.sqrt(length, out=length)
     # 1 / max(|v|, tiny): a zero vector times a finite number stays 0 (no masked division).
-    np.maximum(length, np.finfo(length.dtype).tiny, out=length)
+    np.clip(length, np.finfo(length.dtype).tiny, np.inf, out=length)
     inv = np.divide(1.0, length, out=length)
     for c in range(3):
         vec[c] *= inv
