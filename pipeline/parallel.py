@@ -9,8 +9,11 @@ processes each drawing part of a frame run side by side at ~1.05x their time alo
 Rasterize + depth (``rasterize``):
 
 1. This process copies what the worker reads — per vertex the snapped X, Y and the window
-   coordinates; the ids of the unclipped faces when some are clipped or off-screen; the faces
-   themselves only when the geometry changed — into shared memory, and sends one message.
+   coordinates; the ids of the unclipped faces when some are clipped or off-screen; the faces,
+   world positions and normals only when those arrays changed — into shared memory, and sends
+   one message. For one mesh without a model transform the message goes before this
+   process's vertex stage (``start_draw``), and the worker projects the vertices itself, with
+   the same functions on the arrays it holds: the same numbers, nothing copied.
 2. The worker draws the unclipped faces ``simple[h:]`` into its own depth buffer (in shared
    memory) while this process draws ``simple[:h]`` and the clipped faces' sub-triangles. Each
    share runs exactly the serial code (``render._rasterize_and_resolve``: set-up, pieces, the
@@ -265,7 +268,7 @@ def _serve(conn) -> None:
             msg["cull"], None, False, later_wins_ties=msg["later_wins_ties"],
             share=share, buffers=(out["best"],), resolve=False)
         return {"out": ("depth", shm.name, out_spec), "hidden": hidden, "ms": ms,
-                "flags": {k: np.packbits(flags[k]) for k in FLAGS},
+                "share": share, "flags": {k: np.packbits(flags[k]) for k in FLAGS},
                 "counts": {k: counts[k] for k in ("rasterized", "fragments", "chunks")}}
 
     def interpolate_into_block(vert, attrs, pix, face, top_row, size, token, weights):
@@ -712,6 +715,9 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
         t0 = time.perf_counter()
         try:
             a = w.answer()
+            if tuple(a["share"]) != (h, n):     # (projected there: it must agree)
+                raise WorkerError(f"the worker drew faces {tuple(a['share'])} of the "
+                                  f"unclipped ones, this process expected {(h, n)}")
             _balance(_FACES, (nf, tuple(size), cull, z_test)).update(
                 (t0 - t_sent) * 1e3, h, _since(t_sent, a), n - h, _lag(t0, a))
             out = w.blocks.views(a["out"])

@@ -143,6 +143,25 @@ def test_the_worker_projects_a_single_static_mesh_itself(monkeypatch, big_sphere
     assert_same_frame(a, b)
 
 
+def test_an_early_request_the_worker_read_otherwise_is_drawn_here(monkeypatch, big_sphere):
+    """The worker reports which faces it drew; if that is not this process's other share (it
+    projected the vertices itself), the share is drawn here — a warning, the same frame."""
+    scene, cam = big_sphere
+    start = parallel.start_draw
+
+    def skewed(*a):
+        early = start(*a)
+        early = early._replace(share=early.share + 0.1)     # this process expects another h
+        early.w.early = early
+        return early
+
+    monkeypatch.setattr(parallel, "start_draw", skewed)
+    serial = render(scene, cam, "phong", (160, 128), cache=False)
+    with pytest.warns(RuntimeWarning, match="the worker drew faces"):
+        split = render(scene, cam, "phong", (160, 128), cache=False, processes=2)
+    assert_same_frame(serial, split)
+
+
 def test_a_frame_that_fails_after_the_early_request_leaves_the_worker_usable(monkeypatch,
                                                                            big_sphere):
     """The vertex stage raises after the faces went to the worker: the error reaches the
