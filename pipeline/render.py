@@ -18,6 +18,7 @@ sessions) never share.
 from __future__ import annotations
 
 import time
+import weakref
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -609,8 +610,9 @@ def interpolation_inputs(vert, proj, dtype) -> dict:
             "inv_w": proj.inv_w.astype(dtype), **_surface_inputs(vert.world, vert.normal, dtype)}
 
 
-#: (world, normal, {dtype: their component-major copies}) of the last frame's mesh (one
-#: tuple, replaced whole: threads see one or the other).
+#: (weak references to world and normal, {dtype: their component-major copies}) of the last
+#: frame's mesh (one tuple, replaced whole: threads see one or the other; dropped with the
+#: mesh's arrays).
 _LAST_SURFACE = (None, None, {})
 
 
@@ -620,16 +622,25 @@ def _surface_inputs(world, normal, dtype) -> dict:
     global _LAST_SURFACE
     static = not (world.flags.writeable or normal.flags.writeable)
     last = _LAST_SURFACE
-    same = static and last[0] is world and last[1] is normal
+    same = (static and last[0] is not None and last[0]() is world
+            and last[1]() is normal)
     out = last[2].get(np.dtype(dtype)) if same else None
     if out is None:
         out = {**{f"P{c}": np.ascontiguousarray(world[:, c], dtype=dtype) for c in range(3)},
                **{f"N{c}": np.ascontiguousarray(normal[:, c], dtype=dtype) for c in range(3)}}
         if static:
             _readonly(*out.values())
-            _LAST_SURFACE = (world, normal, {**(last[2] if same else {}),
-                                             np.dtype(dtype): out})
+            refs = last[:2] if same else (weakref.ref(world, _forget_surface),
+                                          weakref.ref(normal, _forget_surface))
+            _LAST_SURFACE = refs + ({**(last[2] if same else {}), np.dtype(dtype): out},)
     return out
+
+
+def _forget_surface(ref) -> None:
+    """One of the mesh's arrays is gone: so are the copies (unless others took their place)."""
+    global _LAST_SURFACE
+    if ref is _LAST_SURFACE[0] or ref is _LAST_SURFACE[1]:
+        _LAST_SURFACE = (None, None, {})
 
 
 def interpolate_pixels(vert, attrs: dict, pix, face, top_row, size, position, normal, weights):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+import weakref
 
 import numpy as np
 
@@ -80,10 +81,10 @@ def transform(p: np.ndarray, M: np.ndarray) -> np.ndarray:
     return np.einsum("vk,jk->vj", p, M)
 
 
-#: (world, its (3, V) copy): the last world positions made component-major. A static mesh's
-#: are the same read-only array frame after frame (new values are a new array), and the
-#: transposing copy was a fifth of this stage. (One tuple, replaced whole: threads see one
-#: pair or the other, never a mix.)
+#: (a weak reference to world, its (3, V) copy): the last world positions made
+#: component-major. A static mesh's are the same read-only array frame after frame (new values
+#: are a new array), and the transposing copy was a fifth of this stage. (One tuple, replaced
+#: whole: threads see one pair or the other; dropped with the mesh's array.)
 _LAST_CM = (None, None)
 
 
@@ -92,13 +93,20 @@ def _component_major(world: np.ndarray) -> np.ndarray:
     read-only array."""
     global _LAST_CM
     last = _LAST_CM
-    if last[0] is world and not world.flags.writeable:
+    if last[0] is not None and last[0]() is world and not world.flags.writeable:
         return last[1]
     cm = np.ascontiguousarray(world.T)
     if not world.flags.writeable:       # (a transformed mesh's positions are new each frame)
         cm.flags.writeable = False
-        _LAST_CM = (world, cm)
+        _LAST_CM = (weakref.ref(world, _forget_cm), cm)
     return cm
+
+
+def _forget_cm(ref) -> None:
+    """The mesh's array is gone: so is its copy (unless another took its place)."""
+    global _LAST_CM
+    if _LAST_CM[0] is ref:
+        _LAST_CM = (None, None)
 
 
 def clip_coordinates(world: np.ndarray, view_proj: np.ndarray) -> np.ndarray:

@@ -144,6 +144,20 @@ def test_interpolation_follows_new_vertices_in_either_precision():
         assert not np.array_equal(frames[0, precision].position, expect.position)
 
 
+def test_the_copies_kept_of_a_mesh_go_with_it():
+    """The per-frame copies kept for a static mesh (its positions component-major, its float
+    positions and normals) are dropped when the mesh's arrays are: a discarded big scene holds
+    no memory."""
+    import gc
+    R, V = sys.modules["pipeline.render"], sys.modules["pipeline.vertex"]
+    scene, cam = build_scene("sphere", tessellation=24)
+    render(scene, cam, "phong", (48, 48), cache=False, precision="float32")
+    assert R._LAST_SURFACE[2] and V._LAST_CM[1] is not None
+    del scene
+    gc.collect()
+    assert R._LAST_SURFACE == (None, None, {}) and V._LAST_CM == (None, None)
+
+
 def test_zero_terms_and_dark_lights_are_not_computed():
     scene, cam = build_scene("sphere", tessellation=16,
                              lights=[DirectionalLight((0, 0, -1)), PointLight((1, 1, 3), intensity=0)])
