@@ -292,10 +292,10 @@ class PyVistaFrame:
     def __init__(self, scene: Scene, camera: Camera, size, cull_backfaces=False):
         import pyvista as pv
         import vtk
-        from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
 
         w, h = size
         from .reference import _env  # headless EGL unless the user chose a window class
+        from .reference import _polydata
 
         with _env("VTK_DEFAULT_OPENGL_WINDOW",
                   os.environ.get("VTK_DEFAULT_OPENGL_WINDOW") or "vtkEGLRenderWindow"):
@@ -311,17 +311,7 @@ class PyVistaFrame:
             pts = mesh.vertices @ T[:3, :3].T + T[:3, 3]
             nrm = mesh.vertex_normals @ np.linalg.inv(T[:3, :3])
             nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-            poly = vtk.vtkPolyData()
-            p = vtk.vtkPoints()
-            p.SetData(numpy_to_vtk(np.ascontiguousarray(pts), deep=True))
-            poly.SetPoints(p)
-            cells = np.hstack([np.full((len(mesh.faces), 1), 3), mesh.faces]).astype(np.int64)
-            ca = vtk.vtkCellArray()
-            ca.SetCells(len(mesh.faces), numpy_to_vtkIdTypeArray(cells.ravel(), deep=True))
-            poly.SetPolys(ca)
-            n = numpy_to_vtk(np.ascontiguousarray(nrm), deep=True)
-            n.SetName("Normals")
-            poly.GetPointData().SetNormals(n)
+            poly = _polydata(pts, mesh.faces, point_normals=nrm)    # (the reference's own)
             mapper = vtk.vtkPolyDataMapper()
             mapper.SetInputData(poly)
             mapper.ScalarVisibilityOff()
