@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import output
-from .shade import ScaledColor
 
 
 @dataclass
@@ -121,33 +120,13 @@ class Frame:
             builders[f"diffuse[{i}]"] = (lambda i=i: self._image(terms["diffuse"][i]))
             builders[f"specular[{i}]"] = (lambda i=i: self._image(terms["specular"][i]))
         self.terms = LazyTerms(builders)
-        # The colour is always needed: compose it now, on visible pixels only.
-        if "unlit" in terms:
-            lit = np.array(terms["unlit"], dtype=np.float64)
-        else:  # summed channel by channel, in place: (3, P) rows, no (P, 3) temporaries,
-            # in the shading precision (the colour buffer is float64 when read)
-            amb = np.asarray(terms["ambient"])
-            dt = np.float32 if amb.dtype == np.float32 else np.float64
-            todo = [t for t in terms["diffuse"] + terms["specular"] if t is not None]
-            if amb.strides[0] == 0 and todo and isinstance(todo[0], ScaledColor):
-                # One ambient colour (the usual case): the first term written, then the
-                # ambient added to it — a + t is t + a, so the same numbers, one pass fewer
-                # per channel than copying the ambient out first.
-                first = todo.pop(0)
-                lit = np.empty((3, len(amb)), dtype=dt)
-                for c in range(3):
-                    np.multiply(first.scale, float(first.rgb[c]), out=lit[c])
-                    lit[c] += amb[0, c]
-            else:
-                lit = np.array(amb.T, dtype=dt)
-            for t in todo:
-                if isinstance(t, ScaledColor):
-                    for c in range(3):
-                        lit[c] += t.scale * float(t.rgb[c])
-                else:
-                    lit += np.asarray(t).T
-            lit = lit.T
-        self._pixel_color = np.clip(lit, 0.0, 1.0, out=lit)
+        # The colour is always needed: compose it now, on visible pixels only — unless the
+        # shading stage brought it, composed by the same function in both processes, with
+        # its 8-bit words (``parallel``).
+        if "composed" in terms:
+            self._pixel_color, self._pixel_words = terms["composed"]
+        else:
+            self._pixel_color, self._pixel_words = output.compose(terms), None
         return self
 
     # -- full-image buffers ------------------------------------------------------------------
@@ -253,7 +232,8 @@ class Frame:
             bg = output.to_rgb8(self.background).astype(np.uint32)
             img = np.full(self.width * self.height, bg[0] | bg[1] << 8 | bg[2] << 16,
                           dtype="<u4")
-            img[self._g.pix] = output.pack_rgb8(self._pixel_color)
+            img[self._g.pix] = (output.pack_rgb8(self._pixel_color)
+                                if self._pixel_words is None else self._pixel_words)
             return img.view(np.uint8).reshape(self.height, self.width, 4)[..., :3]
         return self._lazy("rgb8", make)
 

@@ -14,6 +14,38 @@ def to_rgb8(color: np.ndarray) -> np.ndarray:
     return np.floor(np.clip(color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
+def compose(terms: dict) -> np.ndarray:
+    """The colour of every visible pixel, (P, 3) clamped to [0, 1]: the lighting model's sum,
+    ambient + each light's diffuse and specular term (``terms`` of the shading stage), or the
+    unlit colour. Summed channel by channel, in place: (3, P) rows (the result is their
+    transposed view), no (P, 3) temporaries, in the shading precision (float64 for unlit)."""
+    if "unlit" in terms:
+        lit = np.array(terms["unlit"], dtype=np.float64)
+    else:
+        amb = np.asarray(terms["ambient"])
+        dt = np.float32 if amb.dtype == np.float32 else np.float64
+        todo = [t for t in terms["diffuse"] + terms["specular"] if t is not None]
+        if amb.strides[0] == 0 and todo and hasattr(todo[0], "scale"):
+            # One ambient colour (the usual case): the first term written, then the ambient
+            # added to it — a + t is t + a, so the same numbers, one pass fewer per channel
+            # than copying the ambient out first.
+            first = todo.pop(0)
+            lit = np.empty((3, len(amb)), dtype=dt)
+            for c in range(3):
+                np.multiply(first.scale, float(first.rgb[c]), out=lit[c])
+                lit[c] += amb[0, c]
+        else:
+            lit = np.array(amb.T, dtype=dt)
+        for t in todo:
+            if hasattr(t, "scale"):         # a ScaledColor: scale (P,) x rgb (3,)
+                for c in range(3):
+                    lit[c] += t.scale * float(t.rgb[c])
+            else:
+                lit += np.asarray(t).T
+        lit = lit.T
+    return np.clip(lit, 0.0, 1.0, out=lit)
+
+
 def pack_rgb8(color: np.ndarray) -> np.ndarray:
     """(N, 3) float in [0, 1] (already clamped) -> (N,) little-endian uint32 with R, G, B in
     bytes 0, 1, 2 (byte 3 zero), rounded half up exactly as ``to_rgb8``: c * 255 + 0.5 is at

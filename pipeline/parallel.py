@@ -335,15 +335,25 @@ def _serve(conn) -> None:
         return state[kind][1:]
 
     def light(msg):
-        """light_factors at this worker's pixels (its share of the last interpolation)."""
+        """light_factors at this worker's pixels (its share of the last interpolation), from
+        the ``start``-th on."""
         P, n = held("pixels", msg["token"])
+        P, n = P[:, msg["start"]:], n[:, msg["start"]:]
         if msg["flip"] is not None:          # two-sided lighting: back-facing pixels use -n
             n = n * np.where(blocks.views(msg["flip"])["flip"], -1, 1).astype(n.dtype)
         factors = shade.light_factors(P.T, n.T, msg["eye"], msg["forward"], msg["lights"],
                                       msg["specular"], P.dtype.type)
         arrays = {f"{k}{i}": f[k] for i, f in enumerate(factors) if f is not None
                   for k in ("nl", "log_base", "att") if f[k] is not None}
-        return {"out": blocks.put("light", arrays)}
+        answer = {"out": blocks.put("light", arrays)}
+        if msg.get("shade") is not None:    # and the terms and colours there (one mesh)
+            terms, lit, words, _ = shaded_part(factors, ShadeSpec(*msg["shade"]), len(P.T))
+            arrays = {"lit": lit.T, "words": words}
+            for key in ("diffuse", "specular"):
+                arrays.update({f"{key}{i}": t.scale for i, t in enumerate(terms[key])
+                               if t is not None})
+            answer["shade"] = blocks.put("shade", arrays)
+        return answer
 
     ops = {"draw": draw, "interpolate": interpolate, "interpolate_merged": interpolate_merged,
            "light": light}
@@ -515,6 +525,7 @@ class _Balance:
 #: faces drawn), and the app and the benchmarks switch between such frames all the time.
 _FACES: dict = {}
 _PIXELS: dict = {}
+_LIGHT: dict = {}       # (the light factors' split: its own, per number of pixels)
 
 
 def _balance(table: dict, key) -> _Balance:
@@ -857,39 +868,82 @@ def _holds(w, token) -> bool:
             and not w.pending and w.alive())
 
 
-def light_factors(held, P, n, flip, eye, forward, lights, specular, dtype):
+class ShadeSpec(NamedTuple):
+    """What a one-mesh scene's terms and colours depend on besides the light factors: the
+    material, I_a and the shading precision."""
+
+    material: object
+    ambient: tuple
+    dtype: str
+
+
+def shaded_part(factors, spec: ShadeSpec, count: int):
+    """The shading stage's terms at some pixels (``shade.combine``), their colours
+    (``output.compose``) and 8-bit words (``output.pack_rgb8``), and combine's notes: pixel
+    by pixel the numbers the shade stage and the Frame compute from all the factors."""
+    from . import output, shade
+    notes = []
+    terms = shade.combine(factors, spec.material, spec.ambient, count,
+                          np.dtype(spec.dtype).type, notes)
+    lit = output.compose(terms)
+    return terms, lit, output.pack_rgb8(lit), notes
+
+
+def light_factors(held, P, n, flip, eye, forward, lights, specular, dtype, shade=None):
     """``shade.light_factors(P, n, ...)`` at every visible pixel, the worker computing it at
     the pixels it interpolated (``held`` = GBuffer.split: (token, m), it holds pixels m..) from
     the positions and normals it kept — nothing is copied to it but ``flip``, the two-sided
-    flags of its pixels (``n`` here is already flipped). The same arrays as one call."""
-    from . import shade
+    flags of its pixels (``n`` here is already flipped). The same arrays as one call.
+
+    ``shade``: the ``ShadeSpec`` of a one-mesh scene. Each process then also computes the
+    shading stage's terms, colours and 8-bit words at its pixels (the worker in the same
+    request): returns (factors, (spec, joined terms with "composed", notes)) — the terms for
+    ``render._combine`` to take if the material is still that one — else (factors, None)."""
+    from . import shade as shading
     token, m = held
     w = _WORKER
     if not _holds(w, token) or m == 0 or m == len(P) or \
             not _LOCK.acquire(blocking=False):
-        return shade.light_factors(P, n, eye, forward, lights, specular, dtype)
+        return shading.light_factors(P, n, eye, forward, lights, specular, dtype), None
     try:
-        return _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtype)
+        return _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtype,
+                              shade)
     finally:
         _LOCK.release()
 
 
-def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtype):
+def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtype, spec):
     from . import shade
+    # This process lights (and shades) pixels :k, the worker k.. of those it holds (m..):
+    # the split has its own balance (the worker is slower per pixel here).
+    total = len(P)
+    bal = _balance(_LIGHT, (total, spec is not None))
+    k = max(m, min(total - 1, int(round(total * bal.share))))
     try:
         msg = {"op": "light", "token": token, "eye": tuple(float(e) for e in eye),
                "forward": forward, "lights": tuple(lights), "specular": specular,
-               "flip": (w.blocks.put("flip", {"flip": flip[m:]})
-                        if flip is not None and flip[m:].any() else None)}
+               "start": k - m,
+               "flip": (w.blocks.put("flip", {"flip": flip[k:]})
+                        if flip is not None and flip[k:].any() else None),
+               "shade": None if spec is None else tuple(spec)}
         w.send(msg)
+        t_sent = time.perf_counter()
     except (OSError, WorkerError) as exc:
         _failed("the light factors are computed", exc)
-        return shade.light_factors(P, n, eye, forward, lights, specular, dtype)
+        return shade.light_factors(P, n, eye, forward, lights, specular, dtype), None
+    m = k                               # (from here on: this process's share)
     own = shade.light_factors(P[:m], n[:m], eye, forward, lights, specular, dtype)
+    own_shaded = None if spec is None else shaded_part(own, spec, m)    # (while it works)
+    shaded = None
     try:
+        t0 = time.perf_counter()
         a = w.answer()
+        bal.update((t0 - t_sent) * 1e3, m, _since(t_sent, a), total - m, _lag(t0, a))
         theirs = w.blocks.views(a["out"])
         tail = lambda i, k: theirs[f"{k}{i}"]                           # noqa: E731
+        if own_shaded is not None and "shade" in a:
+            shaded = (spec, _joined_shading(own_shaded, w.blocks.views(a["shade"]), spec, m),
+                      own_shaded[3])
     except WorkerError as exc:
         _failed("the light factors are computed", exc)
         rest = shade.light_factors(P[m:], n[m:], eye, forward, lights, specular, dtype)
@@ -901,5 +955,24 @@ def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtyp
             continue
         out.append({k: (np.concatenate([v, tail(i, k)]) if k != "rgb" and v is not None else v)
                     for k, v in f.items()})
+    return out, shaded
+
+
+def _joined_shading(own, theirs, spec, m) -> dict:
+    """The shading stage's terms at every visible pixel, with "composed" (colours, words):
+    this process's first m pixels, then the worker's (copied out of its block)."""
+    from . import shade
+    from .shade import ScaledColor
+    terms, lit, words, _ = own
+    n = m + len(theirs["words"])
+    mat = spec.material
+    amb = shade.ambient(mat.ka, mat.color, spec.ambient).astype(np.dtype(spec.dtype))
+    out = {"ambient": np.broadcast_to(amb, (n, 3))}   # (what combine gives: one colour)
+    for key in ("diffuse", "specular"):
+        out[key] = [None if t is None else
+                    ScaledColor(np.concatenate([t.scale, theirs[f"{key}{i}"]]), t.rgb)
+                    for i, t in enumerate(terms[key])]
+    out["composed"] = (np.concatenate([lit.T, theirs["lit"]], axis=1).T,
+                       np.concatenate([words, theirs["words"]]))
     return out
 

@@ -850,6 +850,10 @@ class SiteGroup:
     flip: np.ndarray | None = None
     front: list | None = None
     back: list | None = None
+    #: (``parallel.ShadeSpec``, the shading stage's terms with "composed", combine's notes):
+    #: computed with the light factors by both processes (one mesh, phong), for ``_combine``
+    #: to take while the material is that one; else None.
+    shaded: tuple | None = None
 
     def view(self, P=None) -> np.ndarray:
         """v for the sites (or for positions ``P``, a block of them)."""
@@ -861,11 +865,13 @@ class SiteGroup:
 
 
 def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dtype,
-              flat_per_pixel, custom, local_viewer, split=False):
+              flat_per_pixel, custom, local_viewer, split=False, shading=None):
     """Stage 6a: choose the shading sites for the mode and compute the per-light geometric
     factors there (everything that does not depend on the material). ``split``: when the
     sites are all the visible pixels and a worker process holds some of them
-    (``GBuffer.split``), it computes the factors there (``parallel.light_factors``)."""
+    (``GBuffer.split``), it computes the factors there (``parallel.light_factors``) — and,
+    given ``shading`` = (material, I_a) of a one-mesh scene, both processes compute the
+    shading stage's terms and colours at their pixels too (``SiteGroup.shaded``)."""
     if mode in ("minimal", "zbuffer"):
         return []
     # v: towards the eye; an orthographic camera has no eye point, so v = -view direction —
@@ -911,8 +917,9 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
         # not VTK flat's face normals.)
         if not custom and split and g.split is not None and mode == "phong" and \
                 isinstance(sel, slice):
-            grp.front = parallel.light_factors(g.split, grp.P, grp.n, flip, camera.eye,
-                                               forward, lights, spec_model, dtype)
+            grp.front, grp.shaded = parallel.light_factors(
+                g.split, grp.P, grp.n, flip, camera.eye, forward, lights, spec_model, dtype,
+                None if shading is None else parallel.ShadeSpec(*shading, np.dtype(dtype).str))
         elif not custom:
             grp.front = shade.light_factors(grp.P, grp.n, camera.eye, forward, lights,
                                             spec_model, dtype)
@@ -941,6 +948,13 @@ def _combine(mode, groups, g: GBuffer, vert, lights, materials, Ia, fns, specula
         return terms, notes
     if not lights:
         notes.append("no lights: only the ambient term")
+    pre = groups[0].shaded if len(groups) == 1 and len(materials) == 1 else None
+    if pre is not None and pre[0] == parallel.ShadeSpec(materials[0], tuple(Ia),
+                                                        np.dtype(dtype).str):
+        # Both processes computed them with the light factors, for this material: joined.
+        return dict(pre[1]), list(dict.fromkeys(
+            notes + pre[2] + ["terms and colours computed with the light factors, each "
+                              "process at its pixels (2 processes)"]))
     for grp in groups:
         mat = materials[int(vert.mesh_of(g.face[grp.sel][0]))]
 
@@ -1170,9 +1184,11 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         flat_per_pixel = vtk
         light_key = (raster_key, mode, spec_model, two_sided, precision, flat_per_pixel, lights,
                      tuple(fns[k] for k in stages.SHADING_STAGES))
+        # (one mesh, phong, two processes: each shades its pixels with the light factors)
+        shading = (materials[0], tuple(scene.ambient)) if len(meshes) == 1 else None
         groups = store.run("lighting", light_key, lambda: _lighting(
             mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom,
-            vtk, split),
+            vtk, split, shading),
             records, lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})
         if mode in ("minimal", "zbuffer"):
             records[-1].skipped = f"{mode} mode is unlit"

@@ -201,6 +201,34 @@ def test_a_frame_that_fails_after_the_early_request_leaves_the_worker_usable(mon
         assert_same_frame(*both(scene, cam, "phong", (160, 128)))
 
 
+def test_the_terms_computed_with_the_light_factors_follow_the_material(big_sphere):
+    """One mesh, phong: both processes shade their pixels with the light factors, and the
+    shade stage joins them — while the material is the one they used. A material change
+    re-runs shade on the cached lighting (here); changing it back, once the shade stage's
+    cache has forgotten it, takes the joined terms again. Every frame is the one-process
+    frame."""
+    import copy
+    from dataclasses import replace
+    scene, cam = big_sphere
+    scenes = [copy.deepcopy(scene) for _ in range(2)]
+    base = scene.meshes[0].material
+    others = (replace(base, ks=0.9, n=12.0), replace(base, kd=0.3))
+    for k, material in enumerate((base, *others, base)):
+        frames = []
+        for s, p in zip(scenes, (1, 2)):
+            s.meshes[0].material = material
+            frames.append(render(s, cam, "phong", (160, 128), conventions="vtk",
+                                 precision="float32", processes=p))
+        assert_same_frame(*frames)
+        joined = "computed with the light factors" in notes(frames[1], "shade")
+        assert joined == (k in (0, 3)), k
+        if k == 3:
+            assert frames[1].stage("shade").skipped is None       # joined again, not cached
+        assert (frames[1]._pixel_words is not None) == joined
+        if k:
+            assert "cached" in str(frames[1].stages[6].skipped)     # lighting reused
+
+
 def test_gouraud_after_phong_with_two_processes(big_sphere):
     """Phong's split G-buffer keeps no barycentric weights (the worker sends none); Gouraud,
     reusing it from the cache, computes them here: the one-process Gouraud frame."""
