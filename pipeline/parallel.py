@@ -664,21 +664,20 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
     R = import_module("pipeline.render")
     nf = len(vert.faces)
     n = len(clip_out.simple)
+    if clip_out.clipped.any():      # pixels of sub-triangles: the readable path, here
+        prefetch = None
     if early is not None and early.w.early is early:
         early.w.early = None        # (taken: its answer is this frame's)
         try:
             return _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull,
                               later_wins_ties, None, nf, n, int(round(n * early.share)),
-                              prefetch if not clip_out.clipped.any() else None, weights,
-                              early)
+                              prefetch, weights, early)
         finally:
             _LOCK.release()
     h = int(round(n * _balance(_FACES, (nf, tuple(size), cull, z_test)).share))
     inputs = {"X": proj.X, "Y": proj.Y, "window_cm": proj.window.T}   # (window: (3, V) rows)
     if n != nf:
         inputs["simple"] = clip_out.simple
-    if clip_out.clipped.any():      # pixels of sub-triangles: the readable path, here
-        prefetch = None
     if prefetch is not None:        # what the worker's interpolation reads (and the world
         inputs["inv_w"] = proj.inv_w    # positions and normals when it does not hold them)
     if not _LOCK.acquire(blocking=False):      # another thread's frame has the worker
@@ -914,24 +913,24 @@ def light_factors(held, P, n, flip, eye, forward, lights, specular, dtype, shade
 
 def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtype, spec):
     from . import shade
-    # This process lights (and shades) pixels :k, the worker k.. of those it holds (m..):
+    # This process lights (and shades) pixels :cut, the worker cut.. of those it holds (m..):
     # the split has its own balance (the worker is slower per pixel here).
     total = len(P)
     bal = _balance(_LIGHT, (total, spec is not None))
-    k = max(m, min(total - 1, int(round(total * bal.share))))
+    cut = max(m, min(total - 1, int(round(total * bal.share))))
     try:
         msg = {"op": "light", "token": token, "eye": tuple(float(e) for e in eye),
                "forward": forward, "lights": tuple(lights), "specular": specular,
-               "start": k - m,
-               "flip": (w.blocks.put("flip", {"flip": flip[k:]})
-                        if flip is not None and flip[k:].any() else None),
+               "start": cut - m,
+               "flip": (w.blocks.put("flip", {"flip": flip[cut:]})
+                        if flip is not None and flip[cut:].any() else None),
                "shade": None if spec is None else tuple(spec)}
         w.send(msg)
         t_sent = time.perf_counter()
     except (OSError, WorkerError) as exc:
         _failed("the light factors are computed", exc)
         return shade.light_factors(P, n, eye, forward, lights, specular, dtype), None
-    m = k                               # (from here on: this process's share)
+    m = cut                             # (from here on: this process's share)
     own = shade.light_factors(P[:m], n[:m], eye, forward, lights, specular, dtype)
     own_shaded = None if spec is None else shaded_part(own, spec, m)    # (while it works)
     shaded = None
@@ -940,14 +939,14 @@ def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtyp
         a = w.answer()
         bal.update((t0 - t_sent) * 1e3, m, _since(t_sent, a), total - m, _lag(t0, a))
         theirs = w.blocks.views(a["out"])
-        tail = lambda i, k: theirs[f"{k}{i}"]                           # noqa: E731
+        tail = lambda i, name: theirs[f"{name}{i}"]                     # noqa: E731
         if own_shaded is not None and "shade" in a:
-            shaded = (spec, _joined_shading(own_shaded, w.blocks.views(a["shade"]), spec, m),
+            shaded = (spec, _joined_shading(own_shaded, w.blocks.views(a["shade"]), m),
                       own_shaded[3])
     except WorkerError as exc:
         _failed("the light factors are computed", exc)
         rest = shade.light_factors(P[m:], n[m:], eye, forward, lights, specular, dtype)
-        tail = lambda i, k: rest[i][k]                                  # noqa: E731
+        tail = lambda i, name: rest[i][name]                            # noqa: E731
     out = []
     for i, f in enumerate(own):
         if f is None:
@@ -958,16 +957,14 @@ def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtyp
     return out, shaded
 
 
-def _joined_shading(own, theirs, spec, m) -> dict:
+def _joined_shading(own, theirs, m) -> dict:
     """The shading stage's terms at every visible pixel, with "composed" (colours, words):
     this process's first m pixels, then the worker's (copied out of its block)."""
-    from . import shade
     from .shade import ScaledColor
     terms, lit, words, _ = own
     n = m + len(theirs["words"])
-    mat = spec.material
-    amb = shade.ambient(mat.ka, mat.color, spec.ambient).astype(np.dtype(spec.dtype))
-    out = {"ambient": np.broadcast_to(amb, (n, 3))}   # (what combine gives: one colour)
+    # combine's ambient is one colour, broadcast: the same over all the pixels (m >= 1)
+    out = {"ambient": np.broadcast_to(terms["ambient"][0], (n, 3))}
     for key in ("diffuse", "specular"):
         out[key] = [None if t is None else
                     ScaledColor(np.concatenate([t.scale, theirs[f"{key}{i}"]]), t.rgb)
