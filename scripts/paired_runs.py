@@ -57,8 +57,10 @@ def main(argv=None) -> int:
     here = Path(__file__).resolve().parent.parent
     with tempfile.TemporaryDirectory() as tmp:
         old = Path(tmp) / "old"
-        subprocess.run(["git", "worktree", "add", "-q", "--detach", str(old), args.old],
-                       cwd=here, check=True)
+        made = subprocess.run(["git", "worktree", "add", "-q", "--detach", str(old), args.old],
+                              cwd=here, capture_output=True, text=True)
+        if made.returncode:
+            ap.error(f"cannot check out {args.old!r}: {made.stderr.strip()}")
         try:
             diffs = []
             for i in range(args.rounds):
