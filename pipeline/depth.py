@@ -61,6 +61,7 @@ class DepthBuffer:
             self.best.fill(EMPTY if z_test else -1)
             if count:
                 self.coverage.fill(0)
+        self.deferred = None    # another share's ``best``, merged when the winners are read
 
     def pack(self, z: np.ndarray, draw_key: np.ndarray) -> np.ndarray:
         """``z`` (N,) float64 window depth in [0, 1] and ``draw_key`` (N,) int64 of fragments ->
@@ -95,6 +96,13 @@ class DepthBuffer:
         (np.minimum if self.z_test else np.maximum)(self.best, best, out=self.best)
         if self.coverage is not None and coverage is not None:
             self.coverage += coverage
+
+    def merge_when_read(self, best: np.ndarray) -> None:
+        """``merge(best, None)`` deferred to ``winners``, which then reads both arrays and
+        writes neither: another process may still be reading this buffer's ``best`` (the
+        worker finds its pixels from both buffers itself, ``pipeline.parallel``). ``best``
+        must not change until then."""
+        self.deferred = best
 
     def tile_max(self, width: int, height: int) -> list:
         """The coarse levels of a hierarchical z-buffer: for tiles of TILE, TILE^2, ... pixels
@@ -163,16 +171,32 @@ class DepthBuffer:
         return out
 
     def winners(self) -> np.ndarray:
-        """(P,) int64 draw key of the visible fragment per pixel, -1 where nothing was drawn."""
-        return winner_keys(self.best, self.key_bits, self.z_test, self.flip)
+        """(P,) int64 draw key of the visible fragment per pixel, -1 where nothing was drawn
+        (merged with the ``merge_when_read`` buffer, if any)."""
+        return winner_keys(self.best, self.key_bits, self.z_test, self.flip, self.deferred)
 
 
-def winner_keys(best: np.ndarray, key_bits: int, z_test: bool, flip: int) -> np.ndarray:
-    """``DepthBuffer.winners`` of a buffer's ``best`` array (another process's included)."""
+def winner_keys(best: np.ndarray, key_bits: int, z_test: bool, flip: int,
+                other: np.ndarray | None = None) -> np.ndarray:
+    """``DepthBuffer.winners`` of a buffer's ``best`` array (another process's included) — of
+    ``best`` merged with ``other`` (another share's, ``DepthBuffer.merge``'s rule) if given.
+    Neither is written: one new array, decoded in place (~3x faster at 512x512 than an
+    ``np.where`` of two temporaries)."""
     if not z_test:
-        return best.copy()
-    mask = np.int64((1 << key_bits) - 1)
-    return np.where(best == EMPTY, -1, (best & mask) ^ flip)
+        return best.copy() if other is None else np.maximum(best, other)
+    merged = best if other is None else np.minimum(best, other)
+    empty = merged == EMPTY
+    keys = np.bitwise_and(merged, np.int64((1 << key_bits) - 1),
+                          out=None if other is None else merged)
+    if flip:
+        keys ^= flip
+    np.putmask(keys, empty, -1)
+    return keys
+
+
+def merged_best(best: np.ndarray, other: np.ndarray, z_test: bool) -> np.ndarray:
+    """A new array: the ``best`` arrays of two shares of one frame merged (``merge``'s rule)."""
+    return (np.minimum if z_test else np.maximum)(best, other)
 
 
 def depth_test_less(z_new: np.ndarray, z_old: np.ndarray) -> np.ndarray:

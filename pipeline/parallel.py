@@ -18,20 +18,22 @@ Rasterize + depth (``rasterize``):
    memory) while this process draws ``simple[:h]`` and the clipped faces' sub-triangles. Each
    share runs exactly the serial code (``render._rasterize_and_resolve``: set-up, pieces, the
    back faces last through hierarchical z against the share's own depth buffer).
-3. This process merges the worker's buffer into its own (``DepthBuffer.merge``: the smaller
-   key wins; the per-face flags are OR-ed) and reads the winners. That is the
-   buffer drawing every fragment in one process gives, because the depth test is
-   order-independent (see depth.py): every buffer of the frame is identical to the serial
-   frame's (tests check it; the coverage is counted only when read, from the merged flags).
+3. This process reads the winners of both buffers merged (``DepthBuffer.merge_when_read``:
+   the smaller key wins; the per-face flags are OR-ed). That is the buffer drawing every
+   fragment in one process gives, because the depth test is order-independent (see
+   depth.py): every buffer of the frame is identical to the serial frame's (tests check it;
+   the coverage is counted only when read, from the merged flags).
    Only the counts that depend on the batching differ: ``chunks``, and
    ``hidden_z_rejected`` (each share's hierarchical z sees only its own depth buffer).
 
 Interpolate (``Split``): the visible pixels (sorted) are cut in two runs; the worker
 interpolates the second while this process interpolates the first, then copies the worker's
-columns in. The worker starts as soon as the depth buffers are merged (this process's buffer
-is in shared memory): it finds its pixels, faces and attributes itself, by the same functions,
-while this process reads its winners (``interpolate_merged``, the "prefetch"). Without that —
-a substituted stage, clipped faces — the pixels and attributes are copied to it.
+columns in. The request goes out as soon as this process has drawn its share, before the
+worker's draw is answered: the worker then starts as soon as its own share is drawn. It merges
+the two depth buffers itself (this process's is in shared memory; neither is written) and
+finds its pixels, faces and attributes, by the same functions, while this process reads its
+winners (``interpolate_merged``, the "prefetch"). Without that — a substituted stage, clipped
+faces — the pixels and attributes are copied to it.
 
 Lighting (``light_factors``): when the shading sites are the visible pixels, the worker
 computes the light factors at the pixels it interpolated, from the positions and normals it
@@ -207,7 +209,7 @@ def _serve(conn) -> None:
     R = import_module("pipeline.render")       # (the package's ``render`` is the function)
     from . import shade
     from .clip import ClipOut, run_clip
-    from .depth import EMPTY, winner_keys
+    from .depth import EMPTY, merged_best, winner_keys
     from .project import Projected, run_project
     from .vertex import VertexOut, clip_coordinates
 
@@ -242,6 +244,7 @@ def _serve(conn) -> None:
         return simple, proj, (int(round(n * early["share"])), n)
 
     def draw(msg):
+        state["depth"] = None       # (its depth buffer is of this frame only once drawn)
         vert = geometry(msg)
         nf = vert.faces.shape[0]
         if msg.get("early") is not None:
@@ -267,6 +270,7 @@ def _serve(conn) -> None:
             vert, clip_out, proj, tuple(msg["size"]), msg["tie_rule"], msg["z_test"],
             msg["cull"], None, False, later_wins_ties=msg["later_wins_ties"],
             share=share, buffers=(out["best"],), resolve=False)
+        state["depth"] = out["best"]
         return {"out": ("depth", shm.name, out_spec), "hidden": hidden, "ms": ms,
                 "share": share, "flags": {k: np.packbits(flags[k]) for k in FLAGS},
                 "counts": {k: counts[k] for k in ("rasterized", "fragments", "chunks")}}
@@ -293,12 +297,16 @@ def _serve(conn) -> None:
                                               msg["weights"])}
 
     def interpolate_merged(msg):
-        """The last visible pixels of the frame just merged into the calling process's depth
-        buffer (``msg["best"]``): this worker finds them itself — the same pixels, faces,
-        rows and attributes as that process computes, by the same functions — so that it
-        starts while that process is still reading its winners."""
+        """The last visible pixels of the frame: this worker finds them itself — the same
+        pixels, faces, rows and attributes as the calling process computes, by the same
+        functions — from that process's depth buffer (``msg["best"]``) merged with its own
+        (drawn by the request before this one), so that it starts as soon as both have
+        drawn. Neither buffer is written (the other process reads them too)."""
         state["pixels"] = None      # (its views may be of a block about to be replaced)
-        best = blocks.views(msg["best"])["best"]
+        own = state.get("depth")
+        if own is None:
+            raise RuntimeError("its own share of the depth buffer was not drawn")
+        best = merged_best(blocks.views(msg["best"])["best"], own, msg["z_test"])
         vert = geometry(msg)
         vert = VertexOut(world=state["world"], normal=state["normal"], clip=None,
                          faces=vert.faces,
@@ -486,7 +494,12 @@ class Worker:
         process rewrites the blocks that request reads, or sends another)."""
         if self.prefetch is not None or self.early is not None:
             self.early = None
-            self.answer()
+            try:
+                self.answer()
+            except WorkerError:
+                if self.pending:    # no answer (it died, or is silent): the caller finds out
+                    raise
+                # (an error answer to a request nobody wants any more: dropped with it)
 
 
 _MAIN_BLOCKS = _Blocks()
@@ -721,23 +734,45 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
     t_sent = time.perf_counter() if early is None else early.t_sent
 
     def join(buf, flags, counts):
-        """Merge the worker's share into this process's depth buffer, flags and counts."""
+        """Send the worker the interpolation of its pixels (``prefetch``: it merges the two
+        depth buffers itself, and starts as soon as its own share is drawn), then merge its
+        share into this process's depth buffer (when the winners are read: the worker reads
+        this one meanwhile), flags and counts."""
         t0 = time.perf_counter()
+        interp = None
+        if prefetch is not None:
+            token, share = next(_TOKENS), _balance(_PIXELS, (nf, tuple(size))).share
+            try:
+                w.send({"op": "interpolate_merged", "inputs": inputs_ref, "best": best_ref,
+                        "key_bits": buf.key_bits, "flip": buf.flip, "z_test": buf.z_test,
+                        "share": share, "dtype": np.dtype(prefetch).str, "size": size,
+                        "token": token, "weights": weights})
+                interp = (token, share, np.dtype(prefetch).str, time.perf_counter(), weights)
+            except (OSError, WorkerError):  # then the interpolation asks the worker itself
+                pass
         try:
-            a = w.answer()
+            try:
+                a = w.answer()
+            finally:
+                if interp is not None and not w.pending:
+                    # The draw was answered (well or not): the interpolation request is still
+                    # out, for the interpolation stage to take — or for the next request to
+                    # take and drop.
+                    w.pending, w.prefetch = True, interp
             if tuple(a["share"]) != (h, n):     # (projected there: it must agree)
                 raise WorkerError(f"the worker drew faces {tuple(a['share'])} of the "
                                   f"unclipped ones, this process expected {(h, n)}")
             _balance(_FACES, (nf, tuple(size), cull, z_test)).update(
                 (t0 - t_sent) * 1e3, h, _since(t_sent, a), n - h, _lag(t0, a))
-            out = w.blocks.views(a["out"])
-            buf.merge(out["best"], None)
+            buf.merge_when_read(w.blocks.views(a["out"])["best"])
             for k in FLAGS:
                 flags[k] |= np.unpackbits(a["flags"][k], count=nf).view(bool)
             for k, value in a["counts"].items():
                 counts[k] += value
             hidden = a["hidden"]
             counts["worker_ms"] = a["worker_ms"]
+            if interp is not None:
+                sent.append(interp)
         except WorkerError as exc:
             _failed("its share of the faces is drawn", exc)
             best = np.empty_like(buf.best)
@@ -745,25 +780,15 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
                 vert, clip_out, proj, size, tie_rule, z_test, cull, None, False,
                 later_wins_ties=later_wins_ties, share=(h, n), buffers=(best,),
                 resolve=False)
-            buf.merge(best, None)
+            # (not into this process's buffer, which the worker may be reading for the
+            # interpolation whose answer will be dropped)
+            buf.merge_when_read(best)
             for k in FLAGS:
                 flags[k] |= f2[k]
             for k in ("rasterized", "fragments", "chunks"):
                 counts[k] += c2[k]
         counts["join_ms"] = (time.perf_counter() - t0) * 1e3
         counts["worker_faces"] = n - h
-        if prefetch is not None and "worker_ms" in counts:
-            token, share = next(_TOKENS), _balance(_PIXELS, (nf, tuple(size))).share
-            try:
-                w.send({"op": "interpolate_merged", "inputs": inputs_ref, "best": best_ref,
-                        "key_bits": buf.key_bits, "flip": buf.flip, "z_test": buf.z_test,
-                        "share": share, "dtype": np.dtype(prefetch).str, "size": size,
-                        "token": token, "weights": weights})
-                w.prefetch = (token, share, np.dtype(prefetch).str, time.perf_counter(),
-                              weights)
-                sent.append(w.prefetch)
-            except (OSError, WorkerError):  # then the interpolation asks the worker itself
-                pass
         return hidden
 
     sent = []

@@ -131,6 +131,9 @@ class RasterOut:
     #: (token, share, dtype, time sent) when a worker process is already interpolating the
     #: last visible pixels of this frame (``pipeline.parallel``), else None.
     prefetch: tuple | None = None
+    #: (H*W,) bool ``winner >= 0``: the pixels something was drawn at (computed once: the
+    #: covered count, the visible pixels and their rows all read it).
+    visible: np.ndarray | None = None
 
     @property
     def coverage(self) -> np.ndarray:
@@ -407,12 +410,14 @@ def _rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull, f
     counts["culled"] = int(np.count_nonzero(flags["culled"]))
     counts["degenerate"] = int(np.count_nonzero(flags["degenerate"]))
     counts["no_pixel_centre"] = int(np.count_nonzero(flags["outside"]))
-    counts["covered_pixels"] = int(np.count_nonzero(winner >= 0))
+    visible = winner >= 0
+    counts["covered_pixels"] = int(np.count_nonzero(visible))
     counts["readable_path"] = readable
     counts["hidden_z_rejected"] = sum(hidden_parts)
     return RasterOut(winner, coverage, flags, subs, counts, ms,
                      None if coverage is not None else
-                     partial(count_coverage, vert, clip_out, proj, size, tie_rule, cull, flags))
+                     partial(count_coverage, vert, clip_out, proj, size, tie_rule, cull, flags),
+                     visible=visible)
 
 
 def count_coverage(vert, clip_out, proj, size, tie_rule, cull, flags) -> np.ndarray:
@@ -553,7 +558,7 @@ def _interpolate(raster: RasterOut, vert, proj, size, fns, dtype=np.float64,
     shading precision), and the readable ``_interpolate_per_pixel`` — used when
     ``perspective_barycentrics`` is substituted, so that the student's function decides every
     pixel, and by the fast path for what shading does not need (barycentrics, depth)."""
-    pix = np.flatnonzero(raster.winner >= 0)
+    pix = np.flatnonzero(raster.winner >= 0 if raster.visible is None else raster.visible)
     custom = fns["perspective_barycentrics"] is not stages.DEFAULTS["perspective_barycentrics"]
     if custom:
         return _interpolate_per_pixel(raster, vert, proj, size, fns, pix)
@@ -715,12 +720,13 @@ def interpolate_pixels(vert, attrs: dict, pix, face, top_row, size, position, no
         block(sl)
 
 
-def pixel_rows(winner: np.ndarray, size) -> np.ndarray:
-    """(P,) int32 top-down row of each visible pixel, in ``flatnonzero(winner >= 0)`` order:
-    from the number of visible pixels per row (an int64 division per pixel costs more).
-    int32: these are (P,) arrays at the frame's peak."""
+def pixel_rows(visible: np.ndarray, size) -> np.ndarray:
+    """(P,) int32 top-down row of each visible pixel, in ``flatnonzero(visible)`` order
+    (``visible`` (H*W,) bool: ``RasterOut.visible``): from the number of visible pixels per
+    row (an int64 division per pixel costs more). int32: these are (P,) arrays at the frame's
+    peak."""
     width, height = size
-    per_row = np.count_nonzero((winner >= 0).reshape(height, width), axis=1)
+    per_row = np.count_nonzero(visible.reshape(height, width), axis=1)
     return np.repeat(np.arange(height, dtype=np.int32), per_row)
 
 
@@ -778,7 +784,8 @@ def _fast_arrays(raster, vert, proj, size, fns, pix, face, dtype, surface, weigh
     wanted = (position, normal, w)
     # (Gathered only when some face is clipped: 0.2 ms per 512x512 frame otherwise.)
     clipped_px = raster.flags["clipped"].take(face) if raster.flags["clipped"].any() else None
-    top_row = pixel_rows(raster.winner, size)
+    top_row = pixel_rows(raster.winner >= 0 if raster.visible is None else raster.visible,
+                         size)
     attrs = interpolation_inputs(vert, proj, dtype)
     if clipped_px is None or not clipped_px.any():
         m = n if split is None else split.start(attrs, pix, face, top_row, weights)

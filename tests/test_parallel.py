@@ -162,6 +162,41 @@ def test_an_early_request_the_worker_read_otherwise_is_drawn_here(monkeypatch, b
     assert_same_frame(serial, split)
 
 
+def test_a_draw_the_worker_fails_drops_the_interpolation_sent_after_it(monkeypatch,
+                                                                       big_sphere):
+    """The interpolation request goes out before the worker's draw is answered. When that
+    draw raises in the worker, its depth buffer is not of this frame: the queued request
+    fails there and its answer is dropped; this process draws and interpolates that share
+    (a warning, the same frame), and the worker serves the next frame."""
+    scene, cam = big_sphere
+    serial = render(scene, cam, "phong", (160, 128), cache=False)
+    send = parallel.Worker.send
+    ops = []
+
+    def bad_draw(self, msg, vert=None, **kw):
+        ops.append(msg["op"])
+        if msg["op"] == "draw":
+            msg = dict(msg, tie_rule="no such rule")      # raises in the worker's draw
+        send(self, msg, vert, **kw)
+
+    monkeypatch.setattr(parallel.Worker, "send", bad_draw)
+    with pytest.warns(RuntimeWarning, match="(?s)no such rule.*drawn in this process") as got:
+        split = render(scene, cam, "phong", (160, 128), cache=False, processes=2)
+    assert len(got) == 1                # (the dropped answer's own error is not reported)
+    assert ops[:2] == ["draw", "interpolate_merged"]
+    assert "split between 2 processes" in notes(split, "interpolate")   # (asked again)
+    assert_same_frame(serial, split)
+    monkeypatch.setattr(parallel.Worker, "send", send)
+    w = parallel.worker()
+    assert w.alive()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        again = render(scene, cam, "phong", (160, 128), cache=False, processes=2)
+    assert parallel.worker() is w
+    assert "split between 2 processes" in notes(again, "interpolate")
+    assert_same_frame(serial, again)
+
+
 def test_a_frame_that_fails_after_the_early_request_leaves_the_worker_usable(monkeypatch,
                                                                            big_sphere):
     """The vertex stage raises after the faces went to the worker: the error reaches the

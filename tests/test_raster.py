@@ -471,3 +471,34 @@ def test_outcodes_equal_the_plane_form():
             expect = ((points @ planes.T < 0) * (1 << np.arange(6))).sum(axis=1)
             np.testing.assert_array_equal(code, expect)
     assert not outcodes(inside)[0].any() and outcodes(outside)[0][7] == 8
+
+
+@pytest.mark.parametrize("z_test, later_wins", [(True, False), (True, True), (False, False)])
+def test_two_shares_merged_give_the_one_buffer(z_test, later_wins):
+    """The fragments of a frame split in two shares, each into its own DepthBuffer, then
+    merged — eagerly (``merge``) or when the winners are read (``merge_when_read``, which
+    writes neither array) — give the winners of one buffer that took them all: equal depths
+    (ties) and empty pixels included."""
+    from pipeline.depth import DepthBuffer
+    rng = np.random.default_rng(7)
+    n_pix, key_bits = 400, 12
+    pix = rng.integers(0, n_pix - 50, 3000)         # the last 50 pixels stay empty
+    z = rng.integers(0, 40, 3000) / 40.0            # few distinct depths: many ties
+    key = rng.permutation(3000).astype(np.int64)    # draw keys (distinct)
+    mine = rng.random(3000) < 0.5
+
+    def buffer(sel):
+        b = DepthBuffer(n_pix, key_bits, z_test, later_wins, count=False)
+        b.add_packed(pix[sel], b.pack(z[sel], key[sel]))
+        return b
+
+    one = buffer(np.ones(3000, bool)).winners()
+    a, b = buffer(mine), buffer(~mine)
+    a_best, b_best = a.best.copy(), b.best.copy()
+    a.merge_when_read(b.best)
+    assert np.array_equal(a.winners(), one)
+    assert np.array_equal(a.best, a_best) and np.array_equal(b.best, b_best)
+    a.deferred = None
+    a.merge(b.best, None)
+    assert np.array_equal(a.winners(), one)
+    assert (one[-50:] == -1).all() and (one[:-50] >= 0).any()
