@@ -232,8 +232,13 @@ class Frame:
             bg = output.to_rgb8(self.background).astype(np.uint32)
             img = np.full(self.width * self.height, bg[0] | bg[1] << 8 | bg[2] << 16,
                           dtype="<u4")
-            img[self._g.pix] = (output.pack_rgb8(self._pixel_color)
-                                if self._pixel_words is None else self._pixel_words)
+            # (The visible mask, whose True entries are the pixels ``pix`` in order, scatters
+            # ~1.4x faster than the index array.)
+            vis = self._raster.visible
+            at = vis if vis is not None and len(self._g.pix) == \
+                self._raster.counts.get("covered_pixels") else self._g.pix
+            img[at] = (output.pack_rgb8(self._pixel_color)
+                       if self._pixel_words is None else self._pixel_words)
             return img.view(np.uint8).reshape(self.height, self.width, 4)[..., :3]
         return self._lazy("rgb8", make)
 

@@ -944,14 +944,14 @@ def _combine(mode, groups, g: GBuffer, vert, lights, materials, Ia, fns, specula
     (P, 3) or None (not computed = exactly 0), and "unlit" (P, 3) for the unlit modes."""
     notes: list[str] = []
     npix = len(g.pix)
-    terms = {"ambient": np.zeros((npix, 3), dtype=dtype),
-             "diffuse": [None] * len(lights), "specular": [None] * len(lights)}
+    terms = {"ambient": None, "diffuse": [None] * len(lights), "specular": [None] * len(lights)}
     if mode in ("minimal", "zbuffer"):
         notes.append(f"{mode}: unlit, no lighting computed (colour = "
                      f"{'one colour per face' if unlit == 'face' else 'material colour'})")
         base = (output.face_palette(g.face) if unlit == "face" else
                 np.array([m.color for m in materials])[vert.mesh_of(g.face)])
         terms["unlit"] = base.astype(dtype)
+        terms["ambient"] = np.zeros((npix, 3), dtype=dtype)
         return terms, notes
     if not lights:
         notes.append("no lights: only the ambient term")
@@ -962,6 +962,8 @@ def _combine(mode, groups, g: GBuffer, vert, lights, materials, Ia, fns, specula
         return dict(pre[1]), list(dict.fromkeys(
             notes + pre[2] + ["terms and colours computed with the light factors, each "
                               "process at its pixels (2 processes)"]))
+    # (allocated only here: 0.2 ms per 512x512 frame that the joined terms do not need)
+    terms["ambient"] = np.zeros((npix, 3), dtype=dtype)
     for grp in groups:
         mat = materials[int(vert.mesh_of(g.face[grp.sel][0]))]
 
@@ -1193,6 +1195,7 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
                      tuple(fns[k] for k in stages.SHADING_STAGES))
         # (one mesh, phong, two processes: each shades its pixels with the light factors)
         shading = (materials[0], tuple(scene.ambient)) if len(meshes) == 1 else None
+
         groups = store.run("lighting", light_key, lambda: _lighting(
             mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom,
             vtk, split, shading),
