@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from functools import partial
+
 import numpy as np
 
 from . import output
@@ -113,12 +115,16 @@ class Frame:
         self._pixel_terms = terms
         self._memo = {}
         n = len(terms["diffuse"])
-        builders = {"ambient": lambda: self._image(terms["ambient"]),
-                    "diffuse": lambda: self._image(_sum(terms["diffuse"], len(g.pix))),
-                    "specular": lambda: self._image(_sum(terms["specular"], len(g.pix)))}
+        # (The builders do not refer to the frame: a frame without reference cycles is freed
+        # as soon as it is dropped, and with it the shared memory its arrays may be views of
+        # — ``pipeline.parallel``'s pool.)
+        image = partial(_scatter, size, g.pix)
+        builders = {"ambient": lambda: image(terms["ambient"]),
+                    "diffuse": lambda: image(_sum(terms["diffuse"], len(g.pix))),
+                    "specular": lambda: image(_sum(terms["specular"], len(g.pix)))}
         for i in range(n):
-            builders[f"diffuse[{i}]"] = (lambda i=i: self._image(terms["diffuse"][i]))
-            builders[f"specular[{i}]"] = (lambda i=i: self._image(terms["specular"][i]))
+            builders[f"diffuse[{i}]"] = (lambda i=i: image(terms["diffuse"][i]))
+            builders[f"specular[{i}]"] = (lambda i=i: image(terms["specular"][i]))
         self.terms = LazyTerms(builders)
         # The colour is always needed: compose it now, on visible pixels only — unless the
         # shading stage brought it, composed by the same function in both processes, with
@@ -133,15 +139,7 @@ class Frame:
     def _image(self, values, background=0.0):
         """Scatter per-visible-pixel values (P, ...) into a top-down (H, W, ...) float64 image.
         ``values`` None means a term that was not computed: exactly 0, shape (H, W, 3)."""
-        if values is None:
-            return np.zeros((self.height, self.width, 3))
-        values = np.asarray(values)
-        tail = values.shape[1:]
-        img = np.empty((self.width * self.height,) + tail, dtype=np.float64)
-        img[...] = background
-        if len(values):
-            img[self._g.pix] = values
-        return img.reshape((self.height, self.width) + tail)
+        return _scatter(self.size, self._g.pix, values, background)
 
     def _lazy(self, name, make):
         if name not in self._memo:
@@ -262,6 +260,20 @@ class Frame:
     def __repr__(self):
         return (f"Frame({self.mode}, {self.width}x{self.height}, "
                 f"{len(self._g.pix)} visible pixels)")
+
+
+def _scatter(size, pix, values, background=0.0):
+    """``Frame._image``: ``values`` (P, ...) at the visible pixels ``pix`` of a (W, H) image."""
+    width, height = size
+    if values is None:
+        return np.zeros((height, width, 3))
+    values = np.asarray(values)
+    tail = values.shape[1:]
+    img = np.empty((width * height,) + tail, dtype=np.float64)
+    img[...] = background
+    if len(values):
+        img[pix] = values
+    return img.reshape((height, width) + tail)
 
 
 def _sum(parts, count):

@@ -37,7 +37,11 @@ faces — the pixels and attributes are copied to it.
 
 Lighting (``light_factors``): when the shading sites are the visible pixels, the worker
 computes the light factors at the pixels it interpolated, from the positions and normals it
-kept (only the two-sided flip flags are sent), while this process does the others.
+kept (only the two-sided flip flags are sent), while this process does the others — for one
+mesh, the shading stage's terms, colours and 8-bit words too. Both write their rows straight
+into one block of this process's shared memory (``_Pool``), whose arrays are the results: no
+copy of the worker's rows, no join after its answer. The block returns to the pool when the
+frame's last array goes; while a frame is kept (a stage cache), its block is not reused.
 
 Failures never reach the frame: if the worker raises, dies or does not answer within
 ``TIMEOUT`` seconds, its share is done in this process and a warning says why; a worker that
@@ -48,6 +52,7 @@ starts on first use (~1 s, once per process) and stops with the main process.
 from __future__ import annotations
 
 import atexit
+import collections
 import itertools
 import os
 import sys
@@ -55,6 +60,7 @@ import threading
 import time
 import traceback
 import warnings
+import weakref
 from importlib import import_module
 from multiprocessing import get_context, shared_memory
 from typing import NamedTuple
@@ -119,23 +125,15 @@ class _Blocks:
         return key, shm.name, spec
 
     def block(self, key: str, nbytes: int) -> shared_memory.SharedMemory:
-        """Block ``key`` of at least ``nbytes``. WorkerError if the shared-memory file system
-        lacks the room: its pages are only allocated when written, and a write that finds
-        /dev/shm full kills the process (SIGBUS) instead of raising (containers often give
-        /dev/shm 64 MB)."""
+        """Block ``key`` of at least ``nbytes`` (``_new_block``: WorkerError if /dev/shm
+        lacks the room)."""
         shm = self.blocks.get(key)
         if shm is None or shm.size < nbytes:
             if shm is not None:
                 _close(shm)
                 shm.unlink()
                 del self.blocks[key]
-            size = max(nbytes, 1 << 20)
-            if os.path.isdir("/dev/shm"):
-                st = os.statvfs("/dev/shm")
-                if size > st.f_bavail * st.f_frsize // 2:
-                    raise WorkerError(f"/dev/shm has {st.f_bavail * st.f_frsize >> 20} MB "
-                                      f"free, too little for a {size >> 20} MB block")
-            shm = shared_memory.SharedMemory(create=True, size=size)
+            shm = _new_block(nbytes)
             self.blocks[key] = shm
         return shm
 
@@ -176,6 +174,20 @@ class _Blocks:
         self.blocks.clear()
 
 
+def _new_block(nbytes: int) -> shared_memory.SharedMemory:
+    """A new block of at least ``nbytes`` (1 MB or more). WorkerError if the shared-memory
+    file system lacks the room: its pages are only allocated when written, and a write that
+    finds /dev/shm full kills the process (SIGBUS) instead of raising (containers often give
+    /dev/shm 64 MB)."""
+    size = max(nbytes, 1 << 20)
+    if os.path.isdir("/dev/shm"):
+        st = os.statvfs("/dev/shm")
+        if size > st.f_bavail * st.f_frsize // 2:
+            raise WorkerError(f"/dev/shm has {st.f_bavail * st.f_frsize >> 20} MB "
+                              f"free, too little for a {size >> 20} MB block")
+    return shared_memory.SharedMemory(create=True, size=size)
+
+
 def _close(shm) -> None:
     """Unmap a block. Only when no array views it: NumPy does not pin the buffer of an array
     made on a memoryview, so unmapping under a live view does not raise — the next access
@@ -184,6 +196,73 @@ def _close(shm) -> None:
         shm.close()
     except BufferError:     # a view is still alive somewhere: the mapping goes at exit
         pass
+
+
+class _Pool:
+    """Blocks of this process's shared memory whose arrays are handed out as results: the
+    joined light factors, terms and colours of a frame, whose rows the worker writes straight
+    into (``light_factors``) — nothing copied out of its blocks. A block goes back to the pool
+    when the last array made from it is garbage (``weakref.finalize`` on the array all the
+    others are views of): in a run of frames, the same two blocks take turns (a new block
+    faults its pages in again)."""
+
+    KEEP = 4                            # free blocks kept; more are unlinked
+    #: Bytes of blocks in use (arrays alive: a stage cache keeps a frame's) beyond which
+    #: ``take`` declines, and the results are joined in this process's own memory instead.
+    IN_USE = 96 << 20
+
+    def __init__(self):
+        self.free = collections.deque()     # (append and popleft are thread-safe)
+        self.made: list = []
+
+    def take(self, nbytes: int):
+        """(block, holder): a free block of at least ``nbytes`` and a (nbytes,) uint8 array on
+        it to make the result arrays from (views of ``holder`` keep it alive) — or None when
+        the blocks in use already hold ``IN_USE`` bytes, or /dev/shm lacks the room."""
+        free = {id(b) for b in self.free}
+        if sum(b.size for b in self.made if id(b) not in free) + nbytes > self.IN_USE:
+            return None
+        shm = None
+        for _ in range(len(self.free)):
+            cand = self.free.popleft()
+            if cand.size >= nbytes:
+                shm = cand
+                break
+            self.free.append(cand)
+        while len(self.free) >= self.KEEP:      # (too small for this frame, or too many)
+            self._drop(self.free.popleft())
+        if shm is None:
+            try:
+                shm = _new_block(nbytes + nbytes // 4)      # (room to grow a little)
+            except WorkerError:
+                return None
+            self.made.append(shm)
+        holder = np.ndarray((nbytes,), np.uint8, buffer=shm.buf)
+        weakref.finalize(holder, self.free.append, shm)
+        return shm, holder
+
+    def _drop(self, shm) -> None:
+        _close(shm)
+        try:
+            shm.unlink()
+        except FileNotFoundError:
+            pass
+        self.made.remove(shm)
+
+    def close(self) -> None:
+        for shm in list(self.made):
+            self._drop(shm)
+        self.free.clear()
+
+
+def _pool_views(holder, spec) -> dict:
+    """The arrays of a pool block (``_layout`` spec), as views of its holder."""
+    out = {}
+    for name, (off, shape, dt) in spec.items():
+        dt = np.dtype(dt)
+        size = int(np.prod(shape, dtype=np.int64)) * dt.itemsize
+        out[name] = holder[off:off + size].view(dt).reshape(shape)
+    return out
 
 
 # -- the worker process ---------------------------------------------------------------------------
@@ -342,26 +421,40 @@ def _serve(conn) -> None:
             raise RuntimeError(f"the worker no longer holds {kind} {token}")
         return state[kind][1:]
 
+    into_blocks: collections.OrderedDict = collections.OrderedDict()
+
+    def into(ref) -> dict:
+        """The arrays of the calling process's pool block ``ref`` = (name, spec), attached
+        once (its pool's few blocks take turns: the 4 most recent stay attached)."""
+        name, spec = ref
+        shm = into_blocks.pop(name, None) or shared_memory.SharedMemory(name=name)
+        into_blocks[name] = shm
+        while len(into_blocks) > 4:
+            _close(into_blocks.popitem(last=False)[1])
+        return _views(shm.buf, spec)
+
     def light(msg):
         """light_factors at this worker's pixels (its share of the last interpolation), from
-        the ``start``-th on."""
+        the ``start``-th on — and with ``shade`` the terms and colours there (one mesh) —
+        written into the calling process's joined arrays (``into``) from row ``at`` on."""
         P, n = held("pixels", msg["token"])
         P, n = P[:, msg["start"]:], n[:, msg["start"]:]
         if msg["flip"] is not None:          # two-sided lighting: back-facing pixels use -n
             n = n * np.where(blocks.views(msg["flip"])["flip"], -1, 1).astype(n.dtype)
         factors = shade.light_factors(P.T, n.T, msg["eye"], msg["forward"], msg["lights"],
                                       msg["specular"], P.dtype.type)
-        arrays = {f"{k}{i}": f[k] for i, f in enumerate(factors) if f is not None
-                  for k in ("nl", "log_base", "att") if f[k] is not None}
-        answer = {"out": blocks.put("light", arrays)}
-        if msg.get("shade") is not None:    # and the terms and colours there (one mesh)
-            terms, lit, words, _ = shaded_part(factors, ShadeSpec(*msg["shade"]), len(P.T))
-            arrays = {"lit": lit.T, "words": words}
-            for key in ("diffuse", "specular"):
-                arrays.update({f"{key}{i}": t.scale for i, t in enumerate(terms[key])
-                               if t is not None})
-            answer["shade"] = blocks.put("shade", arrays)
-        return answer
+        shaded = (None if msg.get("shade") is None else
+                  shaded_part(factors, ShadeSpec(*msg["shade"]), len(P.T)))
+        if msg["into"] is not None:
+            return {"wrote": _write_part(into(msg["into"]), factors, shaded,
+                                         slice(msg["at"], None))}
+        # (its pool full, the caller copies the rows out of this worker's block)
+        nbytes = max(off + int(np.prod(shape)) * np.dtype(dt).itemsize
+                     for off, shape, dt in msg["layout"].values())
+        shm = blocks.block("light", nbytes)
+        return {"wrote": _write_part(_views(shm.buf, msg["layout"]), factors, shaded,
+                                     slice(msg["at"], None)),
+                "out": ("light", shm.name, msg["layout"])}
 
     ops = {"draw": draw, "interpolate": interpolate, "interpolate_merged": interpolate_merged,
            "light": light}
@@ -383,6 +476,8 @@ def _serve(conn) -> None:
         pass
     finally:
         blocks.close()
+        for shm in into_blocks.values():
+            _close(shm)
 
 
 class Worker:
@@ -503,6 +598,7 @@ class Worker:
 
 
 _MAIN_BLOCKS = _Blocks()
+_POOL = _Pool()
 _WORKER: Worker | None = None
 #: Held while one frame's request is out (a request and its answer must not interleave with
 #: another thread's). A thread that finds it taken does its work in its own process.
@@ -595,6 +691,7 @@ def stop() -> None:
 def _at_exit() -> None:
     stop()
     _MAIN_BLOCKS.close()
+    _POOL.close()
 
 
 atexit.register(_at_exit)
@@ -944,12 +1041,22 @@ def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtyp
     bal = _balance(_LIGHT, (total, spec is not None))
     cut = max(m, min(total - 1, int(round(total * bal.share))))
     try:
+        # The joined results, in a block of this process's pool: the worker writes its rows
+        # cut.. there, this process its rows :cut (nothing is copied out of the worker's).
+        layout, nbytes = _light_layout(len(lights), total, dtype, spec is not None)
+        taken = _POOL.take(nbytes)
+        if taken is not None:
+            views = _pool_views(taken[1], layout)
+        else:   # (the pool is full: joined here, the worker's rows copied out of its block)
+            views = _pool_views(np.empty(nbytes, np.uint8), layout)
         msg = {"op": "light", "token": token, "eye": tuple(float(e) for e in eye),
                "forward": forward, "lights": tuple(lights), "specular": specular,
                "start": cut - m,
                "flip": (w.blocks.put("flip", {"flip": flip[cut:]})
                         if flip is not None and flip[cut:].any() else None),
-               "shade": None if spec is None else tuple(spec)}
+               "shade": None if spec is None else tuple(spec),
+               "into": None if taken is None else (taken[0].name, layout), "layout": layout,
+               "at": cut}
         w.send(msg)
         t_sent = time.perf_counter()
     except (OSError, WorkerError) as exc:
@@ -958,43 +1065,73 @@ def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtyp
     m = cut                             # (from here on: this process's share)
     own = shade.light_factors(P[:m], n[:m], eye, forward, lights, specular, dtype)
     own_shaded = None if spec is None else shaded_part(own, spec, m)    # (while it works)
-    shaded = None
+    mine = _write_part(views, own, own_shaded, slice(0, m))
     try:
         t0 = time.perf_counter()
         a = w.answer()
         bal.update((t0 - t_sent) * 1e3, m, _since(t_sent, a), total - m, _lag(t0, a))
-        theirs = w.blocks.views(a["out"])
-        tail = lambda i, name: theirs[f"{name}{i}"]                     # noqa: E731
-        if own_shaded is not None and "shade" in a:
-            shaded = (spec, _joined_shading(own_shaded, w.blocks.views(a["shade"]), m),
-                      own_shaded[3])
+        if a["wrote"] != mine:
+            raise WorkerError(f"the worker wrote {a['wrote']}, this process {mine}")
+        if taken is None:
+            theirs = w.blocks.views(a["out"])
+            for name in mine:
+                views[name][..., m:] = theirs[name][..., m:]
     except WorkerError as exc:
         _failed("the light factors are computed", exc)
         rest = shade.light_factors(P[m:], n[m:], eye, forward, lights, specular, dtype)
-        tail = lambda i, name: rest[i][name]                            # noqa: E731
-    out = []
-    for i, f in enumerate(own):
-        if f is None:
-            out.append(None)
-            continue
-        out.append({k: (np.concatenate([v, tail(i, k)]) if k != "rgb" and v is not None else v)
-                    for k, v in f.items()})
-    return out, shaded
-
-
-def _joined_shading(own, theirs, m) -> dict:
-    """The shading stage's terms at every visible pixel, with "composed" (colours, words):
-    this process's first m pixels, then the worker's (copied out of its block)."""
-    from .shade import ScaledColor
-    terms, lit, words, _ = own
-    n = m + len(theirs["words"])
+        _write_part(views, rest, None if spec is None else shaded_part(rest, spec, total - m),
+                    slice(m, total))
+    factors = [None if f is None else
+               {k: (views[f"{k}{i}"] if k in _FACTOR_KEYS and v is not None else v)
+                for k, v in f.items()} for i, f in enumerate(own)]
+    if own_shaded is None:
+        return factors, None
+    terms, _, _, notes = own_shaded
     # combine's ambient is one colour, broadcast: the same over all the pixels (m >= 1)
-    out = {"ambient": np.broadcast_to(terms["ambient"][0], (n, 3))}
+    joined = {"ambient": np.broadcast_to(terms["ambient"][0], (total, 3))}
     for key in ("diffuse", "specular"):
-        out[key] = [None if t is None else
-                    ScaledColor(np.concatenate([t.scale, theirs[f"{key}{i}"]]), t.rgb)
-                    for i, t in enumerate(terms[key])]
-    out["composed"] = (np.concatenate([lit.T, theirs["lit"]], axis=1).T,
-                       np.concatenate([words, theirs["words"]]))
-    return out
+        joined[key] = [None if t is None else shade.ScaledColor(views[f"{key}{i}"], t.rgb)
+                       for i, t in enumerate(terms[key])]
+    joined["composed"] = (views["lit"].T, views["words"])
+    return factors, (spec, joined, notes)
 
+
+#: The per-pixel arrays of one light's ``shade.light_factors`` (the rest are per light).
+_FACTOR_KEYS = ("nl", "log_base", "att")
+
+
+def _light_layout(n_lights: int, total: int, dtype, shaded: bool):
+    """``_layout`` of the joined lighting results of ``total`` pixels: every per-pixel
+    factor of every light (those a frame does not have — a light of intensity 0, no
+    attenuation — are not written), and with ``shaded`` each light's diffuse and specular
+    scale, the colours (3, total) and the 8-bit words."""
+    arrays = {}
+    for i in range(n_lights):
+        for k in _FACTOR_KEYS + (("diffuse", "specular") if shaded else ()):
+            arrays[f"{k}{i}"] = ((total,), dtype)
+    if shaded:
+        arrays["lit"] = ((3, total), dtype)
+        arrays["words"] = ((total,), "<u4")
+    return _layout(arrays)
+
+
+def _write_part(views, factors, shaded, rows: slice) -> list:
+    """Write one process's light factors (and ``shaded_part``) for pixels ``rows`` into the
+    joined arrays ``views``; returns the names written (both processes write the same)."""
+    names = []
+    for i, f in enumerate(factors):
+        for k in _FACTOR_KEYS:
+            if f is not None and f[k] is not None:
+                views[f"{k}{i}"][rows] = f[k]
+                names.append(f"{k}{i}")
+    if shaded is not None:
+        terms, lit, words, _ = shaded
+        for key in ("diffuse", "specular"):
+            for i, t in enumerate(terms[key]):
+                if t is not None:
+                    views[f"{key}{i}"][rows] = t.scale
+                    names.append(f"{key}{i}")
+        views["lit"][:, rows] = lit.T
+        views["words"][rows] = words
+        names += ["lit", "words"]
+    return names

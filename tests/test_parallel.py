@@ -197,6 +197,46 @@ def test_a_draw_the_worker_fails_drops_the_interpolation_sent_after_it(monkeypat
     assert_same_frame(serial, again)
 
 
+def test_joined_results_in_shared_memory_outlive_later_frames(big_sphere):
+    """Both processes write their pixels' light factors, terms and colours into one block of
+    this process's shared memory (``parallel._Pool``): a frame that is kept keeps its block —
+    later frames, lit otherwise, never write into it — and the blocks of dropped frames are
+    reused (no reference cycles keep a frame alive)."""
+    import gc
+    scene, cam = big_sphere
+    kw = dict(cache=False, processes=2, conventions="vtk", precision="float32")
+    kept = render(scene, cam, "phong", (160, 128), **kw)
+    want = {"rgb8": kept.rgb8().copy(), "color": kept.color.copy(),
+            "diffuse": kept._pixel_terms["diffuse"][0].scale.copy()}
+    assert "split between 2 processes" in notes(kept, "interpolate")
+    made = len(parallel._POOL.made)
+    other, _ = lit_scene(list(scene.meshes), [PointLight((-3.0, 1.0, 2.0))])
+    for _ in range(6):
+        f = render(other, cam, "phong", (160, 128), **kw)
+        assert not np.array_equal(f.rgb8(), want["rgb8"])
+    del f
+    assert len(parallel._POOL.made) <= made + 2      # (the dropped frames' blocks reused)
+    gc.collect()
+    assert np.array_equal(kept.rgb8(), want["rgb8"])
+    assert np.array_equal(kept.color, want["color"])
+    assert np.array_equal(kept._pixel_terms["diffuse"][0].scale, want["diffuse"])
+    assert_same_frame(render(scene, cam, "phong", (160, 128), cache=False, conventions="vtk",
+                             precision="float32"), kept)
+
+
+def test_a_full_pool_joins_the_results_here(monkeypatch, big_sphere):
+    """When the pool's blocks in use reach their budget (stage caches keep frames), the
+    results are joined in this process's memory, the worker's rows copied out of its block:
+    the same frame, no warning."""
+    monkeypatch.setattr(parallel._Pool, "IN_USE", 0)
+    scene, cam = big_sphere
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        serial, split = both(scene, cam, "phong", (160, 128), conventions="vtk")
+    assert "each process at its pixels" in notes(split, "shade")
+    assert_same_frame(serial, split)
+
+
 def test_a_frame_that_fails_after_the_early_request_leaves_the_worker_usable(monkeypatch,
                                                                            big_sphere):
     """The vertex stage raises after the faces went to the worker: the error reaches the
