@@ -27,8 +27,9 @@ Rasterize + depth (``rasterize``):
    ``hidden_z_rejected`` (each share's hierarchical z sees only its own depth buffer).
 
 Interpolate (``Split``): the visible pixels (sorted) are cut in two runs; the worker
-interpolates the second while this process interpolates the first, then copies the worker's
-columns in. The request goes out as soon as this process has drawn its share, before the
+interpolates the second while this process interpolates the first. With the prefetch (below)
+both write into the G-buffer's arrays themselves, a block of this process's pool (``_Pool``);
+otherwise this process copies the worker's columns in. The request goes out as soon as this process has drawn its share, before the
 worker's draw is answered: the worker then starts as soon as its own share is drawn. It merges
 the two depth buffers itself (this process's is in shared memory; neither is written) and
 finds its pixels, faces and attributes, by the same functions, while this process reads its
@@ -294,7 +295,7 @@ def _serve(conn) -> None:
 
     _keep_freed_memory()
     blocks = _Blocks()
-    state = {"faces_cm": None, "every": None, "world": None, "normal": None}
+    state = {"faces_cm": None, "every": None, "world": None, "normal": None, "pinned": None}
 
     def geometry(msg):
         if msg.get("faces") is not None:
@@ -354,6 +355,21 @@ def _serve(conn) -> None:
                 "share": share, "flags": {k: np.packbits(flags[k]) for k in FLAGS},
                 "counts": {k: counts[k] for k in ("rasterized", "fragments", "chunks")}}
 
+    into_blocks: collections.OrderedDict = collections.OrderedDict()
+
+    def into(ref, pin=False) -> dict:
+        """The arrays of the calling process's pool block ``ref`` = (name, spec), attached
+        once (its pool's few blocks take turns: the 4 most recent stay attached, and the one
+        whose rows are the pixels it holds, ``pin``: they are views of it)."""
+        name, spec = ref
+        shm = into_blocks.pop(name, None) or shared_memory.SharedMemory(name=name)
+        into_blocks[name] = shm
+        if pin:
+            state["pinned"] = name
+        for old in [k for k in into_blocks if k != state.get("pinned")][:-4]:
+            _close(into_blocks.pop(old))
+        return _views(shm.buf, spec)
+
     def interpolate_into_block(vert, attrs, pix, face, top_row, size, token, weights):
         """``interpolate_pixels`` into this worker's "gbuffer" block (the weights only if
         ``weights``), kept as the pixels it holds (for ``light``); returns the block's
@@ -369,7 +385,7 @@ def _serve(conn) -> None:
         return ("gbuffer", shm.name, out_spec)
 
     def interpolate(msg):
-        state["pixels"] = None      # (its views may be of a block about to be replaced)
+        state["pixels"] = state["pinned"] = None    # (views of blocks about to be replaced)
         v = blocks.views(msg["inputs"])
         return {"out": interpolate_into_block(geometry(msg), v, v["pix"], v["face"],
                                               v["top_row"], tuple(msg["size"]), msg["token"],
@@ -381,7 +397,7 @@ def _serve(conn) -> None:
         functions — from that process's depth buffer (``msg["best"]``) merged with its own
         (drawn by the request before this one), so that it starts as soon as both have
         drawn. Neither buffer is written (the other process reads them too)."""
-        state["pixels"] = None      # (its views may be of a block about to be replaced)
+        state["pixels"] = state["pinned"] = None    # (views of blocks about to be replaced)
         own = state.get("depth")
         if own is None:
             raise RuntimeError("its own share of the depth buffer was not drawn")
@@ -413,6 +429,15 @@ def _serve(conn) -> None:
         mine = mine + r0 * width
         top_row = np.repeat(np.arange(r0, height, dtype=np.int32), per_row[r0:])[skip:]
         attrs = R.interpolation_inputs(vert, proj, np.dtype(msg["dtype"]).type)
+        if msg.get("into") is not None:     # straight into the caller's G-buffer arrays
+            name, nbytes = msg["into"]
+            layout, need = _gbuffer_layout(n, attrs["wx"].dtype, msg["weights"])
+            if need <= nbytes:
+                out = {k: v[:, m:] for k, v in into((name, layout), pin=True).items()}
+                R.interpolate_pixels(vert, attrs, mine, face, top_row, size, out["position"],
+                                     out["normal"], out.get("weights"))
+                state["pixels"] = (msg["token"], out["position"], out["normal"])
+                return {"into": True, "n": n, "m": m}
         return {"out": interpolate_into_block(vert, attrs, mine, face, top_row, size,
                                               msg["token"], msg["weights"]), "n": n, "m": m}
 
@@ -420,18 +445,6 @@ def _serve(conn) -> None:
         if (state.get(kind) or (None,))[0] != token:
             raise RuntimeError(f"the worker no longer holds {kind} {token}")
         return state[kind][1:]
-
-    into_blocks: collections.OrderedDict = collections.OrderedDict()
-
-    def into(ref) -> dict:
-        """The arrays of the calling process's pool block ``ref`` = (name, spec), attached
-        once (its pool's few blocks take turns: the 4 most recent stay attached)."""
-        name, spec = ref
-        shm = into_blocks.pop(name, None) or shared_memory.SharedMemory(name=name)
-        into_blocks[name] = shm
-        while len(into_blocks) > 4:
-            _close(into_blocks.popitem(last=False)[1])
-        return _views(shm.buf, spec)
 
     def light(msg):
         """light_factors at this worker's pixels (its share of the last interpolation), from
@@ -617,6 +630,7 @@ class _Balance:
     def __init__(self):
         self.share = MAIN_SHARE
         self.lag = 0.0
+        self.pixels = 0         # (the visible pixels of the last frame: the G-buffer's size)
 
     def update(self, mine_ms: float, mine_n: int, theirs_ms: float, theirs_n: int,
                lag_ms: float | None = None) -> None:
@@ -838,13 +852,20 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
         t0 = time.perf_counter()
         interp = None
         if prefetch is not None:
-            token, share = next(_TOKENS), _balance(_PIXELS, (nf, tuple(size))).share
+            token, bal = next(_TOKENS), _balance(_PIXELS, (nf, tuple(size)))
+            # The G-buffer's arrays, in a block of the pool that the worker writes its rows
+            # into (sized for the visible pixels of the last such frame, and a quarter more).
+            guess = min(width * height, bal.pixels + bal.pixels // 4 + 64 if bal.pixels
+                        else width * height)
+            taken = _POOL.take(_gbuffer_layout(guess, np.dtype(prefetch), weights)[1])
             try:
                 w.send({"op": "interpolate_merged", "inputs": inputs_ref, "best": best_ref,
                         "key_bits": buf.key_bits, "flip": buf.flip, "z_test": buf.z_test,
-                        "share": share, "dtype": np.dtype(prefetch).str, "size": size,
-                        "token": token, "weights": weights})
-                interp = (token, share, np.dtype(prefetch).str, time.perf_counter(), weights)
+                        "share": bal.share, "dtype": np.dtype(prefetch).str, "size": size,
+                        "token": token, "weights": weights,
+                        "into": None if taken is None else (taken[0].name, len(taken[1]))})
+                interp = (token, bal.share, np.dtype(prefetch).str, time.perf_counter(),
+                          weights, taken)
             except (OSError, WorkerError):  # then the interpolation asks the worker itself
                 pass
         try:
@@ -913,6 +934,8 @@ class Split:
         self.vert, self.size, self.raster = vert, size, raster
         self.w = self.held = None       # (not started: some face is clipped)
         self.locked = self.prefetched = False
+        # The pool block of the prefetched interpolation (``outputs``), and its arrays.
+        self.taken = self.pooled = None
 
     def balance(self) -> _Balance:
         return _balance(_PIXELS, (len(self.vert.faces), tuple(self.size)))
@@ -933,6 +956,7 @@ class Split:
                 and pf[4] == weights):
             # The worker has been at it since the depth buffers were merged.
             self.w, self.token, self.t_sent, self.prefetched = w, pf[0], pf[3], True
+            self.taken = pf[5]
             return m
         try:
             w = worker()
@@ -944,6 +968,18 @@ class Split:
         except (OSError, WorkerError) as exc:
             _failed("the pixels are interpolated", exc)
         return m
+
+    def outputs(self, n: int, dtype, weights: bool):
+        """The (3, n) position, normal and weights (or None) arrays to interpolate into: views
+        of the pool block the worker writes its columns into, when it was sent one that holds
+        them — else None (the caller makes its own; the worker's columns are copied in)."""
+        if self.taken is None:
+            return None
+        layout, need = _gbuffer_layout(n, dtype, weights)
+        if need > len(self.taken[1]):
+            return None
+        self.pooled = _pool_views(self.taken[1], layout)
+        return tuple(self.pooled.get(k) for k in ("position", "normal", "weights"))
 
     def finish(self, position, normal, weights) -> None:
         """Fill the columns from m on (called also when this process's part failed: the
@@ -968,9 +1004,17 @@ class Split:
                                       f"{a['m']}, this process {self.n} and {m}")
                 self.balance().update((t0 - self.t_sent) * 1e3, m, _since(self.t_sent, a),
                                       self.n - m, _lag(t0, a))
-                out = self.w.blocks.views(a["out"])
+                self.balance().pixels = self.n
+                if not a.get("into"):
+                    out = self.w.blocks.views(a["out"])
+                elif self.pooled is None or self.pooled["position"] is not position:
+                    # (written into the pool block, whose arrays these are not)
+                    out = {k: v[:, m:] for k, v in _pool_views(self.taken[1], _gbuffer_layout(
+                        self.n, position.dtype, weights is not None)[0]).items()}
+                else:
+                    out = None                  # (written into these very arrays)
                 for dst, k in zip(mine, ("position", "normal", "weights")):
-                    if dst is not None:
+                    if dst is not None and out is not None:
                         np.copyto(dst, out[k])
                 self.w.pixels_token = self.token
                 self.held = (self.token, m)    # the worker holds pixels m.. : GBuffer.split
@@ -1094,6 +1138,13 @@ def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtyp
                        for i, t in enumerate(terms[key])]
     joined["composed"] = (views["lit"].T, views["words"])
     return factors, (spec, joined, notes)
+
+
+def _gbuffer_layout(n: int, dtype, weights: bool):
+    """``_layout`` of the fast interpolation's (3, n) position, normal (and weights) arrays:
+    a function of n, so that both processes find the same arrays in a pool block."""
+    keys = ("position", "normal", "weights") if weights else ("position", "normal")
+    return _layout({k: ((3, n), np.dtype(dtype)) for k in keys})
 
 
 #: The per-pixel arrays of one light's ``shade.light_factors`` (the rest are per light).

@@ -778,10 +778,12 @@ def _fast_arrays(raster, vert, proj, size, fns, pix, face, dtype, surface, weigh
     """(position, normal, weights) (3, P) in ``dtype`` of ``_interpolate_fast``, the first
     two only when ``surface``, the last only when ``weights`` (else None)."""
     n = len(pix)
-    position = np.empty((3, n), dtype) if surface else None
-    normal = np.empty((3, n), dtype) if surface else None
-    w = np.empty((3, n), dtype) if weights else None
-    wanted = (position, normal, w)
+
+    def new_arrays():
+        return (np.empty((3, n), dtype) if surface else None,
+                np.empty((3, n), dtype) if surface else None,
+                np.empty((3, n), dtype) if weights else None)
+
     # (Gathered only when some face is clipped: 0.2 ms per 512x512 frame otherwise.)
     clipped_px = raster.flags["clipped"].take(face) if raster.flags["clipped"].any() else None
     top_row = pixel_rows(raster.winner >= 0 if raster.visible is None else raster.visible,
@@ -789,6 +791,8 @@ def _fast_arrays(raster, vert, proj, size, fns, pix, face, dtype, surface, weigh
     attrs = interpolation_inputs(vert, proj, dtype)
     if clipped_px is None or not clipped_px.any():
         m = n if split is None else split.start(attrs, pix, face, top_row, weights)
+        # (the worker's shared arrays, when it writes its columns straight into them)
+        wanted = (split is not None and split.outputs(n, dtype, weights)) or new_arrays()
         try:
             interpolate_pixels(vert, attrs, pix[:m], face[:m], top_row[:m], size,
                                *(None if a is None else a[:, :m] for a in wanted))
@@ -796,6 +800,7 @@ def _fast_arrays(raster, vert, proj, size, fns, pix, face, dtype, surface, weigh
             if split is not None:
                 split.finish(*wanted)
     else:
+        wanted = new_arrays()
         simple = np.flatnonzero(~clipped_px)
         out = [None if a is None else np.empty((3, len(simple)), dtype) for a in wanted]
         interpolate_pixels(vert, attrs, pix.take(simple), face.take(simple),

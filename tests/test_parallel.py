@@ -215,13 +215,20 @@ def test_joined_results_in_shared_memory_outlive_later_frames(big_sphere):
         f = render(other, cam, "phong", (160, 128), **kw)
         assert not np.array_equal(f.rgb8(), want["rgb8"])
     del f
-    assert len(parallel._POOL.made) <= made + 2      # (the dropped frames' blocks reused)
+    # (the dropped frames' blocks reused: a frame holds two — its G-buffer, its lighting —
+    # and the last one is alive while the next renders)
+    assert len(parallel._POOL.made) <= made + 4
     gc.collect()
     assert np.array_equal(kept.rgb8(), want["rgb8"])
     assert np.array_equal(kept.color, want["color"])
     assert np.array_equal(kept._pixel_terms["diffuse"][0].scale, want["diffuse"])
     assert_same_frame(render(scene, cam, "phong", (160, 128), cache=False, conventions="vtk",
                              precision="float32"), kept)
+    # The G-buffer's arrays are the pool's too: the worker interpolated its columns into them.
+    base = kept._g.position
+    while isinstance(base, np.ndarray):
+        base = base.base
+    assert any(base is block._mmap for block in parallel._POOL.made)
 
 
 def test_a_full_pool_joins_the_results_here(monkeypatch, big_sphere):
