@@ -36,6 +36,11 @@ finds its pixels, faces and attributes, by the same functions, while this proces
 winners (``interpolate_merged``, the "prefetch"). Without that — a substituted stage, clipped
 faces — the pixels and attributes are copied to it.
 
+Fused (one mesh, phong, a frame from scratch): the interpolation's request carries the
+lighting's too (``LightPlan``, and this process's back faces for two-sided lighting), so the
+worker lights and shades its pixels as soon as it has interpolated them — no answer, no
+request in between; the lighting stage takes its one answer (``Fused``).
+
 Lighting (``light_factors``): when the shading sites are the visible pixels, the worker
 computes the light factors at the pixels it interpolated, from the positions and normals it
 kept (only the two-sided flip flags are sent), while this process does the others — for one
@@ -324,7 +329,7 @@ def _serve(conn) -> None:
         return simple, proj, (int(round(n * early["share"])), n)
 
     def draw(msg):
-        state["depth"] = None       # (its depth buffer is of this frame only once drawn)
+        state["depth"] = state["back"] = None   # (of this frame only once drawn)
         vert = geometry(msg)
         nf = vert.faces.shape[0]
         if msg.get("early") is not None:
@@ -350,7 +355,7 @@ def _serve(conn) -> None:
             vert, clip_out, proj, tuple(msg["size"]), msg["tie_rule"], msg["z_test"],
             msg["cull"], None, False, later_wins_ties=msg["later_wins_ties"],
             share=share, buffers=(out["best"],), resolve=False)
-        state["depth"] = out["best"]
+        state["depth"], state["back"] = out["best"], flags["back"]
         return {"out": ("depth", shm.name, out_spec), "hidden": hidden, "ms": ms,
                 "share": share, "flags": {k: np.packbits(flags[k]) for k in FLAGS},
                 "counts": {k: counts[k] for k in ("rasterized", "fragments", "chunks")}}
@@ -369,6 +374,24 @@ def _serve(conn) -> None:
         for old in [k for k in into_blocks if k != state.get("pinned")][:-4]:
             _close(into_blocks.pop(old))
         return _views(shm.buf, spec)
+
+    def fused_light(L, n, m, face, out, nf):
+        """Light and shade the pixels just interpolated (``Fused``): written into the caller's
+        joined arrays from row m on, when its block holds them (else None: not done)."""
+        dtype = out["position"].dtype
+        layout, need = _light_layout(len(L["lights"]), n, dtype, True)
+        if need > L["into"][1]:
+            return None
+        normal = out["normal"]
+        if L["back"] is not None:       # two-sided: back-facing pixels use -n
+            back = np.unpackbits(L["back"], count=nf).view(bool) | state["back"]
+            flip = back.take(face)
+            if flip.any():
+                normal = normal * np.where(flip, -1, 1).astype(dtype)
+        factors = shade.light_factors(out["position"].T, normal.T, L["eye"], L["forward"],
+                                      L["lights"], L["specular"], dtype.type)
+        shaded = shaded_part(factors, ShadeSpec(*L["shade"]), n - m)
+        return _write_part(into((L["into"][0], layout)), factors, shaded, slice(m, None))
 
     def interpolate_into_block(vert, attrs, pix, face, top_row, size, token, weights):
         """``interpolate_pixels`` into this worker's "gbuffer" block (the weights only if
@@ -399,6 +422,8 @@ def _serve(conn) -> None:
         drawn. Neither buffer is written (the other process reads them too)."""
         state["pixels"] = state["pinned"] = None    # (views of blocks about to be replaced)
         own = state.get("depth")
+        if msg.get("light") is not None and state.get("back") is None:
+            raise RuntimeError("its own share's back faces are not of this frame")
         if own is None:
             raise RuntimeError("its own share of the depth buffer was not drawn")
         best = merged_best(blocks.views(msg["best"])["best"], own, msg["z_test"])
@@ -437,7 +462,11 @@ def _serve(conn) -> None:
                 R.interpolate_pixels(vert, attrs, mine, face, top_row, size, out["position"],
                                      out["normal"], out.get("weights"))
                 state["pixels"] = (msg["token"], out["position"], out["normal"])
-                return {"into": True, "n": n, "m": m}
+                answer = {"into": True, "n": n, "m": m}
+                if msg.get("light") is not None:        # and light them at once (Fused)
+                    answer["light"] = fused_light(msg["light"], n, m, face, out,
+                                                  len(vert.faces))
+                return answer
         return {"out": interpolate_into_block(vert, attrs, mine, face, top_row, size,
                                               msg["token"], msg["weights"]), "n": n, "m": m}
 
@@ -776,7 +805,7 @@ def release(early) -> None:
 
 
 def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties,
-              prefetch=None, weights=True, early=None):
+              prefetch=None, weights=True, early=None, light=None):
     """Stages 4 and 5 with the unclipped faces split between this process and the worker: the
     RasterOut of ``render._rasterize_and_resolve`` (same buffers; see the module docstring).
 
@@ -784,7 +813,9 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
     the depth buffers are merged, the worker starts interpolating its share of the visible
     pixels from the merged buffer (``RasterOut.prefetch``; ``Split`` takes the answer), and
     keeps their barycentric weights when ``weights``. ``early``: the ``start_draw`` of this
-    frame, whose request the worker is already drawing (the lock is held since)."""
+    frame, whose request the worker is already drawing (the lock is held since). ``light``:
+    the ``LightPlan`` of a one-mesh phong frame whose lighting will follow: the worker then
+    lights and shades the pixels it interpolates in the same request (``Fused``)."""
     R = import_module("pipeline.render")
     nf = len(vert.faces)
     n = len(clip_out.simple)
@@ -795,7 +826,7 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
         try:
             return _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull,
                               later_wins_ties, None, nf, n, int(round(n * early.share)),
-                              prefetch, weights, early)
+                              prefetch, weights, early, light)
         finally:
             _LOCK.release()
     h = int(round(n * _balance(_FACES, (nf, tuple(size), cull, z_test)).share))
@@ -809,13 +840,13 @@ def rasterize(vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_tie
                                         None, False, later_wins_ties=later_wins_ties)
     try:
         return _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull,
-                          later_wins_ties, inputs, nf, n, h, prefetch, weights)
+                          later_wins_ties, inputs, nf, n, h, prefetch, weights, None, light)
     finally:
         _LOCK.release()
 
 
 def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins_ties, inputs,
-               nf, n, h, prefetch, weights, early=None):
+               nf, n, h, prefetch, weights, early=None, light=None):
     width, height = size
     try:
         if early is None:
@@ -852,20 +883,27 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
         t0 = time.perf_counter()
         interp = None
         if prefetch is not None:
-            token, bal = next(_TOKENS), _balance(_PIXELS, (nf, tuple(size)))
+            token, bal = next(_TOKENS), _balance(_PIXELS, (nf, tuple(size), light is not None))
             # The G-buffer's arrays, in a block of the pool that the worker writes its rows
             # into (sized for the visible pixels of the last such frame, and a quarter more).
             guess = min(width * height, bal.pixels + bal.pixels // 4 + 64 if bal.pixels
                         else width * height)
             taken = _POOL.take(_gbuffer_layout(guess, np.dtype(prefetch), weights)[1])
+            fused = None
+            if light is not None and taken is not None:
+                # ... and the lighting's: the worker lights and shades its pixels right away
+                lit = _POOL.take(_light_layout(len(light.lights), guess, prefetch, True)[1])
+                if lit is not None:
+                    fused = Fused(light, lit, bal)
             try:
                 w.send({"op": "interpolate_merged", "inputs": inputs_ref, "best": best_ref,
                         "key_bits": buf.key_bits, "flip": buf.flip, "z_test": buf.z_test,
                         "share": bal.share, "dtype": np.dtype(prefetch).str, "size": size,
                         "token": token, "weights": weights,
-                        "into": None if taken is None else (taken[0].name, len(taken[1]))})
+                        "into": None if taken is None else (taken[0].name, len(taken[1])),
+                        "light": None if fused is None else fused.message(flags)})
                 interp = (token, bal.share, np.dtype(prefetch).str, time.perf_counter(),
-                          weights, taken)
+                          weights, taken, fused)
             except (OSError, WorkerError):  # then the interpolation asks the worker itself
                 pass
         try:
@@ -934,11 +972,12 @@ class Split:
         self.vert, self.size, self.raster = vert, size, raster
         self.w = self.held = None       # (not started: some face is clipped)
         self.locked = self.prefetched = False
-        # The pool block of the prefetched interpolation (``outputs``), and its arrays.
-        self.taken = self.pooled = None
+        # The pool block of the prefetched interpolation (``outputs``), and its arrays; the
+        # ``Fused`` lighting of its request.
+        self.taken = self.pooled = self.fused = None
 
     def balance(self) -> _Balance:
-        return _balance(_PIXELS, (len(self.vert.faces), tuple(self.size)))
+        return _balance(_PIXELS, (len(self.vert.faces), tuple(self.size), False))
 
     def start(self, attrs, pix, face, top_row, weights=True) -> int:
         n = len(pix)
@@ -951,12 +990,12 @@ class Split:
             return n
         self.locked = True
         w = _WORKER
-        if (pf is not None and w is not None and w.prefetch is not None
+        if (pf is not None and w is not None and isinstance(w.prefetch, tuple)
                 and w.prefetch[0] == pf[0] and pf[2] == attrs["wx"].dtype.str
                 and pf[4] == weights):
             # The worker has been at it since the depth buffers were merged.
             self.w, self.token, self.t_sent, self.prefetched = w, pf[0], pf[3], True
-            self.taken = pf[5]
+            self.taken, self.fused = pf[5], pf[6]
             return m
         try:
             w = worker()
@@ -986,6 +1025,16 @@ class Split:
         worker's answer must be taken and the lock released); ``weights`` None: not kept."""
         if not self.locked:
             return
+        m = self.m
+        mine = (position[:, m:], normal[:, m:], None if weights is None else weights[:, m:])
+        if (self.fused is not None and self.pooled is not None and
+                self.pooled["position"] is position):
+            # The worker is lighting its pixels too: its answer is the lighting stage's to
+            # take (``light_factors``; ``settle`` if that does not come), the lock held since.
+            self.fused.defer(self, mine)
+            self.w.pixels_token = None
+            self.held = (self.token, m, self.fused)
+            return
         try:
             self._finish(position, normal, weights)
         finally:
@@ -1005,6 +1054,8 @@ class Split:
                 self.balance().update((t0 - self.t_sent) * 1e3, m, _since(self.t_sent, a),
                                       self.n - m, _lag(t0, a))
                 self.balance().pixels = self.n
+                if self.fused is not None:      # (its own balance: sized for this frame)
+                    self.fused.bal.pixels = self.n
                 if not a.get("into"):
                     out = self.w.blocks.views(a["out"])
                 elif self.pooled is None or self.pooled["position"] is not position:
@@ -1017,13 +1068,98 @@ class Split:
                     if dst is not None and out is not None:
                         np.copyto(dst, out[k])
                 self.w.pixels_token = self.token
-                self.held = (self.token, m)    # the worker holds pixels m.. : GBuffer.split
+                self.held = (self.token, m, None)   # the worker holds pixels m.. (GBuffer.split)
                 return
             except WorkerError as exc:
+                if self.w.pending:      # no answer (hung or dead): the worker is replaced
+                    self.w.prefetch = None
                 _failed("the pixels are interpolated", exc)
         attrs, pix, face, top_row = self.rest
         R = import_module("pipeline.render")
         R.interpolate_pixels(self.vert, attrs, pix, face, top_row, self.size, *mine)
+
+
+class LightPlan(NamedTuple):
+    """What the lighting stage of a one-mesh phong frame will ask (``light_factors``), known
+    before the frame is drawn: with it, the worker lights and shades the pixels it
+    interpolates in the same request (``Fused``)."""
+
+    eye: tuple
+    forward: tuple | None
+    lights: tuple
+    specular: str
+    dtype: str
+    shade: "ShadeSpec"
+    two_sided: bool
+
+
+class Fused:
+    """The lighting part of a prefetched interpolation: the worker lights and shades its
+    pixels as soon as it has interpolated them — no request between the two stages — writing
+    into a pool block (``lit``) that the lighting stage joins its own rows to. Its answer is
+    taken by the lighting stage (``light_factors``), or by ``settle``; the lock is held until
+    then, and the G-buffer's worker columns are final only then."""
+
+    def __init__(self, plan: LightPlan, lit, bal):
+        self.plan, self.lit, self.bal = plan, lit, bal
+        self.split = self.mine = None   # (set while its answer is out: ``defer``)
+
+    def message(self, flags) -> dict:
+        p = self.plan
+        return {"eye": p.eye, "forward": p.forward, "lights": p.lights, "specular": p.specular,
+                "shade": tuple(p.shade), "into": (self.lit[0].name, len(self.lit[1])),
+                # (this process's share of the back faces: the worker ORs its own in)
+                "back": np.packbits(flags["back"]) if p.two_sided else None}
+
+    def defer(self, split, mine) -> None:
+        self.split, self.mine = split, mine
+        split.w.prefetch = self         # (any other request takes and drops the answer first)
+
+    @property
+    def pending(self) -> bool:
+        return self.split is not None
+
+    def complete(self):
+        """Take the worker's answer; if it failed, interpolate its pixels here. Returns the
+        names of the lighting arrays it wrote (None: its lighting is not there). Releases
+        the lock."""
+        sp = self.split
+        try:
+            t0 = time.perf_counter()
+            try:
+                if sp.w.prefetch is not self:
+                    raise WorkerError("the worker's answer was taken by another request")
+                a = sp.w.answer()
+                if (a["n"], a["m"]) != (sp.n, sp.m) or not a.get("into"):
+                    raise WorkerError(f"the worker found {a['n']} visible pixels and split at "
+                                      f"{a['m']}, this process {sp.n} and {sp.m}")
+                self.bal.update((t0 - sp.t_sent) * 1e3, sp.m, _since(sp.t_sent, a),
+                                sp.n - sp.m, _lag(t0, a))
+                self.bal.pixels = sp.n
+                sp.w.pixels_token = sp.token
+                return a.get("light")
+            except WorkerError as exc:
+                if sp.w.pending:        # no answer (hung or dead): the worker is replaced
+                    sp.w.prefetch = None
+                _failed("the pixels are interpolated and lit", exc)
+                attrs, pix, face, top_row = sp.rest
+                R = import_module("pipeline.render")
+                R.interpolate_pixels(sp.vert, attrs, pix, face, top_row, sp.size, *self.mine)
+                sp.held = None
+                return None
+        finally:
+            sp.locked = False
+            # (no reference cycle left: the frame's pool blocks go with its arrays)
+            sp.fused, self.split, self.mine, self.lit = None, None, None, None
+            _LOCK.release()
+
+
+def settle(g) -> None:
+    """After the lighting stage of a frame: the G-buffer ``g``'s ``Fused`` answer, if that
+    stage did not take it (it raised, or the frame was not lit), is taken now."""
+    held = getattr(g, "split", None)
+    if held is not None and held[2] is not None and held[2].pending:
+        held[2].complete()
 
 
 # -- lighting -------------------------------------------------------------------------------------
@@ -1065,8 +1201,16 @@ def light_factors(held, P, n, flip, eye, forward, lights, specular, dtype, shade
     request): returns (factors, (spec, joined terms with "composed", notes)) — the terms for
     ``render._combine`` to take if the material is still that one — else (factors, None)."""
     from . import shade as shading
-    token, m = held
+    token, m, fused = held
     w = _WORKER
+    if fused is not None and fused.pending:
+        plan = fused.plan
+        forward_key = None if forward is None else tuple(float(f) for f in forward)
+        if (shade is not None and plan == LightPlan(
+                tuple(eye), forward_key, tuple(lights), specular, np.dtype(dtype).str, shade,
+                plan.two_sided) and m == fused.split.m and len(P) == fused.split.n):
+            return _fused_factors(fused, P, n, eye, forward, lights, specular, dtype, shade)
+        fused.complete()                # (not what is asked: taken, then asked anew)
     if not _holds(w, token) or m == 0 or m == len(P) or \
             not _LOCK.acquire(blocking=False):
         return shading.light_factors(P, n, eye, forward, lights, specular, dtype), None
@@ -1075,6 +1219,41 @@ def light_factors(held, P, n, flip, eye, forward, lights, specular, dtype, shade
                               shade)
     finally:
         _LOCK.release()
+
+
+def _fused_factors(fused, P, n, eye, forward, lights, specular, dtype, spec):
+    """``light_factors`` when the worker lit its pixels in the interpolation's request
+    (``Fused``): this process lights and shades its own (:m) into the same pool block."""
+    from . import shade
+    total, m = len(P), fused.split.m
+    layout, need = _light_layout(len(lights), total, dtype, True)
+    views = (_pool_views(fused.lit[1], layout) if need <= len(fused.lit[1]) else
+             _pool_views(np.empty(need, np.uint8), layout))     # (the worker did not light)
+    own = shade.light_factors(P[:m], n[:m], eye, forward, lights, specular, dtype)
+    own_shaded = shaded_part(own, spec, m)
+    mine = _write_part(views, own, own_shaded, slice(0, m))
+    if fused.complete() != mine:        # (its G-buffer columns are there now in any case)
+        rest = shade.light_factors(P[m:], n[m:], eye, forward, lights, specular, dtype)
+        _write_part(views, rest, shaded_part(rest, spec, total - m), slice(m, total))
+    return _joined(views, own, own_shaded, total, spec)
+
+
+def _joined(views, own, own_shaded, total, spec):
+    """(factors, (spec, terms with "composed", notes)) of the joined arrays ``views``."""
+    from . import shade
+    factors = [None if f is None else
+               {k: (views[f"{k}{i}"] if k in _FACTOR_KEYS and v is not None else v)
+                for k, v in f.items()} for i, f in enumerate(own)]
+    if own_shaded is None:
+        return factors, None
+    terms, _, _, notes = own_shaded
+    # combine's ambient is one colour, broadcast: the same over all the pixels (m >= 1)
+    joined = {"ambient": np.broadcast_to(terms["ambient"][0], (total, 3))}
+    for key in ("diffuse", "specular"):
+        joined[key] = [None if t is None else shade.ScaledColor(views[f"{key}{i}"], t.rgb)
+                       for i, t in enumerate(terms[key])]
+    joined["composed"] = (views["lit"].T, views["words"])
+    return factors, (spec, joined, notes)
 
 
 def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtype, spec):
@@ -1125,19 +1304,7 @@ def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtyp
         rest = shade.light_factors(P[m:], n[m:], eye, forward, lights, specular, dtype)
         _write_part(views, rest, None if spec is None else shaded_part(rest, spec, total - m),
                     slice(m, total))
-    factors = [None if f is None else
-               {k: (views[f"{k}{i}"] if k in _FACTOR_KEYS and v is not None else v)
-                for k, v in f.items()} for i, f in enumerate(own)]
-    if own_shaded is None:
-        return factors, None
-    terms, _, _, notes = own_shaded
-    # combine's ambient is one colour, broadcast: the same over all the pixels (m >= 1)
-    joined = {"ambient": np.broadcast_to(terms["ambient"][0], (total, 3))}
-    for key in ("diffuse", "specular"):
-        joined[key] = [None if t is None else shade.ScaledColor(views[f"{key}{i}"], t.rgb)
-                       for i, t in enumerate(terms[key])]
-    joined["composed"] = (views["lit"].T, views["words"])
-    return factors, (spec, joined, notes)
+    return _joined(views, own, own_shaded, total, spec)
 
 
 def _gbuffer_layout(n: int, dtype, weights: bool):

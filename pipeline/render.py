@@ -1133,6 +1133,7 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         early = parallel.start_draw(meshes[0], camera.projection_matrix(aspect) @
                                     camera.view_matrix(), size, tie_rule, z_test,
                                     cull_backfaces, vtk)
+    g = None
     try:
         records: list[StageRecord] = []
         vert = store.run("vertex", geo_key, lambda: run_vertex(
@@ -1146,13 +1147,33 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         proj = store.run("project", geo_key, lambda: run_project(vert.clip, size), records,
                          lambda p: {"vertices": len(p.X)})
 
+        lights = tuple(scene.lights)
+        materials = tuple(m.material for m in meshes)
+        custom = any(k in (overrides or {}) for k in stages.SHADING_STAGES)
+        spec_model = "vtk" if (vtk and specular == "phong") else specular
+        flat_per_pixel = vtk
+        light_key = (raster_key, mode, spec_model, two_sided, precision, flat_per_pixel, lights,
+                     tuple(fns[k] for k in stages.SHADING_STAGES))
+        # (one mesh, phong, two processes: each shades its pixels with the light factors)
+        shading = (materials[0], tuple(scene.ambient)) if len(meshes) == 1 else None
         n_before = len(records)
         custom_bary = fns["perspective_barycentrics"] is not stages.DEFAULTS[
             "perspective_barycentrics"]
         split = processes == 2 and len(vert.faces) >= parallel.MIN_FACES
+        # ... and the worker lights and shades its pixels in its interpolation's request
+        plan = None
+        if split and mode == "phong" and not custom and not custom_bary and \
+                shading is not None and not store.has("lighting", light_key):
+            ortho = camera.projection == "orthographic" and not vtk
+            plan = parallel.LightPlan(
+                tuple(camera.eye),
+                tuple(float(f) for f in _camera_forward(camera)) if ortho else None, lights,
+                spec_model, np.dtype(dtype).str,
+                parallel.ShadeSpec(*shading, np.dtype(dtype).str), two_sided)
         raster = store.run("rasterize", raster_key, lambda: parallel.rasterize(
             vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, vtk,
-            prefetch=None if custom_bary else dtype, weights=mode == "gouraud", early=early)
+            prefetch=None if custom_bary else dtype, weights=mode == "gouraud", early=early,
+            light=plan)
             if split and not user_raster else _rasterize_and_resolve(
             vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, fns, bool(user_raster),
             later_wins_ties=vtk),
@@ -1191,20 +1212,12 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         if split and records[-1].skipped is None and not custom_bary and g.split is not None:
             records[-1].notes = ["visible pixels split between 2 processes"]
 
-        lights = tuple(scene.lights)
-        materials = tuple(m.material for m in meshes)
-        custom = any(k in (overrides or {}) for k in stages.SHADING_STAGES)
-        spec_model = "vtk" if (vtk and specular == "phong") else specular
-        flat_per_pixel = vtk
-        light_key = (raster_key, mode, spec_model, two_sided, precision, flat_per_pixel, lights,
-                     tuple(fns[k] for k in stages.SHADING_STAGES))
-        # (one mesh, phong, two processes: each shades its pixels with the light factors)
-        shading = (materials[0], tuple(scene.ambient)) if len(meshes) == 1 else None
 
         groups = store.run("lighting", light_key, lambda: _lighting(
             mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom,
             vtk, split, shading),
             records, lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})
+        parallel.settle(g)      # (the worker's lighting, if this stage did not take it)
         if mode in ("minimal", "zbuffer"):
             records[-1].skipped = f"{mode} mode is unlit"
         elif custom:
@@ -1228,3 +1241,4 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         return frame
     finally:
         parallel.release(early)     # (not taken by the rasterize stage: let it go)
+        parallel.settle(g)          # (an error on the way: the worker's answer taken)

@@ -197,27 +197,31 @@ def test_a_draw_the_worker_fails_drops_the_interpolation_sent_after_it(monkeypat
     assert_same_frame(serial, again)
 
 
-def test_joined_results_in_shared_memory_outlive_later_frames(big_sphere):
+def test_joined_results_in_shared_memory_outlive_later_frames(monkeypatch, big_sphere):
     """Both processes write their pixels' light factors, terms and colours into one block of
     this process's shared memory (``parallel._Pool``): a frame that is kept keeps its block —
     later frames, lit otherwise, never write into it — and the blocks of dropped frames are
     reused (no reference cycles keep a frame alive)."""
     import gc
+    # (room for the blocks the stage caches of earlier tests' frames still hold)
+    monkeypatch.setattr(parallel._Pool, "IN_USE", 1 << 40)
     scene, cam = big_sphere
     kw = dict(cache=False, processes=2, conventions="vtk", precision="float32")
+    render(scene, cam, "phong", (160, 128), **kw)   # (the pool's blocks sized by this frame)
     kept = render(scene, cam, "phong", (160, 128), **kw)
     want = {"rgb8": kept.rgb8().copy(), "color": kept.color.copy(),
             "diffuse": kept._pixel_terms["diffuse"][0].scale.copy()}
     assert "split between 2 processes" in notes(kept, "interpolate")
-    made = len(parallel._POOL.made)
     other, _ = lit_scene(list(scene.meshes), [PointLight((-3.0, 1.0, 2.0))])
-    for _ in range(6):
+    made = []
+    for _ in range(8):
         f = render(other, cam, "phong", (160, 128), **kw)
         assert not np.array_equal(f.rgb8(), want["rgb8"])
+        made.append(len(parallel._POOL.made))
     del f
-    # (the dropped frames' blocks reused: a frame holds two — its G-buffer, its lighting —
-    # and the last one is alive while the next renders)
-    assert len(parallel._POOL.made) <= made + 4
+    # (the dropped frames' blocks reused: the pool stops growing — a frame holds two blocks,
+    # its G-buffer's and its lighting's, and the last one is alive while the next renders)
+    assert made[-1] == made[3], made
     gc.collect()
     assert np.array_equal(kept.rgb8(), want["rgb8"])
     assert np.array_equal(kept.color, want["color"])
@@ -371,11 +375,20 @@ def test_a_dead_worker_is_replaced(big_sphere):
 
 @pytest.mark.parametrize("op", ["draw", "interpolate_merged", "light"])
 def test_a_worker_dying_mid_frame(monkeypatch, big_sphere, op):
-    """Killed right after it received a request — to draw its faces, to interpolate its pixels
-    (sent as soon as the depth buffers are merged), to light them: this process finds it
-    dead and does that share itself. Same frame, a warning."""
+    """Killed right after it received a request — to draw its faces, to interpolate (and
+    light) its pixels (sent as soon as this process has drawn), to light them again (a
+    cached frame whose light moved): this process finds it dead and does that share itself.
+    Same frame, a warning."""
     scene, cam = big_sphere
-    serial = render(scene, cam, "phong", (128, 128), cache=False, conventions="vtk")
+    if op == "light":       # (a frame from scratch lights in the interpolation's request)
+        scene, cam = build_scene("sphere", tessellation=56, lights=[PointLight((2, 2.5, 4))])
+        render(scene, cam, "phong", (128, 128), conventions="vtk", processes=2)
+        scene.lights = [PointLight((-2, 1, 3))]
+        serial = render(scene, cam, "phong", (128, 128), cache=False, conventions="vtk")
+        kw = {}
+    else:
+        serial = render(scene, cam, "phong", (128, 128), cache=False, conventions="vtk")
+        kw = {"cache": False}
     send = parallel.Worker.send
 
     def send_then_die(self, msg, vert=None, **kw):
@@ -388,8 +401,7 @@ def test_a_worker_dying_mid_frame(monkeypatch, big_sphere, op):
 
     monkeypatch.setattr(parallel.Worker, "send", send_then_die)
     with pytest.warns(RuntimeWarning, match="died"):
-        split = render(scene, cam, "phong", (128, 128), cache=False, conventions="vtk",
-                       processes=2)
+        split = render(scene, cam, "phong", (128, 128), conventions="vtk", processes=2, **kw)
     assert_same_frame(serial, split)
 
 
@@ -444,9 +456,11 @@ def test_each_kind_of_frame_keeps_its_balance():
     assert len(table) == 16 and "a" not in table and 19 in table
 
 
-def test_two_sided_lighting_and_material_updates(monkeypatch):
+@pytest.mark.parametrize("order", [1, -1])
+def test_two_sided_lighting_and_material_updates(monkeypatch, order):
     """The worker lights its own pixels from the normals it interpolated, flipping those of
-    back-facing pixels (two-sided lighting: half the faces wound the other way); a later
+    back-facing pixels (two-sided lighting: half the faces wound the other way, of both
+    processes' shares of the faces); a later
     material-only change reuses the cached lighting — both as in one process."""
     monkeypatch.setattr(parallel, "MIN_FACES", 0)
     sent = []
@@ -457,6 +471,10 @@ def test_two_sided_lighting_and_material_updates(monkeypatch):
     mesh = uv_sphere(tessellation=32)
     faces = mesh.faces.copy()
     faces[::2] = faces[::2, ::-1]
+    # Top rings first, then bottom rings first: the faces under the worker's pixels (the last
+    # rows) are in its own share of the faces, then in this process's, whose back faces it
+    # sends along.
+    faces = np.ascontiguousarray(faces[::order])
     from pipeline import Mesh
     scenes = [lit_scene([Mesh(mesh.vertices, faces, normals=mesh.vertex_normals)],
                         lights=[PointLight((2, 2.5, 4)), DirectionalLight((0, 0, -1))])
@@ -465,7 +483,9 @@ def test_two_sided_lighting_and_material_updates(monkeypatch):
               for (s, c), p in zip(scenes, (1, 2))]
     assert not frames[0].front.all() and frames[0].front[frames[0].face >= 0].any()
     assert_same_frame(*frames)
-    assert sent.count("light") == 1
+    # (lit in the interpolation's request: this process sent the back faces of its share)
+    assert sent == ["draw", "interpolate_merged"]
+    assert "each process at its pixels" in notes(frames[1], "shade")
     for s, _ in scenes:
         s.meshes[0].material = s.meshes[0].material.__class__(ka=0.2, kd=0.5, ks=0.8, n=8.0)
     updated = [render(s, c, "phong", (96, 96), conventions="vtk", processes=p)
