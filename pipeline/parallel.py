@@ -651,15 +651,16 @@ _LOCK = threading.RLock()
 
 class _Balance:
     """This process's share of some work, learned from the times of both processes: after
-    each frame, half-way towards the share at which this process would have finished just as
-    the worker's answer arrived (``lag`` ms after the worker finished: the answer's way here,
-    learned from the frames where this process was waiting for it). (Any share gives the
-    same buffers; only the time changes.)"""
+    each frame (the first: all the way), half-way towards the share at which this process
+    would have finished just as the worker's answer arrived (``lag`` ms after the worker
+    finished: the answer's way here, learned from the frames where this process was waiting
+    for it). (Any share gives the same buffers; only the time changes.)"""
 
     def __init__(self):
         self.share = MAIN_SHARE
         self.lag = 0.0
         self.pixels = 0         # (the visible pixels of the last frame: the G-buffer's size)
+        self.measured = False
 
     def update(self, mine_ms: float, mine_n: int, theirs_ms: float, theirs_n: int,
                lag_ms: float | None = None) -> None:
@@ -669,7 +670,11 @@ class _Balance:
             return
         r_mine, r_theirs = mine_ms / mine_n, theirs_ms / theirs_n     # time per item
         best = (r_theirs + self.lag / (mine_n + theirs_n)) / (r_mine + r_theirs)
-        self.share = min(0.7, max(0.3, 0.5 * self.share + 0.5 * best))
+        # The first measurement is taken as it is (the start, MAIN_SHARE, is only a guess:
+        # ~4 frames of a new kind were unbalanced), later ones half-way (they are noisy).
+        step = 0.5 if self.measured else 1.0
+        self.measured = True
+        self.share = min(0.7, max(0.3, (1 - step) * self.share + step * best))
 
 
 #: The balances learned per kind of frame — (faces, size, culling, z test) for the faces,

@@ -428,7 +428,11 @@ def test_processes_is_validated(bad):
 def test_balance_moves_towards_equal_finish():
     b = parallel._Balance()
     b.update(mine_ms=10.0, mine_n=100, theirs_ms=20.0, theirs_n=100)   # the worker is slower
-    assert b.share > parallel.MAIN_SHARE
+    assert b.share == pytest.approx(2 / 3)              # (the first measurement: all the way)
+    b.update(20.0, 200, 20.0, 100)                      # equal finish: it stays
+    assert b.share == pytest.approx(2 / 3)
+    b.update(10.0, 100, 10.0, 100)                      # then half-way towards 1/2
+    assert b.share == pytest.approx((2 / 3 + 1 / 2) / 2)
     for _ in range(20):
         b.update(10.0, 100, 20.0, 100)
     assert b.share == pytest.approx(2 / 3, abs=1e-3)     # 2/3 * 10 == 1/3 * 20
