@@ -1119,6 +1119,7 @@ class Fused:
     def defer(self, split, mine) -> None:
         self.split, self.mine = split, mine
         split.w.prefetch = self         # (any other request takes and drops the answer first)
+        _PENDING.fused = self           # (``settle``: this thread's, until taken)
 
     @property
     def pending(self) -> bool:
@@ -1156,15 +1157,21 @@ class Fused:
             sp.locked = False
             # (no reference cycle left: the frame's pool blocks go with its arrays)
             sp.fused, self.split, self.mine, self.lit = None, None, None, None
+            _PENDING.fused = None
             _LOCK.release()
 
 
-def settle(g) -> None:
-    """After the lighting stage of a frame: the G-buffer ``g``'s ``Fused`` answer, if that
-    stage did not take it (it raised, or the frame was not lit), is taken now."""
-    held = getattr(g, "split", None)
-    if held is not None and held[2] is not None and held[2].pending:
-        held[2].complete()
+#: The ``Fused`` answer this thread's frame left out (``settle``).
+_PENDING = threading.local()
+
+
+def settle() -> None:
+    """After the lighting stage of a frame, and when a frame ends (an error on the way
+    included): the ``Fused`` answer that this thread left out, if that stage did not take it,
+    is taken now — the G-buffer's worker columns are then final, the lock released."""
+    fused = getattr(_PENDING, "fused", None)
+    if fused is not None and fused.pending:
+        fused.complete()
 
 
 # -- lighting -------------------------------------------------------------------------------------

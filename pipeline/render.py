@@ -1133,7 +1133,6 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         early = parallel.start_draw(meshes[0], camera.projection_matrix(aspect) @
                                     camera.view_matrix(), size, tie_rule, z_test,
                                     cull_backfaces, vtk)
-    g = None
     try:
         records: list[StageRecord] = []
         vert = store.run("vertex", geo_key, lambda: run_vertex(
@@ -1217,7 +1216,7 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
             mode, g, vert, lights, camera, spec_model, two_sided, dtype, flat_per_pixel, custom,
             vtk, split, shading),
             records, lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})
-        parallel.settle(g)      # (the worker's lighting, if this stage did not take it)
+        parallel.settle()       # (the worker's lighting, if this stage did not take it)
         if mode in ("minimal", "zbuffer"):
             records[-1].skipped = f"{mode} mode is unlit"
         elif custom:
@@ -1241,4 +1240,4 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         return frame
     finally:
         parallel.release(early)     # (not taken by the rasterize stage: let it go)
-        parallel.settle(g)          # (an error on the way: the worker's answer taken)
+        parallel.settle()           # (an error on the way: the worker's answer taken)

@@ -287,6 +287,46 @@ def test_a_frame_that_fails_after_the_early_request_leaves_the_worker_usable(mon
         assert_same_frame(*both(scene, cam, "phong", (160, 128)))
 
 
+def test_a_lighting_stage_that_fails_leaves_the_worker_usable(monkeypatch, big_sphere):
+    """The worker lights its pixels in the interpolation's request; if this process's
+    lighting stage raises before taking that answer, the error reaches the caller, the answer
+    is taken and the lock released: another thread can use the worker, and the next frame is
+    the serial one, split again, without a warning."""
+    import threading
+    scene, cam = big_sphere
+    R = __import__("pipeline.render", fromlist=["_lighting"])
+    lighting = R._lighting
+
+    def broken(*a, **k):
+        raise RuntimeError("lighting stage broke")
+
+    monkeypatch.setattr(R, "_lighting", broken)
+    with pytest.raises(RuntimeError, match="lighting stage broke"):
+        render(scene, cam, "phong", (160, 128), cache=False, processes=2)
+    monkeypatch.setattr(R, "_lighting", lighting)
+    assert parallel._WORKER is not None and not parallel._WORKER.pending
+    got = []
+
+    def other_thread():
+        got.append(parallel._LOCK.acquire(timeout=2))
+        if got[-1]:
+            parallel._LOCK.release()
+
+    parallel._LOCK.release()        # (the fixture's hold: no other level may be left)
+    try:
+        t = threading.Thread(target=other_thread)
+        t.start()
+        t.join()
+    finally:
+        parallel._LOCK.acquire()
+    assert got == [True]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        serial, split = both(scene, cam, "phong", (160, 128))
+    assert "each process at its pixels" in notes(split, "shade")
+    assert_same_frame(serial, split)
+
+
 def test_the_terms_computed_with_the_light_factors_follow_the_material(big_sphere):
     """One mesh, phong: both processes shade their pixels with the light factors, and the
     shade stage joins them — while the material is the one they used. A material change
