@@ -61,6 +61,7 @@ import atexit
 import collections
 import itertools
 import os
+import queue
 import sys
 import threading
 import time
@@ -218,25 +219,28 @@ class _Pool:
     IN_USE = 96 << 20
 
     def __init__(self):
-        self.free = collections.deque()     # (append and popleft are thread-safe)
+        # Blocks come back from ``weakref.finalize`` callbacks, which the garbage collector
+        # may run in any thread, at any allocation — in the middle of ``take`` too: they only
+        # ``put`` into a queue made for that (``SimpleQueue.put`` is reentrant), and ``take``
+        # (called with the module's lock held) moves them to its own list.
+        self.returned = queue.SimpleQueue()
+        self.free: list = []
         self.made: list = []
 
     def take(self, nbytes: int):
         """(block, holder): a free block of at least ``nbytes`` and a (nbytes,) uint8 array on
         it to make the result arrays from (views of ``holder`` keep it alive) — or None when
         the blocks in use already hold ``IN_USE`` bytes, or /dev/shm lacks the room."""
+        while not self.returned.empty():
+            self.free.append(self.returned.get_nowait())
         free = {id(b) for b in self.free}
         if sum(b.size for b in self.made if id(b) not in free) + nbytes > self.IN_USE:
             return None
-        shm = None
-        for _ in range(len(self.free)):
-            cand = self.free.popleft()
-            if cand.size >= nbytes:
-                shm = cand
-                break
-            self.free.append(cand)
+        shm = next((b for b in self.free if b.size >= nbytes), None)
+        if shm is not None:
+            self.free.remove(shm)
         while len(self.free) >= self.KEEP:      # (too small for this frame, or too many)
-            self._drop(self.free.popleft())
+            self._drop(self.free.pop(0))
         if shm is None:
             try:
                 shm = _new_block(nbytes + nbytes // 4)      # (room to grow a little)
@@ -244,7 +248,7 @@ class _Pool:
                 return None
             self.made.append(shm)
         holder = np.ndarray((nbytes,), np.uint8, buffer=shm.buf)
-        weakref.finalize(holder, self.free.append, shm)
+        weakref.finalize(holder, self.returned.put, shm)
         return shm, holder
 
     def _drop(self, shm) -> None:
