@@ -1083,6 +1083,10 @@ class Split:
                 if self.w.pending:      # no answer (hung or dead): the worker is replaced
                     self.w.prefetch = None
                 _failed("the pixels are interpolated", exc)
+        self.interpolate_here(mine)
+
+    def interpolate_here(self, mine) -> None:
+        """The worker's pixels (from m on) interpolated in this process, into ``mine``."""
         attrs, pix, face, top_row = self.rest
         R = import_module("pipeline.render")
         R.interpolate_pixels(self.vert, attrs, pix, face, top_row, self.size, *mine)
@@ -1152,9 +1156,7 @@ class Fused:
                 if sp.w.pending:        # no answer (hung or dead): the worker is replaced
                     sp.w.prefetch = None
                 _failed("the pixels are interpolated and lit", exc)
-                attrs, pix, face, top_row = sp.rest
-                R = import_module("pipeline.render")
-                R.interpolate_pixels(sp.vert, attrs, pix, face, top_row, sp.size, *self.mine)
+                sp.interpolate_here(self.mine)
                 sp.held = None
                 return None
         finally:

@@ -42,6 +42,27 @@ def assert_same_frame(a, b):
         assert str(a.explain(x, y)) == str(b.explain(x, y))
 
 
+def assert_another_thread_gets_the_worker():
+    """No level of the worker's lock is left held by this thread's frames: another thread
+    acquires it."""
+    import threading
+    got = []
+
+    def other_thread():
+        got.append(parallel._LOCK.acquire(timeout=2))
+        if got[-1]:
+            parallel._LOCK.release()
+
+    parallel._LOCK.release()        # (the fixture's hold: no other level may be left)
+    try:
+        t = threading.Thread(target=other_thread)
+        t.start()
+        t.join()
+    finally:
+        parallel._LOCK.acquire()
+    assert got == [True]
+
+
 def both(scene, cam, mode, size, **kw):
     serial = render(scene, cam, mode, size, cache=False, **kw)
     split = render(scene, cam, mode, size, cache=False, processes=2, **kw)
@@ -248,78 +269,28 @@ def test_a_full_pool_joins_the_results_here(monkeypatch, big_sphere):
     assert_same_frame(serial, split)
 
 
-def test_a_frame_that_fails_after_the_early_request_leaves_the_worker_usable(monkeypatch,
-                                                                           big_sphere):
-    """The vertex stage raises after the faces went to the worker: the error reaches the
-    caller, the request's answer is dropped and the lock released — another thread can use
-    the worker, and the next frame is the serial one, without a warning."""
-    import threading
+@pytest.mark.parametrize("stage", ["run_vertex", "_lighting"])
+def test_a_frame_that_fails_with_a_request_out_leaves_the_worker_usable(monkeypatch,
+                                                                        big_sphere, stage):
+    """A stage raises while a request is out: the vertex stage after the faces went to the
+    worker, the lighting stage before taking the answer of the request in which the worker
+    interpolated and lit its pixels. The error reaches the caller, the answer is taken (or
+    dropped) and the lock released — another thread can use the worker, and the next frame
+    is the serial one, split again, without a warning."""
     scene, cam = big_sphere
-    R = __import__("pipeline.render", fromlist=["run_vertex"])
-    run_vertex = R.run_vertex
+    R = __import__("pipeline.render", fromlist=[stage])
+    original = getattr(R, stage)
 
     def broken(*a, **k):
-        raise RuntimeError("vertex stage broke")
+        raise RuntimeError(f"{stage} broke")
 
-    monkeypatch.setattr(R, "run_vertex", broken)
-    with pytest.raises(RuntimeError, match="vertex stage broke"):
+    monkeypatch.setattr(R, stage, broken)
+    with pytest.raises(RuntimeError, match=f"{stage} broke"):
         render(scene, cam, "phong", (160, 128), cache=False, processes=2)
-    monkeypatch.setattr(R, "run_vertex", run_vertex)
+    monkeypatch.setattr(R, stage, original)
     assert parallel._WORKER is not None and parallel._WORKER.early is None
     assert not parallel._WORKER.pending
-    got = []
-
-    def other_thread():
-        got.append(parallel._LOCK.acquire(timeout=2))
-        if got[-1]:
-            parallel._LOCK.release()
-
-    parallel._LOCK.release()        # (the fixture's hold: no other level may be left)
-    try:
-        t = threading.Thread(target=other_thread)
-        t.start()
-        t.join()
-    finally:
-        parallel._LOCK.acquire()
-    assert got == [True]
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert_same_frame(*both(scene, cam, "phong", (160, 128)))
-
-
-def test_a_lighting_stage_that_fails_leaves_the_worker_usable(monkeypatch, big_sphere):
-    """The worker lights its pixels in the interpolation's request; if this process's
-    lighting stage raises before taking that answer, the error reaches the caller, the answer
-    is taken and the lock released: another thread can use the worker, and the next frame is
-    the serial one, split again, without a warning."""
-    import threading
-    scene, cam = big_sphere
-    R = __import__("pipeline.render", fromlist=["_lighting"])
-    lighting = R._lighting
-
-    def broken(*a, **k):
-        raise RuntimeError("lighting stage broke")
-
-    monkeypatch.setattr(R, "_lighting", broken)
-    with pytest.raises(RuntimeError, match="lighting stage broke"):
-        render(scene, cam, "phong", (160, 128), cache=False, processes=2)
-    monkeypatch.setattr(R, "_lighting", lighting)
-    assert parallel._WORKER is not None and not parallel._WORKER.pending
-    got = []
-
-    def other_thread():
-        got.append(parallel._LOCK.acquire(timeout=2))
-        if got[-1]:
-            parallel._LOCK.release()
-
-    parallel._LOCK.release()        # (the fixture's hold: no other level may be left)
-    try:
-        t = threading.Thread(target=other_thread)
-        t.start()
-        t.join()
-    finally:
-        parallel._LOCK.acquire()
-    assert got == [True]
+    assert_another_thread_gets_the_worker()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         serial, split = both(scene, cam, "phong", (160, 128))
