@@ -25,7 +25,7 @@ def compose(terms: dict) -> np.ndarray:
         amb = np.asarray(terms["ambient"])
         dt = np.float32 if amb.dtype == np.float32 else np.float64
         todo = [t for t in terms["diffuse"] + terms["specular"] if t is not None]
-        if amb.strides[0] == 0 and todo and hasattr(todo[0], "scale"):
+        if amb.strides[0] == 0 and len(amb) and todo and hasattr(todo[0], "scale"):
             # One ambient colour (the usual case): the first term written, then the ambient
             # added to it — a + t is t + a, so the same numbers, one pass fewer per channel
             # than copying the ambient out first.

@@ -1210,9 +1210,11 @@ def shaded_part(factors, spec: ShadeSpec, count: int):
 
 def light_factors(held, P, n, flip, eye, forward, lights, specular, dtype, shade=None):
     """``shade.light_factors(P, n, ...)`` at every visible pixel, the worker computing it at
-    the pixels it interpolated (``held`` = GBuffer.split: (token, m), it holds pixels m..) from
-    the positions and normals it kept — nothing is copied to it but ``flip``, the two-sided
-    flags of its pixels (``n`` here is already flipped). The same arrays as one call.
+    the pixels it interpolated (``held`` = GBuffer.split: (token, m, fused), it holds pixels
+    m..) from the positions and normals it kept — nothing is copied to it but ``flip``, the
+    two-sided flags of its pixels (``n`` here is already flipped). The same arrays as one
+    call. ``fused``: the ``Fused`` of the interpolation's request, in which the worker lit
+    them already (its answer is taken here), or None.
 
     ``shade``: the ``ShadeSpec`` of a one-mesh scene. Each process then also computes the
     shading stage's terms, colours and 8-bit words at its pixels (the worker in the same
@@ -1244,6 +1246,9 @@ def _fused_factors(fused, P, n, eye, forward, lights, specular, dtype, spec):
     (``Fused``): this process lights and shades its own (:m) into the same pool block."""
     from . import shade
     total, m = len(P), fused.split.m
+    if m == 0 or m == total:    # (one visible pixel: nothing to join — all of it here)
+        fused.complete()
+        return shade.light_factors(P, n, eye, forward, lights, specular, dtype), None
     layout, need = _light_layout(len(lights), total, dtype, True)
     views = (_pool_views(fused.lit[1], layout) if need <= len(fused.lit[1]) else
              _pool_views(np.empty(need, np.uint8), layout))     # (the worker did not light)

@@ -128,8 +128,9 @@ class RasterOut:
     ms: dict = field(default_factory=dict)
     #: () -> (H*W,) int64 the coverage, counted from scratch (``drawn_coverage`` None).
     lazy_coverage: object = None
-    #: (token, share, dtype, time sent) when a worker process is already interpolating the
-    #: last visible pixels of this frame (``pipeline.parallel``), else None.
+    #: (token, share, dtype, time sent, weights, pool block, Fused or None) when a worker
+    #: process is already interpolating the last visible pixels of this frame
+    #: (``pipeline.parallel``), else None.
     prefetch: tuple | None = None
     #: (H*W,) bool ``winner >= 0``: the pixels something was drawn at (computed once: the
     #: covered count, the visible pixels and their rows all read it).
@@ -462,8 +463,8 @@ class GBuffer:
       again when first read; None on the readable path (use ``bary``).
     """
 
-    #: (token, m) when a worker process interpolated the pixels from m on and still holds
-    #: them (``pipeline.parallel``), so that it can light them too; else None.
+    #: (token, m, Fused or None) when a worker process interpolated the pixels from m on and
+    #: still holds them (``pipeline.parallel``), so that it can light them too; else None.
     split = None
 
     def __init__(self, pix, face, front, position, normal, bary=None, depth=None, lazy=None,

@@ -298,6 +298,23 @@ def test_a_frame_that_fails_with_a_request_out_leaves_the_worker_usable(monkeypa
     assert_same_frame(serial, split)
 
 
+@pytest.mark.parametrize("size", [(64, 48), (3, 2), (2, 1), (1, 1)])
+@pytest.mark.parametrize("view", ["away", "into"])
+def test_no_one_or_a_few_visible_pixels(big_sphere, view, size):
+    """The splits at their edges: nothing visible (the camera looks away), or the image is
+    all sphere with one, two or six pixels — one process's share then empty or one pixel."""
+    scene, _ = big_sphere
+    cam = (Camera(eye=(0, 0, 4), target=(0, 0, 8), up=(0, 1, 0), fov=30, near=0.1, far=100)
+           if view == "away" else
+           Camera(eye=(0, 0, 400), target=(0, 0, 0), up=(0, 1, 0), fov=0.1, near=0.1,
+                  far=1000))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        serial, split = both(scene, cam, "phong", size, conventions="vtk")
+    assert (split.face >= 0).all() if view == "into" else (split.face < 0).all()
+    assert_same_frame(serial, split)
+
+
 def test_the_terms_computed_with_the_light_factors_follow_the_material(big_sphere):
     """One mesh, phong: both processes shade their pixels with the light factors, and the
     shade stage joins them — while the material is the one they used. A material change
