@@ -206,9 +206,10 @@ def _close(shm) -> None:
 
 
 class _Pool:
-    """Blocks of this process's shared memory whose arrays are handed out as results: the
-    joined light factors, terms and colours of a frame, whose rows the worker writes straight
-    into (``light_factors``) — nothing copied out of its blocks. A block goes back to the pool
+    """Blocks of this process's shared memory whose arrays are handed out as results: a
+    frame's G-buffer positions and normals (``Split.outputs``) and its joined light factors,
+    terms and colours (``light_factors``), whose rows the worker writes straight into —
+    nothing copied out of its blocks. A block goes back to the pool
     when the last array made from it is garbage (``weakref.finalize`` on the array all the
     others are views of): in a run of frames, the same two blocks take turns (a new block
     faults its pages in again)."""
@@ -266,7 +267,8 @@ class _Pool:
 
 
 def _pool_views(holder, spec) -> dict:
-    """The arrays of a pool block (``_layout`` spec), as views of its holder."""
+    """The arrays of a pool block (``_layout`` spec), as views of its holder — which they
+    keep alive (``_views`` of the block's buffer would not: NumPy takes the mmap as base)."""
     out = {}
     for name, (off, shape, dt) in spec.items():
         dt = np.dtype(dt)
@@ -379,6 +381,11 @@ def _serve(conn) -> None:
             _close(into_blocks.pop(old))
         return _views(shm.buf, spec)
 
+    def flipped(normal, flip):
+        """(3, k) normals with those of back-facing pixels (``flip``) negated: two-sided
+        lighting."""
+        return normal * np.where(flip, -1, 1).astype(normal.dtype) if flip.any() else normal
+
     def fused_light(L, n, m, face, out, nf):
         """Light and shade the pixels just interpolated (``Fused``): written into the caller's
         joined arrays from row m on, when its block holds them (else None: not done)."""
@@ -387,11 +394,9 @@ def _serve(conn) -> None:
         if need > L["into"][1]:
             return None
         normal = out["normal"]
-        if L["back"] is not None:       # two-sided: back-facing pixels use -n
+        if L["back"] is not None:       # two-sided: this process's back faces, and its own
             back = np.unpackbits(L["back"], count=nf).view(bool) | state["back"]
-            flip = back.take(face)
-            if flip.any():
-                normal = normal * np.where(flip, -1, 1).astype(dtype)
+            normal = flipped(normal, back.take(face))
         factors = shade.light_factors(out["position"].T, normal.T, L["eye"], L["forward"],
                                       L["lights"], L["specular"], dtype.type)
         shaded = shaded_part(factors, ShadeSpec(*L["shade"]), n - m)
@@ -485,8 +490,8 @@ def _serve(conn) -> None:
         written into the calling process's joined arrays (``into``) from row ``at`` on."""
         P, n = held("pixels", msg["token"])
         P, n = P[:, msg["start"]:], n[:, msg["start"]:]
-        if msg["flip"] is not None:          # two-sided lighting: back-facing pixels use -n
-            n = n * np.where(blocks.views(msg["flip"])["flip"], -1, 1).astype(n.dtype)
+        if msg["flip"] is not None:          # two-sided lighting
+            n = flipped(n, blocks.views(msg["flip"])["flip"])
         factors = shade.light_factors(P.T, n.T, msg["eye"], msg["forward"], msg["lights"],
                                       msg["specular"], P.dtype.type)
         shaded = (None if msg.get("shade") is None else
@@ -495,12 +500,11 @@ def _serve(conn) -> None:
             return {"wrote": _write_part(into(msg["into"]), factors, shaded,
                                          slice(msg["at"], None))}
         # (its pool full, the caller copies the rows out of this worker's block)
-        nbytes = max(off + int(np.prod(shape)) * np.dtype(dt).itemsize
-                     for off, shape, dt in msg["layout"].values())
+        layout, nbytes = msg["layout"]
         shm = blocks.block("light", nbytes)
-        return {"wrote": _write_part(_views(shm.buf, msg["layout"]), factors, shaded,
+        return {"wrote": _write_part(_views(shm.buf, layout), factors, shaded,
                                      slice(msg["at"], None)),
-                "out": ("light", shm.name, msg["layout"])}
+                "out": ("light", shm.name, layout)}
 
     ops = {"draw": draw, "interpolate": interpolate, "interpolate_merged": interpolate_merged,
            "light": light}
@@ -569,9 +573,9 @@ class Worker:
         self.faces_sent = None          # the faces array whose copy the worker holds
         self.vertices_sent = (None, None)   # and the world positions and normals
         self.pending = False
-        # (token, share, dtype, time sent) of an unanswered "interpolate_merged" request:
-        # the interpolation that will follow may take its answer; any other request first
-        # takes (and drops) it.
+        # The ``Prefetch`` of an unanswered "interpolate_merged" request (or, while the
+        # lighting stage has yet to take it, its ``Fused`` answer): the stage that follows may
+        # take its answer; any other request first takes (and drops) it.
         self.prefetch = None
         # The Early of an unanswered draw request sent before this process's vertex stage
         # (``start_draw``): the frame's rasterize takes it; any other request first takes
@@ -911,8 +915,8 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
                         "token": token, "weights": weights,
                         "into": None if taken is None else (taken[0].name, len(taken[1])),
                         "light": None if fused is None else fused.message(flags)})
-                interp = (token, bal.share, np.dtype(prefetch).str, time.perf_counter(),
-                          weights, taken, fused)
+                interp = Prefetch(token, bal.share, np.dtype(prefetch).str,
+                                  time.perf_counter(), weights, taken, fused)
             except (OSError, WorkerError):  # then the interpolation asks the worker itself
                 pass
         try:
@@ -973,6 +977,19 @@ def _rasterize(R, vert, clip_out, proj, size, tie_rule, z_test, cull, later_wins
 _TOKENS = itertools.count(1)
 
 
+class Prefetch(NamedTuple):
+    """An interpolation request sent as soon as this process drew its share (``_rasterize``),
+    for ``Split`` to take (``RasterOut.prefetch``)."""
+
+    token: int
+    share: float            # this process's share of the visible pixels, as sent
+    dtype: str              # the shading dtype it interpolates in
+    t_sent: float
+    weights: bool           # whether it keeps the barycentric weights
+    taken: tuple | None     # (block, holder) of the pool block it writes its columns into
+    fused: "Fused | None"   # the lighting it does in the same request
+
+
 class Split:
     """The ``split`` of ``render._interpolate_fast``: the last visible pixels go to the
     worker."""
@@ -986,12 +1003,15 @@ class Split:
         self.taken = self.pooled = self.fused = None
 
     def balance(self) -> _Balance:
+        """The balance this split's share came from (a fused request's has its own kind)."""
+        if self.fused is not None:
+            return self.fused.bal
         return _balance(_PIXELS, (len(self.vert.faces), tuple(self.size), False))
 
     def start(self, attrs, pix, face, top_row, weights=True) -> int:
         n = len(pix)
         pf = getattr(self.raster, "prefetch", None)
-        share = pf[1] if pf is not None else self.balance().share
+        share = pf.share if pf is not None else self.balance().share
         self.n, self.m = n, (m := int(round(n * share)))
         self.rest = (attrs, pix[m:], face[m:], top_row[m:])
         self.token = next(_TOKENS)
@@ -999,12 +1019,11 @@ class Split:
             return n
         self.locked = True
         w = _WORKER
-        if (pf is not None and w is not None and isinstance(w.prefetch, tuple)
-                and w.prefetch[0] == pf[0] and pf[2] == attrs["wx"].dtype.str
-                and pf[4] == weights):
+        if (pf is not None and w is not None and w.prefetch is pf
+                and pf.dtype == attrs["wx"].dtype.str and pf.weights == weights):
             # The worker has been at it since the depth buffers were merged.
-            self.w, self.token, self.t_sent, self.prefetched = w, pf[0], pf[3], True
-            self.taken, self.fused = pf[5], pf[6]
+            self.w, self.token, self.t_sent, self.prefetched = w, pf.token, pf.t_sent, True
+            self.taken, self.fused = pf.taken, pf.fused
             return m
         try:
             w = worker()
@@ -1045,14 +1064,13 @@ class Split:
             self.held = (self.token, m, self.fused)
             return
         try:
-            self._finish(position, normal, weights)
+            self._finish(position, mine)
         finally:
             self.locked = False
             _LOCK.release()
 
-    def _finish(self, position, normal, weights) -> None:
+    def _finish(self, position, mine) -> None:
         m = self.m
-        mine = (position[:, m:], normal[:, m:], None if weights is None else weights[:, m:])
         if self.w is not None:
             try:
                 t0 = time.perf_counter()
@@ -1060,17 +1078,16 @@ class Split:
                 if self.prefetched and (a["n"], a["m"]) != (self.n, m):
                     raise WorkerError(f"the worker found {a['n']} visible pixels and split at "
                                       f"{a['m']}, this process {self.n} and {m}")
-                self.balance().update((t0 - self.t_sent) * 1e3, m, _since(self.t_sent, a),
-                                      self.n - m, _lag(t0, a))
-                self.balance().pixels = self.n
-                if self.fused is not None:      # (its own balance: sized for this frame)
-                    self.fused.bal.pixels = self.n
+                bal = self.balance()
+                bal.update((t0 - self.t_sent) * 1e3, m, _since(self.t_sent, a), self.n - m,
+                           _lag(t0, a))
+                bal.pixels = self.n
                 if not a.get("into"):
                     out = self.w.blocks.views(a["out"])
                 elif self.pooled is None or self.pooled["position"] is not position:
                     # (written into the pool block, whose arrays these are not)
                     out = {k: v[:, m:] for k, v in _pool_views(self.taken[1], _gbuffer_layout(
-                        self.n, position.dtype, weights is not None)[0]).items()}
+                        self.n, position.dtype, mine[2] is not None)[0]).items()}
                 else:
                     out = None                  # (written into these very arrays)
                 for dst, k in zip(mine, ("position", "normal", "weights")):
@@ -1226,9 +1243,10 @@ def light_factors(held, P, n, flip, eye, forward, lights, specular, dtype, shade
     if fused is not None and fused.pending:
         plan = fused.plan
         forward_key = None if forward is None else tuple(float(f) for f in forward)
-        if (shade is not None and plan == LightPlan(
-                tuple(eye), forward_key, tuple(lights), specular, np.dtype(dtype).str, shade,
-                plan.two_sided) and m == fused.split.m and len(P) == fused.split.n):
+        # (what the worker lit with: the flip is the plan's own back faces)
+        if (shade is not None and plan[:6] == (tuple(eye), forward_key, tuple(lights), specular,
+                                               np.dtype(dtype).str, shade)
+                and m == fused.split.m and len(P) == fused.split.n):
             return _fused_factors(fused, P, n, eye, forward, lights, specular, dtype, shade)
         fused.complete()                # (not what is asked: taken, then asked anew)
     if not _holds(w, token) or m == 0 or m == len(P) or \
@@ -1301,8 +1319,8 @@ def _light_factors(w, token, m, P, n, flip, eye, forward, lights, specular, dtyp
                "flip": (w.blocks.put("flip", {"flip": flip[cut:]})
                         if flip is not None and flip[cut:].any() else None),
                "shade": None if spec is None else tuple(spec),
-               "into": None if taken is None else (taken[0].name, layout), "layout": layout,
-               "at": cut}
+               "into": None if taken is None else (taken[0].name, layout),
+               "layout": (layout, nbytes), "at": cut}
         w.send(msg)
         t_sent = time.perf_counter()
     except (OSError, WorkerError) as exc:

@@ -835,6 +835,15 @@ def _camera_forward(camera: Camera):
     return d / np.linalg.norm(d)
 
 
+def _view_forward(camera: Camera, local_viewer: bool):
+    """``shade.light_factors``' ``forward``: v = -view direction everywhere for an
+    orthographic camera (it has no eye point) — except with a local viewer (VTK's shader
+    keeps v = normalize(camera position - P)); else None (v towards the eye)."""
+    if camera.projection == "orthographic" and not local_viewer:
+        return _camera_forward(camera)
+    return None
+
+
 @dataclass
 class SiteGroup:
     """Where one mesh's visible pixels are lit ("sites"), and how sites map back to pixels.
@@ -887,10 +896,7 @@ def _lighting(mode, g: GBuffer, vert, lights, camera, spec_model, two_sided, dty
     shading stage's terms and colours at their pixels too (``SiteGroup.shaded``)."""
     if mode in ("minimal", "zbuffer"):
         return []
-    # v: towards the eye; an orthographic camera has no eye point, so v = -view direction —
-    # except in VTK's conventions, whose shader keeps v = normalize(camera position - P).
-    ortho = camera.projection == "orthographic" and not local_viewer
-    forward = _camera_forward(camera) if ortho else None
+    forward = _view_forward(camera, local_viewer)
     groups = []
     n_meshes = len(vert.face_offsets) - 1
     mesh_of_pixel = vert.mesh_of(g.face) if n_meshes > 1 else None
@@ -1164,11 +1170,10 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
         plan = None
         if split and mode == "phong" and not custom and not custom_bary and \
                 shading is not None and not store.has("lighting", light_key):
-            ortho = camera.projection == "orthographic" and not vtk
+            forward = _view_forward(camera, vtk)
             plan = parallel.LightPlan(
-                tuple(camera.eye),
-                tuple(float(f) for f in _camera_forward(camera)) if ortho else None, lights,
-                spec_model, np.dtype(dtype).str,
+                tuple(camera.eye), None if forward is None else tuple(float(f) for f in forward),
+                lights, spec_model, np.dtype(dtype).str,
                 parallel.ShadeSpec(*shading, np.dtype(dtype).str), two_sided)
         raster = store.run("rasterize", raster_key, lambda: parallel.rasterize(
             vert, clip_out, proj, size, tie_rule, z_test, cull_backfaces, vtk,
