@@ -294,10 +294,10 @@ class PyVistaFrame:
         import vtk
 
         w, h = size
-        from .reference import _env  # headless EGL unless the user chose a window class
-        from .reference import _polydata
+        from .reference import environment, polydata
 
-        with _env("VTK_DEFAULT_OPENGL_WINDOW",
+        # headless EGL unless the user chose a window class
+        with environment("VTK_DEFAULT_OPENGL_WINDOW",
                   os.environ.get("VTK_DEFAULT_OPENGL_WINDOW") or "vtkEGLRenderWindow"):
             self.pl = pl = pv.Plotter(off_screen=True, window_size=(w, h), lighting="none")
         pl.ren_win.SetMultiSamples(0)
@@ -311,7 +311,7 @@ class PyVistaFrame:
             pts = mesh.vertices @ T[:3, :3].T + T[:3, 3]
             nrm = mesh.vertex_normals @ np.linalg.inv(T[:3, :3])
             nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-            poly = _polydata(pts, mesh.faces, point_normals=nrm)    # (the reference's own)
+            poly = polydata(pts, mesh.faces, point_normals=nrm)    # (the reference's own)
             mapper = vtk.vtkPolyDataMapper()
             mapper.SetInputData(poly)
             mapper.ScalarVisibilityOff()
@@ -377,11 +377,10 @@ def _headline(cfg, specular, log, use_pyvista=True):
            "mode": "phong", "specular": specular, "conventions": "vtk (same image as PyVista)"}
     fns = {}
     for cull in (False, True):
-        for prec, procs in (("float32", 1), ("float64", 1), ("float32", 2)):
-            name = f"engine cull={cull} {prec}" + (f" processes={procs}" if procs > 1 else "")
-            fns[name] = (lambda c=cull, p=prec, n=procs: render(
+        for prec in ("float32", "float64"):
+            fns[f"engine cull={cull} {prec}"] = (lambda c=cull, p=prec: render(
                 scene, cam, "phong", size, cache=False, conventions="vtk", specular=specular,
-                cull_backfaces=c, precision=p, processes=n).rgb8())
+                cull_backfaces=c, precision=p).rgb8())
     pvs = {}
     if use_pyvista:
         try:
@@ -396,7 +395,7 @@ def _headline(cfg, specular, log, use_pyvista=True):
     ratios = {}
     for cull in (False, True):
         pv_ms = out["ms"].get(f"pyvista cull={cull}")
-        for prec in ("float32", "float64", "float32 processes=2"):
+        for prec in ("float32", "float64"):
             if pv_ms:
                 ratios[f"engine/pyvista cull={cull} {prec}"] = (
                     out["ms"][f"engine cull={cull} {prec}"] / pv_ms)
@@ -414,9 +413,6 @@ def _headline(cfg, specular, log, use_pyvista=True):
     f = render(scene, cam, "phong", size, cache=False, conventions="vtk", specular=specular,
                precision="float32")
     out["stages_ms"] = {r.name: r.ms for r in f.stages}
-    f = render(scene, cam, "phong", size, cache=False, conventions="vtk", specular=specular,
-               precision="float32", processes=2)
-    out["stages_ms_processes2"] = {r.name: r.ms for r in f.stages}
 
     # Shading-only updates vs the engine's own full frame (float32, culling off), interleaved.
     mats = [scene.meshes[0].material, replace(scene.meshes[0].material, ks=0.5, n=24.0)]
@@ -483,10 +479,7 @@ def _scaling(cfg, specular, progress, log, use_pyvista=True):
     def measure(t, sz, axis):
         scene, cam = sphere_scene(t)
         fns = {"engine": lambda: render(scene, cam, "phong", sz, cache=False, specular=specular,
-                                        precision="float32"),
-               "engine processes=2": lambda: render(scene, cam, "phong", sz, cache=False,
-                                                    specular=specular, precision="float32",
-                                                    processes=2)}
+                                        precision="float32")}
         pv = None
         if use_pyvista:
             try:
@@ -510,7 +503,7 @@ def _scaling(cfg, specular, progress, log, use_pyvista=True):
     bar.close()
     fits = {}
     for axis, key in (("triangles", "triangles"), ("pixels", "pixels")):
-        for r in ("engine", "engine processes=2", "pyvista"):
+        for r in ("engine", "pyvista"):
             pts = [(x[key], x["ms"]) for x in rows if x["axis"] == axis and x["renderer"] == r]
             if len(pts) >= 2:
                 x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
@@ -525,49 +518,29 @@ def _scaling(cfg, specular, progress, log, use_pyvista=True):
 # ---------------------------------------------------------------------------------------------
 # Part 4: the price of every skip
 
-@contextlib.contextmanager
-def _hierarchical_z(on: bool):
-    """Switch the engine's hierarchical-z pass (an exact skip) for a measurement."""
-    import sys
-    mod = sys.modules["pipeline.render"]
-    old = mod.HIERARCHICAL_Z
-    mod.HIERARCHICAL_Z = on
-    try:
-        yield
-    finally:
-        mod.HIERARCHICAL_Z = old
+def _raster_stage(frame, clip_out=None, hierarchical_z=True):
+    """A function timing stages 4 + 5 (rasterize + depth, the fast path ``render`` uses) on a
+    frame's own vertex, clip and projection outputs — with ``clip_out`` instead of the frame's,
+    or hierarchical z off: what a skip saves, measured on the stage it lives in."""
+    from pipeline.fast.raster import rasterize_and_resolve
+
+    o = frame.options
+    return lambda: rasterize_and_resolve(
+        frame.vertex_out, frame.clip_out if clip_out is None else clip_out, frame.projected,
+        frame.size, o["tie_rule"], frame.mode != "minimal", o["cull_backfaces"],
+        o["conventions"] == "vtk", hierarchical_z=hierarchical_z)
 
 
-def _disable_frustum_rejection():
-    """Context manager: run the clip stage with its frustum rejection turned off, so faces that
-    are entirely off-screen (but in front of the eye, inside the guard band) go on to the
-    rasterizer's set-up like any other face. Patches ``pipeline.render.run_clip`` in this process
-    only (the engine's files are unchanged); for measuring what the rejection saves."""
-    import importlib
-
+def _without_frustum_rejection(frame):
+    """The frame's clip output with its frustum rejection undone: faces entirely off-screen but
+    inside the guard band go on to the rasterizer's set-up like any other face."""
     from pipeline.clip import CLIP_PLANES
 
-    pr = importlib.import_module("pipeline.render")  # the module (the package exports the function)
-
-    orig = pr.run_clip
-
-    def run_clip(clip, faces):
-        out = orig(clip, faces)
-        inside_clip = (clip @ CLIP_PLANES.T >= 0).all(axis=1)
-        movable = out.offscreen & inside_clip[faces].all(axis=1)
-        if movable.any():
-            out.simple = np.sort(np.concatenate([out.simple, np.flatnonzero(movable)]))
-            out.offscreen = out.offscreen & ~movable
-        return out
-
-    @contextlib.contextmanager
-    def ctx():
-        pr.run_clip = run_clip
-        try:
-            yield
-        finally:
-            pr.run_clip = orig
-    return ctx()
+    out, clip, faces = frame.clip_out, frame.vertex_out.clip, frame.vertex_out.faces
+    inside_clip = (clip @ CLIP_PLANES.T >= 0).all(axis=1)
+    movable = out.offscreen & inside_clip[faces].all(axis=1)
+    return replace(out, simple=np.sort(np.concatenate([out.simple, np.flatnonzero(movable)])),
+                   offscreen=out.offscreen & ~movable)
 
 
 def _saved(t, with_key, without_key, **extra):
@@ -657,11 +630,10 @@ def _skips(cfg, specular, progress, log):
             t, "cull", "nocull", culled=a.stage("rasterize").counts.get("culled", 0),
             pixels_changed=int((a.rgb8() != b.rgb8()).any(axis=2).sum()))
 
-        # 3b. hierarchical z (on vs off; exact: the same frame either way)
-        def no_hz():
-            with _hierarchical_z(False):
-                return full()
-        t = interleaved({"hz": full, "no_hz": no_hz}, reps, 1)
+        # 3b. hierarchical z (on vs off, rasterize + depth; exact: the same frame either way)
+        f = full()
+        t = interleaved({"hz": _raster_stage(f), "no_hz": _raster_stage(f, hierarchical_z=False)},
+                        reps, 1)
         r["hierarchical_z"] = _saved(
             t, "hz", "no_hz", rejected=full().stage("rasterize").counts.get("hidden_z_rejected", 0))
 
@@ -670,11 +642,9 @@ def _skips(cfg, specular, progress, log):
         zoom = Camera.look_at(cam.eye, cam.target, cam.up, fov=8.0, near=cam.near, far=cam.far)
         zf = lambda: render(scene, zoom, "phong", size, cache=False, **opts)  # noqa
 
-        def zf_off():
-            with _disable_frustum_rejection():
-                return zf()
-        t = interleaved({"on": zf, "off": zf_off}, reps, 1)
         fr = zf()
+        t = interleaved({"on": _raster_stage(fr),
+                         "off": _raster_stage(fr, _without_frustum_rejection(fr))}, reps, 1)
         r["offscreen_rejection"] = _saved(
             t, "on", "off", rejected=fr.stage("clip").counts.get("offscreen", 0),
             camera="fov 8 deg (zoomed in)")
@@ -850,8 +820,7 @@ def plot_all(result, out_dir: Path, preset: str) -> list[str]:
     if scal:
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
         for ax, axis, key in ((axes[0], "triangles", "triangles"), (axes[1], "pixels", "pixels")):
-            for r, col in (("engine", "tab:green"), ("engine processes=2", "tab:olive"),
-                           ("pyvista", "tab:purple")):
+            for r, col in (("engine", "tab:green"), ("pyvista", "tab:purple")):
                 sel = [x for x in scal if x["axis"] == axis and x["renderer"] == r]
                 if sel:
                     ax.plot([x[key] for x in sel], [x["ms"] for x in sel], "o-", color=col,
@@ -968,10 +937,6 @@ def markdown(result) -> str:
                       f"{e['compared']} pixels.", ""]
         lines += ["Stage breakdown of one engine frame (ms): " + ", ".join(
             f"{k} {_f(v)}" for k, v in h["stages_ms"].items()), ""]
-        if "stages_ms_processes2" in h:
-            lines += ["The same with `processes=2` (rasterize includes waiting for the worker "
-                      "and merging; the worker's own time is in its stage notes): " + ", ".join(
-                          f"{k} {_f(v)}" for k, v in h["stages_ms_processes2"].items()), ""]
     sc = result.get("scaling")
     if sc:
         lines += ["## Scaling", "", "| renderer | axis | triangles | size | median ms |",
@@ -1004,9 +969,11 @@ def markdown(result) -> str:
         lines += ["", "Each cell: time saved (with the skip vs without it). Counterfactuals: "
                   "cache = `cache=False` full frame; zero terms = k_s or the light's intensity "
                   "1e-12 instead of 0 (computed, same image); culling = `cull_backfaces` off; "
-                  "hierarchical z = `pipeline.render.HIERARCHICAL_Z` off (same frame); "
-                  "off-screen = the clip stage's frustum rejection patched off in-process (the "
-                  "rasterizer's bounding-box test then rejects them); deferred = estimated from "
+                  "hierarchical z = the rasterize + depth stage (`pipeline.fast.raster`) with "
+                  "`hierarchical_z=False` (same frame); off-screen = the same stage given the "
+                  "clip output with its frustum rejection undone (the rasterizer's bounding-box "
+                  "test then rejects them); hierarchical z and off-screen time that stage only, "
+                  "the others the whole frame; deferred = estimated from "
                   "the frame's per-visible-pixel cost of interpolate + lighting + shade times the "
                   "fragments that lost the depth test (hierarchical-z rejected ones included).", ""]
     dp = result.get("depth")

@@ -133,7 +133,7 @@ class _Window:
                    if os.environ.get("VTK_DEFAULT_OPENGL_WINDOW")
                    else ["vtkEGLRenderWindow", "vtkOSOpenGLRenderWindow"])
         for choice in choices:
-            with _env("VTK_DEFAULT_OPENGL_WINDOW", choice):
+            with environment("VTK_DEFAULT_OPENGL_WINDOW", choice):
                 pl = pv.Plotter(off_screen=True, window_size=(w, h), lighting="none")
             if pl.ren_win.SupportsOpenGL():
                 backend = pl.ren_win.GetClassName()
@@ -171,7 +171,9 @@ class _Window:
 
 
 @contextlib.contextmanager
-def _env(name, value):
+def environment(name, value):
+    """Context manager: the environment variable ``name`` set to ``value`` (restored after), e.g.
+    ``VTK_DEFAULT_OPENGL_WINDOW`` to choose VTK's off-screen window class."""
     old = os.environ.get(name)
     os.environ[name] = value
     try:
@@ -231,7 +233,9 @@ def _normalize(v):
     return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
 
 
-def _polydata(points, faces, point_normals=None, cell_normals=None):
+def polydata(points, faces, point_normals=None, cell_normals=None):
+    """A ``vtkPolyData`` of triangles: ``points`` (V, 3) float, ``faces`` (F, 3) int, optional
+    ``point_normals`` (V, 3) or ``cell_normals`` (F, 3) — how the reference hands a mesh to VTK."""
     import vtk
     from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
 
@@ -373,11 +377,11 @@ def _actor(mesh, mode, ambient, lights, cull_backfaces):
 
     pts, vn, fn = _world_geometry(mesh)
     if mode == "flat":
-        poly = _polydata(pts, mesh.faces, cell_normals=fn)
+        poly = polydata(pts, mesh.faces, cell_normals=fn)
     elif mode in ("phong", "gouraud"):
-        poly = _polydata(pts, mesh.faces, point_normals=vn)
+        poly = polydata(pts, mesh.faces, point_normals=vn)
     else:
-        poly = _polydata(pts, mesh.faces)
+        poly = polydata(pts, mesh.faces)
     mapper = vtk.vtkPolyDataMapper()
     mapper.SetInputData(poly)
     mapper.ScalarVisibilityOff()

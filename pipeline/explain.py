@@ -18,7 +18,7 @@ import numpy as np
 
 from . import shade
 from .clip import MAX_SUB
-from .project import SUBPIXEL, setup_triangles
+from .project import SUBPIXEL, setup_triangles, simple_triangles, window_cm
 from .rasterize import counter_clockwise, depth_planes
 
 
@@ -84,10 +84,8 @@ def _list(a):
 
 def _fragments_at(frame, px, py):
     """All raster triangles covering snapped point (px, py): (keys, z, culled) in draw order."""
-    from .render import _simple_triangles, _window_cm  # the same gathering the render used
-
-    vert, proj, raster, fns = frame._vert, frame._proj, frame._raster, frame._fns
-    tris = [_simple_triangles(vert, proj, _window_cm(proj), frame._clip.simple),
+    vert, proj, raster, fns = frame.vertex_out, frame.projected, frame.depth_out, frame.stage_functions
+    tris = [simple_triangles(vert, proj, window_cm(proj), frame.clip_out.simple),
             raster.subs]
     found = []
     for t in tris:
@@ -119,7 +117,7 @@ def _fragments_at(frame, px, py):
 
 def _site_story(frame, P, n, v, material, lights, Ia, fns):
     """Every vector, dot product and term at one shading site (arrays (1, 3))."""
-    spec_name = frame._specular_fn
+    spec_name = frame.specular_stage
     site = {"P": _list(P), "n": _list(n), "v": _list(v),
             "ambient": _list(fns["ambient"](material.ka, material.color, Ia)), "lights": []}
     for i, light in enumerate(lights):
@@ -146,12 +144,12 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
     px, py = x * SUBPIXEL, (H - 1 - y) * SUBPIXEL
     keys, z, culled = _fragments_at(frame, px, py)
     z_test = frame.mode != "minimal"
-    depth_test = frame._fns["depth_test"]
+    depth_test = frame.stage_functions["depth_test"]
     current = None
     names = frame.mesh_names
-    mesh_of = frame._vert.mesh_of
+    mesh_of = frame.vertex_out.mesh_of
     pix = y * W + x
-    winner = int(frame._raster.winner[pix])
+    winner = int(frame.depth_out.winner[pix])
     for k, zz, c in zip(keys, z, culled):
         face = int(k // MAX_SUB)
         entry = {"face": face, "mesh": names[int(mesh_of(face))], "depth": float(zz),
@@ -172,7 +170,7 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
         story.fragments.append(entry)
     story.color = _list(frame.color[y, x])
     story.rgb8 = [int(c) for c in frame.rgb8()[y, x]]
-    g = frame._g
+    g = frame.gbuffer
     i = int(np.searchsorted(g.pix, pix))
     if i >= len(g.pix) or g.pix[i] != pix:
         story.note = "background colour"
@@ -182,13 +180,13 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
                      "bary": _list(g.bary[i]), "depth": float(g.depth[i]),
                      "front": bool(g.front[i]), "position": _list(g.position[i]),
                      "normal": _list(g.normal[i])}
-    terms = frame._pixel_terms
+    terms = frame.pixel_terms
     if "unlit" in terms:
         story.note = f"{frame.mode}: unlit — colour {_fmt(terms['unlit'][i])}, no lighting"
         return story
     lights, materials, Ia = frame.scene_state
     mat = materials[int(mesh_of(face))]
-    vert, fns, opt = frame._vert, frame._fns, frame.options
+    vert, fns, opt = frame.vertex_out, frame.stage_functions, frame.options
     flip = opt["two_sided"] and not bool(g.front[i])
     sign = -1.0 if flip else 1.0
     ortho = frame.camera.projection == "orthographic" and not opt["local_viewer"]

@@ -87,7 +87,9 @@ class Frame:
     - ``position`` (H, W, 3) float64 world-space position of the visible fragment; 0 background.
     - ``front``    (H, W) bool the visible triangle is counter-clockwise on screen; False bg.
     - ``terms``    dict of (H, W, 3) float64, unclamped: "ambient", "diffuse", "specular" and per
-      light "diffuse[i]", "specular[i]"; 0 background (and where a term was not computed).
+      light "diffuse[i]", "specular[i]"; 0 background (and where a term was not computed). With
+      a shader, also "shader": its output brought to the pixels (per face, interpolated per
+      vertex, per pixel); the built-in terms are then not computed (0).
     Per vertex (V = the scene's concatenated vertices): ``vertices`` dict "clip" (V, 4), "ndc"
     (V, 3), "window" (V, 3) float64 (window: x, y pixels with y UP, z depth; rows of vertices
     behind the eye hold 0 — their triangles were clipped). Per face (F,): ``triangles`` dict of
@@ -96,10 +98,8 @@ class Frame:
     ``stages`` list of StageRecord; ``options`` the render options used.
     """
 
-    @classmethod
-    def _build(cls, size, scene, camera, mode, g, raster, vert, proj, clip_out, terms, state,
-               options, fns, specular_fn, records):
-        self = cls.__new__(cls)
+    def __init__(self, size, scene, camera, mode, g, raster, vert, proj, clip_out, terms,
+                 state, options, fns, specular_stage, records):
         self.size = size
         self.width, self.height = size
         self.mode = mode
@@ -109,15 +109,22 @@ class Frame:
         self.scene_state = state                    # (lights, materials, I_a) at render time
         self.background = np.asarray(scene.background, dtype=np.float64)
         self.mesh_names = [m.name for m in scene.meshes]
-        self._g, self._raster, self._vert, self._proj = g, raster, vert, proj
-        self._clip = clip_out
-        self._fns, self._specular_fn = fns, specular_fn
-        self._pixel_terms = terms
+        #: The stages' outputs, as the pixel inspector (``explain``) reads them: VertexOut,
+        #: ClipOut, Projected, DepthOut, GBuffer (P visible pixels).
+        self.vertex_out, self.clip_out, self.projected = vert, clip_out, proj
+        self.depth_out, self.gbuffer = raster, g
+        #: The stage table the render used (``pipeline.stages``) and the specular stage's name.
+        self.stage_functions, self.specular_stage = fns, specular_stage
+        #: The shading stage's terms at the visible pixels (P, 3) (see ``shade.run_shade``).
+        self.pixel_terms = terms
+        #: With a shader: per mesh on screen, dict(mesh, sites (ShadingSites), rgb (K, 3) the
+        #: shader's output at them); else [].
+        self.shader_sites = [
+            {"mesh": int(vert.mesh_of(g.face[grp.sel][0])), "sites": s, "rgb": rgb}
+            for grp, s, rgb in terms.get("shader_sites", ())]
         self._memo = {}
         n = len(terms["diffuse"])
-        # (The builders do not refer to the frame: a frame without reference cycles is freed
-        # as soon as it is dropped, and with it the shared memory its arrays may be views of
-        # — ``pipeline.parallel``'s pool.)
+        # (The builders do not refer to the frame: no reference cycle keeps it alive.)
         image = partial(_scatter, size, g.pix)
         builders = {"ambient": lambda: image(terms["ambient"]),
                     "diffuse": lambda: image(_sum(terms["diffuse"], len(g.pix))),
@@ -125,21 +132,18 @@ class Frame:
         for i in range(n):
             builders[f"diffuse[{i}]"] = (lambda i=i: image(terms["diffuse"][i]))
             builders[f"specular[{i}]"] = (lambda i=i: image(terms["specular"][i]))
+        if "shader" in terms:
+            builders["shader"] = lambda: image(terms["shader"])
         self.terms = LazyTerms(builders)
-        # The colour is always needed: compose it now, on visible pixels only — unless the
-        # shading stage brought it, composed by the same function in both processes, with
-        # its 8-bit words (``parallel``).
-        if "composed" in terms:
-            self._pixel_color, self._pixel_words = terms["composed"]
-        else:
-            self._pixel_color, self._pixel_words = output.compose(terms), None
-        return self
+        #: (P, 3) the colour of every visible pixel, clamped to [0, 1] (composed now: it is
+        #: always needed).
+        self.pixel_color = output.compose(terms)
 
     # -- full-image buffers ------------------------------------------------------------------
     def _image(self, values, background=0.0):
         """Scatter per-visible-pixel values (P, ...) into a top-down (H, W, ...) float64 image.
         ``values`` None means a term that was not computed: exactly 0, shape (H, W, 3)."""
-        return _scatter(self.size, self._g.pix, values, background)
+        return _scatter(self.size, self.gbuffer.pix, values, background)
 
     def _lazy(self, name, make):
         if name not in self._memo:
@@ -150,18 +154,18 @@ class Frame:
 
     @property
     def color(self):
-        return self._lazy("color", lambda: self._image(self._pixel_color,
+        return self._lazy("color", lambda: self._image(self.pixel_color,
                                                        background=self.background))
 
     @property
     def depth(self):
-        return self._lazy("depth", lambda: self._image(self._g.depth, background=1.0))
+        return self._lazy("depth", lambda: self._image(self.gbuffer.depth, background=1.0))
 
     @property
     def face(self):
         def make():
             img = np.full(self.width * self.height, -1, dtype=np.int64)
-            img[self._g.pix] = self._g.face
+            img[self.gbuffer.pix] = self.gbuffer.face
             return img.reshape(self.height, self.width)
         return self._lazy("face", make)
 
@@ -169,39 +173,39 @@ class Frame:
     def mesh(self):
         def make():
             img = np.full(self.width * self.height, -1, dtype=np.int64)
-            img[self._g.pix] = self._vert.mesh_of(self._g.face)
+            img[self.gbuffer.pix] = self.vertex_out.mesh_of(self.gbuffer.face)
             return img.reshape(self.height, self.width)
         return self._lazy("mesh", make)
 
     @property
     def coverage(self):
-        return self._lazy("coverage", lambda: self._raster.coverage.reshape(
+        return self._lazy("coverage", lambda: self.depth_out.coverage.reshape(
             self.height, self.width).copy())
 
     @property
     def bary(self):
-        return self._lazy("bary", lambda: self._image(self._g.bary))
+        return self._lazy("bary", lambda: self._image(self.gbuffer.bary))
 
     @property
     def normal(self):
-        return self._lazy("normal", lambda: self._image(self._g.normal))
+        return self._lazy("normal", lambda: self._image(self.gbuffer.normal))
 
     @property
     def position(self):
-        return self._lazy("position", lambda: self._image(self._g.position))
+        return self._lazy("position", lambda: self._image(self.gbuffer.position))
 
     @property
     def front(self):
         def make():
             img = np.zeros(self.width * self.height, dtype=bool)
-            img[self._g.pix] = self._g.front
+            img[self.gbuffer.pix] = self.gbuffer.front
             return img.reshape(self.height, self.width)
         return self._lazy("front", make)
 
     @property
     def vertices(self):
-        p = self._proj
-        clip = self._vert.clip
+        p = self.projected
+        clip = self.vertex_out.clip
         w = clip[:, 3:4]
         ndc = np.divide(clip[:, :3], w, out=np.zeros((len(clip), 3)), where=w > 0)
         return {"clip": clip, "ndc": ndc, "window": p.window}
@@ -209,11 +213,11 @@ class Frame:
     @property
     def triangles(self):
         def make():
-            fl = dict(self._raster.flags)
+            fl = dict(self.depth_out.flags)
             fl["no_pixel_centre"] = fl.pop("outside")
             fl.pop("back")
-            vis = np.zeros(len(self._vert.faces), dtype=bool)
-            vis[self._g.face] = True
+            vis = np.zeros(len(self.vertex_out.faces), dtype=bool)
+            vis[self.gbuffer.face] = True
             fl["visible"] = vis
             return fl
         if "triangles" not in self._memo:
@@ -232,11 +236,10 @@ class Frame:
                           dtype="<u4")
             # (The visible mask, whose True entries are the pixels ``pix`` in order, scatters
             # ~1.4x faster than the index array.)
-            vis = self._raster.visible
-            at = vis if vis is not None and len(self._g.pix) == \
-                self._raster.counts.get("covered_pixels") else self._g.pix
-            img[at] = (output.pack_rgb8(self._pixel_color)
-                       if self._pixel_words is None else self._pixel_words)
+            vis = self.depth_out.visible
+            at = vis if vis is not None and len(self.gbuffer.pix) == \
+                self.depth_out.counts.get("covered_pixels") else self.gbuffer.pix
+            img[at] = output.pack_rgb8(self.pixel_color)
             return img.view(np.uint8).reshape(self.height, self.width, 4)[..., :3]
         return self._lazy("rgb8", make)
 
@@ -259,7 +262,7 @@ class Frame:
 
     def __repr__(self):
         return (f"Frame({self.mode}, {self.width}x{self.height}, "
-                f"{len(self._g.pix)} visible pixels)")
+                f"{len(self.gbuffer.pix)} visible pixels)")
 
 
 def _scatter(size, pix, values, background=0.0):

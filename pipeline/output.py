@@ -17,10 +17,10 @@ def to_rgb8(color: np.ndarray) -> np.ndarray:
 def compose(terms: dict) -> np.ndarray:
     """The colour of every visible pixel, (P, 3) clamped to [0, 1]: the lighting model's sum,
     ambient + each light's diffuse and specular term (``terms`` of the shading stage), or the
-    unlit colour. Summed channel by channel, in place: (3, P) rows (the result is their
+    unlit colour, or a shader's. Summed channel by channel, in place: (3, P) rows (the result is their
     transposed view), no (P, 3) temporaries, in the shading precision (float64 for unlit)."""
-    if "unlit" in terms:
-        lit = np.array(terms["unlit"], dtype=np.float64)
+    if "unlit" in terms or "shader" in terms:     # the unlit colour, or a shader's output
+        lit = np.array(terms["unlit" if "unlit" in terms else "shader"], dtype=np.float64)
     else:
         amb = np.asarray(terms["ambient"])
         dt = np.float32 if amb.dtype == np.float32 else np.float64

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .clip import MAX_SUB
+
 SUBPIXEL_BITS = 8
 SUBPIXEL = 1 << SUBPIXEL_BITS  # 256 sub-pixel units per pixel
 
@@ -217,3 +219,45 @@ def setup_triangles(tris: RasterTriangles, size: tuple[int, int], cull_backfaces
     if boxes:
         return keep, degenerate, culled, outside, box, (i0, i1, j0, j1)
     return keep, degenerate, culled, outside, box
+
+
+# -- gathering the triangles the rasterizer draws ----------------------------------------------
+def simple_triangles(vert, proj, window, ids) -> RasterTriangles:
+    """RasterTriangles of unclipped faces ``ids`` (a slice or an index array), gathered
+    component-major from the per-vertex projection (``window``: (fx, fy, z) per vertex,
+    (V,) each, from ``window_cm``)."""
+    f = face_vertices(vert, ids)
+    X, Y = component_major(proj.X, f), component_major(proj.Y, f)
+    fx, fy, z = (component_major(a, f) for a in window)
+    key = (ids * MAX_SUB if not isinstance(ids, slice)
+           else np.arange(ids.start, ids.stop, dtype=np.int64) * MAX_SUB)
+    return RasterTriangles(X, Y, z, None, key, signed_area2(X, Y), fx, fy)
+
+
+def window_cm(proj):
+    """Per-vertex unsnapped x, y (sub-pixel units) and depth, each (V,) contiguous (reading
+    the window coordinates' own rows: ``Projected.window`` is a view of (3, V) storage)."""
+    wx, wy, z = proj.window.T
+    return unsnapped(wx), unsnapped(wy), np.ascontiguousarray(z)
+
+
+def sub_triangles(clip_out, size) -> RasterTriangles:
+    """RasterTriangles of the clipped faces' sub-triangles (``ClipOut``), projected here: their
+    vertices are the clipper's new ones, with their barycentrics in the parent face."""
+    window, X, Y, inv_w, fx, fy = project_points(clip_out.sub_clip, size)
+    key = clip_out.sub_parent * MAX_SUB + clip_out.sub_index
+    return RasterTriangles(X, Y, window[..., 2], inv_w, key, signed_area2(X, Y), fx, fy,
+                           bary=clip_out.sub_bary)
+
+
+def face_vertices(vert, ids) -> np.ndarray:
+    """(3, n) int64 vertex ids of faces ``ids`` (a slice or an index array), each row
+    contiguous: the index of several ``component_major`` gathers (a strided index would be
+    copied by every one of them), gathered from ``vert.faces_cm``."""
+    fc = vert.faces_cm
+    if isinstance(ids, slice):
+        return fc[:, ids] if fc.dtype == np.int64 else fc[:, ids].astype(np.int64)
+    out = np.empty((3, len(ids)), dtype=np.int64)   # int64: the fast index type of gathers
+    for k in range(3):
+        out[k] = fc[k].take(ids)
+    return out

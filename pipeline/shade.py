@@ -17,13 +17,18 @@ the stages a student may substitute (see ``pipeline.stages``), so their signatur
 and kept. Shapes: N points; vectors (N, 3); colours and intensities (3,) or (N, 3); floats in the
 dtype given (float64 or float32). Never NaN: zero vectors stay zero, 0^0 = 1, tiny^n = 0.
 
-Where the model is evaluated is the MODE's business (render.py): once per face (flat), per vertex
-then interpolated (Gouraud), or per visible pixel (Phong) — the same functions in all three.
+Where the model is evaluated is the MODE's business (``lighting.SITES``): once per face (flat),
+per vertex then interpolated (Gouraud), or per visible pixel (Phong) — the same functions in all
+three. ``run_shade`` is the stage: each mesh's material applied at its sites, the terms brought
+to the pixels. (``pipeline/fast/lighting.py`` evaluates the same model from factors computed
+once per light; ``pipeline/shader.py`` runs a user's shader at the same sites instead.)
 """
 from __future__ import annotations
 
 import numpy as np
 
+from .interpolate import interpolate3, interpolate_sites
+from .output import face_palette
 from .scene import DirectionalLight, PointLight
 from .stages_error import StageError
 from .vertex import normalize
@@ -128,16 +133,10 @@ SPECULAR_MODELS = {"blinn": "specular_blinn", "phong": "specular_phong"}
 
 
 # ---------------------------------------------------------------------------------------------
-# The engine's fast path, split in two so that a material change re-runs only the cheap half.
-#   light_factors: everything that depends on geometry and lights, not on the material —
-#                  per light, max(0, n·l), the specular base (n·h or v·r, gated) and I_i;
-#   combine:       the material's coefficients applied to those factors.
-# It computes exactly the functions above (tests check that), just without recomputing vectors.
-
 class ScaledColor:
     """A term of the form scale (N,) x colour (3,): value[p] = scale[p] * rgb.
 
-    Every fast-path term is one: k_d max(0, n·l) times C I, k_s spec times C_s I (a point light's
+    The terms of ``pipeline.fast.lighting.combine`` are all of this form: k_d max(0, n·l) times C I, k_s spec times C_s I (a point light's
     attenuation is part of the scale). Storing the scalar field and the colour is a third of the
     memory and work of an (N, 3) array; the (N, 3) values are built only when asked for —
     ``np.asarray(term)``, ``term[i]``, or any NumPy operation on it."""
@@ -160,130 +159,10 @@ class ScaledColor:
         return sc * self.rgb if np.ndim(sc) == 0 else sc[..., None] * self.rgb
 
 
-def light_factors(P, n, eye, forward, lights, specular="blinn", dtype=np.float64,
-                  block=1 << 15):
-    """Per light: dict(nl=(N,) max(0, n·l), log_base=(N,) the log of the specular base (n·h or
-    v·r clamped to [0, 1], 0 where n·l <= 0; -inf where the base is 0), rgb=(3,) colour *
-    intensity, att=(N,) or None the point light's attenuation factor); None for a light of
-    intensity 0.
-
-    ``P``, ``n`` (N, 3) positions and unit normals (transposed views of (3, N) storage are the
-    fast case); v = normalize(eye - P), or -forward when ``forward`` is given (orthographic).
-    ``specular``: "blinn" (n·h), "phong" (v·r) or "vtk" (max(1e-5, v·r)).
-
-    The same quantities as the stage functions above, computed without forming vectors that only
-    feed a dot product, one component at a time, in blocks of ``block`` points (cache-sized):
-    - n·h = (n·l + n·v) / |l + v| with |l + v| = sqrt(2 + 2 l·v) for unit l and v;
-    - v·r = 2 (n·l)(n·v) - l·v, since r = 2 (n·l) n - l.
-    """
-    P, n = np.asarray(P, dtype=dtype), np.asarray(n, dtype=dtype)
-    N = len(P)
-    eye = np.asarray(eye, dtype=dtype)
-    out = []
-    for light in lights:
-        if light.intensity == 0 or not any(light.color):
-            out.append(None)
-            continue
-        nl, log_base = np.empty(N, dtype), np.empty(N, dtype)
-        point = isinstance(light, PointLight)
-        L = np.asarray(light.position if point else light.direction, dtype=dtype)
-        if not point:
-            L = -L / np.linalg.norm(L)           # l = -direction, the same at every point
-        for a in range(0, N, block):
-            sl = slice(a, min(a + block, N))
-            Pc, nc = P[sl].T, n[sl].T            # (3, B): contiguous for component-major input
-            if point:
-                l = [L[c] - Pc[c] for c in range(3)]
-                _normalize_cm(l)
-            else:
-                l = L
-            if forward is None:
-                v = [eye[c] - Pc[c] for c in range(3)]
-                _normalize_cm(v)
-            else:
-                v = -np.asarray(forward, dtype=dtype)
-            nl_raw = nc[0] * l[0] + nc[1] * l[1] + nc[2] * l[2]
-            nv = nc[0] * v[0] + nc[1] * v[1] + nc[2] * v[2]
-            lv = l[0] * v[0] + l[1] * v[1] + l[2] * v[2]
-            if specular == "blinn":
-                # l = 0 (a light at the point) is gated off below; a visible point is never at
-                # the eye, so v is never 0.
-                b = (nl_raw + nv) / np.sqrt(np.maximum(2 + 2 * lv, 1e-300))
-            else:
-                b = 2 * nl_raw * nv - lv
-            # Clamp to [0, 1] — VTK's floor max(1e-5, v·r) included: [1e-5, 1]. (np.clip with
-            # both bounds: NumPy 2.4's fast loop, ~6x a np.maximum and a np.minimum.)
-            np.clip(b, 1e-5 if specular == "vtk" else 0, 1, out=b)
-            with np.errstate(divide="ignore"):
-                np.log(b, out=log_base[sl])      # log(0) = -inf: exp(n * -inf) = 0 for n > 0
-            # Base 0 where the light is behind the surface (n·l <= 0), and no denormal bases
-            # (32x slower in exp): log = -inf, one masked write for both.
-            log_base[sl][(nl_raw <= 0) | (b <= TINY)] = -np.inf
-            np.clip(nl_raw, 0, np.inf, out=nl[sl])   # max(0, n·l) (clip's loop is faster)
-        att = None
-        if point and light.attenuation != (1.0, 0.0, 0.0):
-            I = light_intensity(P, light)       # (N, 3) = rgb * attenuation factor
-            rgb = light.rgb.astype(dtype)
-            k = int(np.argmax(rgb))
-            att = (I[:, k] / rgb[k]).astype(dtype)
-        out.append({"nl": nl, "log_base": log_base, "rgb": light.rgb.astype(dtype), "att": att})
-    return out
 
 
-def _normalize_cm(vec) -> None:
-    """Normalise a component-major vector [x, y, z] of (B,) arrays in place (0 stays 0)."""
-    length = vec[0] * vec[0]
-    length += vec[1] * vec[1]
-    length += vec[2] * vec[2]
-    np.sqrt(length, out=length)
-    # 1 / max(|v|, tiny): a zero vector times a finite number stays 0 (no masked division).
-    np.clip(length, np.finfo(length.dtype).tiny, np.inf, out=length)
-    inv = np.divide(1.0, length, out=length)
-    for c in range(3):
-        vec[c] *= inv
 
 
-def combine(factors, material, Ia, count: int, dtype=np.float64, notes=None):
-    """Apply a material to ``light_factors``: the same result dict as ``shade_points``, with the
-    per-light terms as ``ScaledColor`` (scale (N,) x colour (3,))."""
-    notes = [] if notes is None else notes
-    m = material
-    out = {"ambient": np.broadcast_to(ambient(m.ka, m.color, Ia).astype(dtype), (count, 3)),
-           "diffuse": [], "specular": []}
-    if m.ka == 0 or not any(Ia):
-        notes.append("ambient is 0 (k_a = 0 or I_a = 0)")
-    C, Cs = np.asarray(m.color, dtype=dtype), np.asarray(m.specular_color, dtype=dtype)
-    for i, f in enumerate(factors):
-        if f is None:
-            notes.append(f"light {i} not computed: intensity 0")
-            out["diffuse"].append(None)
-            out["specular"].append(None)
-            continue
-        att = f["att"]
-        if m.kd == 0:
-            out["diffuse"].append(None)
-        else:
-            scale = dtype(m.kd) * f["nl"]
-            if att is not None:
-                scale *= att
-            out["diffuse"].append(ScaledColor(scale, C * f["rgb"]))
-        if m.ks == 0:
-            out["specular"].append(None)
-            continue
-        if m.n == 0:  # 0^0 = 1: uniform highlight wherever the light reaches
-            scale = (f["nl"] > 0).astype(dtype)
-        else:
-            scale = np.multiply(f["log_base"], dtype(m.n))
-            np.exp(scale, out=scale)
-        scale *= dtype(m.ks)
-        if att is not None:
-            scale *= att
-        out["specular"].append(ScaledColor(scale, Cs * f["rgb"]))
-    if m.kd == 0 and factors:
-        notes.append("diffuse not computed: k_d = 0")
-    if m.ks == 0 and factors:
-        notes.append("specular not computed: k_s = 0")
-    return out
 
 
 def shade_points(P, n, v, lights, material, Ia, fns: dict, dtype=np.float64,
@@ -320,3 +199,105 @@ def shade_points(P, n, v, lights, material, Ia, fns: dict, dtype=np.float64,
                 raise StageError(name, f"returned shape {term.shape}, expected {P.shape}")
             out[key].append(term)
     return out
+
+
+# -- the stage -----------------------------------------------------------------------------------
+def unlit_terms(g, vert, materials, unlit: str, dtype, n_lights: int):
+    """The unlit modes' terms: "unlit" (P, 3) the material colour (or a colour per face), a
+    zero "ambient" and no light's terms (None: exactly 0)."""
+    base = (face_palette(g.face) if unlit == "face" else
+            np.array([m.color for m in materials])[vert.mesh_of(g.face)])
+    return {"ambient": np.zeros((len(g.pix), 3), dtype=dtype), "diffuse": [None] * n_lights,
+            "specular": [None] * n_lights, "unlit": base.astype(dtype)}
+
+
+def to_pixels(grp, t_front, t_back=None):
+    """A term at the sites of ``grp`` (a ``lighting.SiteGroup``) -> at its pixels (S, 3): the
+    same (pixel), the face's value (face), or the vertices' values interpolated with the pixel's
+    barycentrics (vertex; ``t_back`` the values lit with -n, for the flipped pixels)."""
+    if grp.kind == "pixel":
+        return t_front
+    if grp.kind == "face":
+        if isinstance(t_front, ScaledColor):
+            return ScaledColor(t_front.scale.take(grp.index), t_front.rgb)
+        return t_front[grp.index]
+    if isinstance(t_front, ScaledColor):   # interpolate the scalar field only
+        s = interpolate_sites(grp.bary, t_front.scale, grp.index)
+        if t_back is not None:
+            f = grp.flip
+            s[f] = interpolate_sites(grp.bary[f], t_back.scale, grp.index[f])
+        return ScaledColor(s, t_front.rgb)
+    val = interpolate3(grp.bary, t_front, grp.index)
+    if t_back is not None:
+        f = grp.flip
+        val[f] = interpolate3(grp.bary[f], t_back, grp.index[f])
+    return val
+
+
+def _put_ambient(terms, grp, front, back, npix, dtype):
+    amb = np.asarray(front["ambient"])
+    whole = isinstance(grp.sel, slice)       # this group is every visible pixel
+    if amb.strides[0] == 0 and (back is None or np.asarray(back["ambient"]).strides[0] == 0
+                                and np.array_equal(back["ambient"][0], amb[0])):
+        # one constant: interpolating it changes nothing; for every pixel, a read-only
+        # broadcast view (no (P, 3) array to fill)
+        if whole:
+            terms["ambient"] = np.broadcast_to(amb[0].astype(dtype), (npix, 3))
+        else:
+            terms["ambient"][grp.sel] = amb[0]
+    else:
+        terms["ambient"][grp.sel] = to_pixels(grp, amb, None if back is None
+                                              else back["ambient"])
+
+
+def _put_lights(terms, grp, front, back, npix, dtype):
+    whole = isinstance(grp.sel, slice)
+    for key in ("diffuse", "specular"):
+        for i, t in enumerate(front[key]):
+            if t is None:
+                continue
+            val = to_pixels(grp, t, None if back is None else back[key][i])
+            if whole:
+                terms[key][i] = val
+                continue
+            if terms[key][i] is None:
+                terms[key][i] = np.zeros((npix, 3), dtype=dtype)
+            terms[key][i][grp.sel] = val
+
+
+def run_shade(mode, groups, g, vert, lights, materials, Ia, fns, specular_fn, dtype, unlit,
+              combine=None):
+    """Stage "shade": apply each mesh's material at its sites (``groups`` from the lighting
+    stage; none for the unlit modes) and bring the terms to the pixels. ``combine(factors,
+    material, Ia, count, dtype, notes)`` applies a material to precomputed light factors (the
+    groups' ``front``/``back``); groups without factors evaluate the stage functions ``fns``
+    (``shade_points``). Returns (terms, notes): terms "ambient" (P, 3), "diffuse"/"specular"
+    lists per light of (P, 3) or None (not computed = exactly 0), "unlit" (P, 3) for the unlit
+    modes."""
+    notes: list[str] = []
+    if not groups and mode in ("minimal", "zbuffer"):
+        notes.append(f"{mode}: unlit, no lighting computed (colour = "
+                     f"{'one colour per face' if unlit == 'face' else 'material colour'})")
+        return unlit_terms(g, vert, materials, unlit, dtype, len(lights)), notes
+    if not lights:
+        notes.append("no lights: only the ambient term")
+    npix = len(g.pix)
+    terms = {"ambient": np.zeros((npix, 3), dtype=dtype), "diffuse": [None] * len(lights),
+             "specular": [None] * len(lights)}
+    for grp in groups:
+        mat = materials[int(vert.mesh_of(g.face[grp.sel][0]))]
+
+        def at_sites(factors, normal):
+            if factors is None:  # substituted stages: evaluate them as written
+                return shade_points(grp.P, normal, grp.v, lights, mat, Ia, fns, dtype,
+                                    specular_fn, notes)
+            return combine(factors, mat, Ia, len(grp.P), dtype, notes)
+
+        front = at_sites(grp.front, grp.n)
+        back = at_sites(grp.back, -grp.n) if grp.two_sided else None
+        _put_ambient(terms, grp, front, back, npix, dtype)
+        _put_lights(terms, grp, front, back, npix, dtype)
+        if grp.kind != "pixel":
+            n_px = len(grp.bary if grp.kind == "vertex" else grp.index)
+            notes.append(f"{mode}: lit {len(grp.P)} {grp.kind}s for {n_px} pixels")
+    return terms, list(dict.fromkeys(notes))

@@ -94,6 +94,16 @@ for name, scene, cam in scenes():
             dump(f"{name}/{mode}/{i}", render(scene, cam, mode, (96, 72), cache=False, **opt))
         for key, opt in OVERRIDES.items():
             dump(f"{name}/{mode}/{key}", render(scene, cam, mode, (64, 48), cache=False, **opt))
+# A bigger frame: hierarchical z at work (back faces rejected behind the front ones).
+big = Scene([Mesh(trimesh.creation.icosphere(subdivisions=5).vertices,
+                  trimesh.creation.icosphere(subdivisions=5).faces, material=mat)],
+            [PointLight(position=(2, 3, 2))])
+for mode in ("zbuffer", "gouraud", "phong"):
+    for i, opt in enumerate((dict(), dict(conventions="vtk", precision="float32"))):
+        f = render(big, Camera.look_at(eye=(0, 0, 3), target=(0, 0, 0), fov=40), mode,
+                   (400, 300), cache=False, **opt)
+        assert mode == "zbuffer" or f.stage("rasterize").counts["hidden_z_rejected"] > 0
+        dump(f"big/{mode}/{i}", f)
 # The stage cache: a material change, a light move, a camera change, back again.
 scene, cam = next(scenes())[1:]
 for step in range(4):

@@ -112,12 +112,12 @@ def test_gouraud_after_phong_reuses_the_gbuffer_and_is_the_gouraud_frame(convent
         kw = dict(conventions=conventions, precision=precision)
         phong = render(scene, cam, "phong", (72, 60), **kw)
         assert phong.triangles["clipped"].any() == clipped
-        assert phong._g._weights is None             # not kept: Phong does not read them
+        assert phong.gbuffer._weights is None             # not kept: Phong does not read them
         cached = render(scene, cam, "gouraud", (72, 60), **kw)
         assert "cached" in str(records(cached)["interpolate"].skipped)
         fresh = render(scene, cam, "gouraud", (72, 60), cache=False, **kw)
-        assert fresh._g._weights is not None
-        np.testing.assert_array_equal(cached._g.weights, fresh._g.weights)
+        assert fresh.gbuffer._weights is not None
+        np.testing.assert_array_equal(cached.gbuffer.weights, fresh.gbuffer.weights)
         np.testing.assert_array_equal(cached.color, fresh.color)
         np.testing.assert_array_equal(cached.rgb8(), fresh.rgb8())
 
@@ -135,7 +135,7 @@ def test_interpolation_follows_new_vertices_in_either_precision():
                                              precision=precision)
     fresh, _ = build_scene("sphere", tessellation=24)
     fresh.meshes[0].vertices = np.array(fresh.meshes[0].vertices) * 1.1
-    R = sys.modules["pipeline.render"]
+    from pipeline.fast import interpolate as R
     for precision in ("float32", "float64"):
         R._LAST_SURFACE = (None, None, {})          # (computed afresh: nothing kept)
         expect = render(fresh, cam, "phong", (64, 64), cache=False, precision=precision)
@@ -149,7 +149,8 @@ def test_the_copies_kept_of_a_mesh_go_with_it():
     positions and normals) are dropped when the mesh's arrays are: a discarded big scene holds
     no memory."""
     import gc
-    R, V = sys.modules["pipeline.render"], sys.modules["pipeline.vertex"]
+    from pipeline import vertex as V
+    from pipeline.fast import interpolate as R
     scene, cam = build_scene("sphere", tessellation=24)
     render(scene, cam, "phong", (48, 48), cache=False, precision="float32")
     assert R._LAST_SURFACE[2] and V._LAST_CM[1] is not None

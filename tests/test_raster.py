@@ -5,7 +5,8 @@ import pytest
 from explorer.scenes import build_scene, cube_mesh, icosphere, quad_mesh, translation
 from pipeline import Camera, DirectionalLight, Material, Mesh, PointLight, Scene, render
 from pipeline.project import RasterTriangles, bounding_boxes, signed_area2
-from pipeline.rasterize import rasterize, rasterize_bbox
+from pipeline.fast.spans import rasterize
+from pipeline.rasterize import rasterize_bbox
 from slow_reference import slow_render
 
 RULES = ("top-left", "bottom-left")
@@ -54,7 +55,7 @@ def grid_mesh(n, jitter, rng, extent=1.0, lattice=None):
 def strategy(request, monkeypatch):
     """Run a test with every triangle rasterized by one strategy: ``rasterize_rows`` (whatever
     the triangle's height or the piece's size) or ``rasterize_spans``."""
-    from pipeline import rasterize as R
+    from pipeline.fast import spans as R
     if request.param == "rows":
         monkeypatch.setattr(R, "ROWS_MIN_TRIANGLES", 0)
         monkeypatch.setattr(R, "ROWS_MAX", 1 << 20)
@@ -130,17 +131,16 @@ def test_closed_convex_mesh_covers_each_pixel_zero_or_two_times(rule, strategy):
     assert (f.coverage == 2).sum() > 1500
 
 
-@pytest.mark.parametrize("processes", [1, 2])
-def test_coverage_counts_the_faces_hierarchical_z_rejected(processes):
+def test_coverage_counts_the_faces_hierarchical_z_rejected():
     """The coverage is counted when first read, from every kept face: with the z test most
     back faces of a fine sphere are never drawn (hierarchical z), yet each interior pixel
     still counts its two fragments — the minimal pipeline's coverage, which draws them all."""
     scene = Scene([icosphere(1.0, 5)], [])
     cam = Camera.look_at((0.4, 0.3, 3.2), (0, 0, 0), fov=45)
-    z = render(scene, cam, "zbuffer", (384, 320), cache=False, processes=processes)
+    z = render(scene, cam, "zbuffer", (384, 320), cache=False)
     assert z.stage("rasterize").counts["hidden_z_rejected"] > 5000
-    assert z._raster.drawn_coverage is None          # not counted while drawing
-    m = render(scene, cam, "minimal", (384, 320), cache=False, processes=processes)
+    assert z.depth_out.drawn_coverage is None          # not counted while drawing
+    m = render(scene, cam, "minimal", (384, 320), cache=False)
     assert m.stage("rasterize").counts["hidden_z_rejected"] == 0
     np.testing.assert_array_equal(z.coverage, m.coverage)
     assert set(np.unique(z.coverage).tolist()) == {0, 2}
@@ -354,7 +354,7 @@ def test_row_and_span_strategies_equal_the_readable_rasterizer(rule, monkeypatch
     """Short triangles (rows strategy), tall ones (spans), ones crossing the image border,
     clockwise and counter-clockwise, many with vertices on the pixel-centre lattice so that
     ties decide."""
-    from pipeline import rasterize as R
+    from pipeline.fast import spans as R
     monkeypatch.setattr(R, "ROWS_MIN_TRIANGLES", 0)   # the rows strategy for this small set
     rng = np.random.default_rng(11)
     size = (47, 61)
@@ -400,8 +400,7 @@ def _buffers(frame):
 def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, kw, conventions, size, share):
     """Back faces drawn last and rejected behind the tiles' depth: the same frame, exactly,
     and the overdraw still counts the rejected triangles' fragments."""
-    import sys
-    R = sys.modules["pipeline.render"]
+    from pipeline.fast import raster as R
     scene, cam = build_scene(scene_name, **kw)
     monkeypatch.setattr(R, "HZ_MIN_BACK_AREA", 0)         # small test scenes: use it anyway
     on = render(scene, cam, "phong", size, conventions=conventions, cache=False)
@@ -422,9 +421,8 @@ def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, kw, conventio
 def test_fast_interpolation_equals_the_readable_one(precision):
     """The component-major per-pixel interpolation (the default) against the readable per-pixel
     path (used when perspective_barycentrics is substituted), clipped faces included."""
-    import sys
-    R = sys.modules["pipeline.render"]
-    from pipeline import stages
+    from pipeline.fast.interpolate import interpolate
+    from pipeline.interpolate import run_interpolate
     floor = Mesh([[-30, -1.2, 20], [30, -1.2, 20], [0, -1.2, -60]], [[0, 1, 2]],
                  normals=[[0, 1, 0], [0.3, 0.95, 0], [0, 0.95, 0.3]])    # crosses the near plane
     sphere, cam = build_scene("sphere", tessellation=40)
@@ -432,11 +430,12 @@ def test_fast_interpolation_equals_the_readable_one(precision):
     f = render(scene, cam, "phong", (150, 110), precision=precision, cache=False)
     vis = f.triangles["visible"]
     assert f.triangles["clipped"][vis].any() and (~f.triangles["clipped"][vis]).sum() > 500
-    fns = stages.resolve(None)
-    pix = np.flatnonzero(f._raster.winner >= 0)
     dtype = np.float32 if precision == "float32" else np.float64
-    fast = R._interpolate_fast(f._raster, f._vert, f._proj, f.size, fns, pix, dtype)
-    slow = R._interpolate_per_pixel(f._raster, f._vert, f._proj, f.size, fns, pix)
+    fast = interpolate(f.depth_out, f.vertex_out, f.projected, f.size, dtype)
+    slow = run_interpolate(f.depth_out, f.vertex_out, f.projected, f.size)
+    np.testing.assert_array_equal(fast.pix, slow.pix)
+    np.testing.assert_array_equal(fast.face, slow.face)
+    np.testing.assert_array_equal(fast.front, slow.front)
     tol = 2e-4 if precision == "float32" else 1e-11
     assert fast.position.dtype == dtype
     np.testing.assert_allclose(fast.position, slow.position, atol=tol * 10)
@@ -474,31 +473,28 @@ def test_outcodes_equal_the_plane_form():
 
 
 @pytest.mark.parametrize("z_test, later_wins", [(True, False), (True, True), (False, False)])
-def test_two_shares_merged_give_the_one_buffer(z_test, later_wins):
-    """The fragments of a frame split in two shares, each into its own DepthBuffer, then
-    merged — eagerly (``merge``) or when the winners are read (``merge_when_read``, which
-    writes neither array) — give the winners of one buffer that took them all: equal depths
-    (ties) and empty pixels included."""
-    from pipeline.depth import DepthBuffer
+def test_packed_zbuffer_equals_the_readable_z_test(z_test, later_wins):
+    """``fast.zbuffer.DepthBuffer`` (packed keys, ``ufunc.at``, fragments in any order) against
+    ``depth.resolve_in_order`` (draw order, the depth test as a function) and the minimal
+    pipeline's last-drawn-wins: the same winner at every pixel, equal depths (ties: GL_LESS
+    keeps the first drawn, GL_LEQUAL the last) and empty pixels included."""
+    from pipeline.depth import depth_test_lequal, depth_test_less, resolve_in_order
+    from pipeline.fast.zbuffer import DepthBuffer
     rng = np.random.default_rng(7)
     n_pix, key_bits = 400, 12
     pix = rng.integers(0, n_pix - 50, 3000)         # the last 50 pixels stay empty
     z = rng.integers(0, 40, 3000) / 40.0            # few distinct depths: many ties
     key = rng.permutation(3000).astype(np.int64)    # draw keys (distinct)
-    mine = rng.random(3000) < 0.5
-
-    def buffer(sel):
-        b = DepthBuffer(n_pix, key_bits, z_test, later_wins, count=False)
-        b.add_packed(pix[sel], b.pack(z[sel], key[sel]))
-        return b
-
-    one = buffer(np.ones(3000, bool)).winners()
-    a, b = buffer(mine), buffer(~mine)
-    a_best, b_best = a.best.copy(), b.best.copy()
-    a.merge_when_read(b.best)
-    assert np.array_equal(a.winners(), one)
-    assert np.array_equal(a.best, a_best) and np.array_equal(b.best, b_best)
-    a.deferred = None
-    a.merge(b.best, None)
-    assert np.array_equal(a.winners(), one)
-    assert (one[-50:] == -1).all() and (one[:-50] >= 0).any()
+    buf = DepthBuffer(n_pix, key_bits, z_test, later_wins)
+    for part in np.array_split(rng.permutation(3000), 7):      # pieces in any order
+        buf.add_packed(pix[part], buf.pack(z[part], key[part]))
+    if z_test:
+        want, coverage, _ = resolve_in_order(pix, z, key, n_pix, depth_test_lequal if later_wins
+                                             else depth_test_less)
+    else:
+        want = np.full(n_pix, -1, np.int64)
+        np.maximum.at(want, pix, key)
+        coverage = np.bincount(pix, minlength=n_pix)
+    np.testing.assert_array_equal(buf.winners(), want)
+    np.testing.assert_array_equal(buf.coverage, coverage)
+    assert (want[-50:] == -1).all() and (want[:-50] >= 0).sum() > 300

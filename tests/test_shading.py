@@ -4,6 +4,7 @@ import pytest
 
 from explorer.scenes import build_scene, quad_mesh
 from pipeline import Camera, DirectionalLight, Material, Mesh, PointLight, Scene, render, shade
+from pipeline.fast import lighting as fast_lighting
 from pipeline.stages import DEFAULTS
 
 
@@ -131,7 +132,7 @@ def test_factored_fast_path_equals_the_term_functions(specular):
         slow = shade.shade_points(P, n, v, lights, mat, (0.3, 0.3, 0.3), fns,
                                   specular="specular_" + specular)
         # (component-major input, as the engine passes it: transposed views of (3, N) arrays)
-        fast = shade.combine(shade.light_factors(np.ascontiguousarray(P.T).T, n, eye, fwd,
+        fast = fast_lighting.combine(fast_lighting.light_factors(np.ascontiguousarray(P.T).T, n, eye, fwd,
                                                  lights, specular, block=128), mat,
                              (0.3, 0.3, 0.3), len(P))
         assert not any(np.isnan(np.asarray(t)).any() for t in fast["diffuse"] + fast["specular"]

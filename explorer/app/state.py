@@ -8,7 +8,6 @@ benchmark drive it directly, and the check answers are computed with the same co
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, field, replace
 
@@ -59,11 +58,6 @@ def build_lesson_scene(scene_name: str, tessellation=None, eye=None):
 
 
 #: Uploaded mesh files: at most this many bytes and triangles (the server must stay responsive).
-#: ``render(..., processes=)`` of the app's frames: 2 on a machine with two or more cores, so
-#: that scenes of ``parallel.MIN_FACES`` faces or more (the torus, the overlap scene, uploads)
-#: are drawn by the server's process and one worker process (pipeline.parallel; one worker
-#: for all sessions: a session that finds it busy renders alone).
-PROCESSES = 2 if (os.cpu_count() or 1) >= 2 else 1
 MAX_UPLOAD_BYTES = 20_000_000
 MAX_UPLOAD_FACES = 1_000_000
 UPLOAD_SUFFIXES = (".ply", ".obj", ".stl", ".off")
@@ -232,8 +226,7 @@ class LessonState:
         side = int(size or self.size)
         t0 = time.perf_counter()
         frame = render(self.scene, self.camera, mode=self.mode, size=(side, side),
-                       specular=self.specular, unlit=self.unlit, conventions=conventions,
-                       processes=PROCESSES)
+                       specular=self.specular, unlit=self.unlit, conventions=conventions)
         if conventions == "textbook" and size is None:
             self.frame, self.render_ms = frame, (time.perf_counter() - t0) * 1e3
         return frame
@@ -257,7 +250,7 @@ class LessonState:
             twin.lights[:] = list(s.lights)
         twin.ambient, twin.background = s.ambient, s.background
         eng = render(twin, self.camera, mode=self.mode, size=side, specular="phong",
-                     unlit="material", conventions="vtk", processes=PROCESSES)
+                     unlit="material", conventions="vtk")
         return ref, eng
 
     def params(self) -> dict:
