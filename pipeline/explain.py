@@ -61,12 +61,17 @@ class PixelStory:
         for s in self.sites:
             out.append(f"site {s['site']}: P {_fmt(s['P'])}  n {_fmt(s['n'])}  v {_fmt(s['v'])}"
                        + (f"  weight {s['weight']:.4f}" if "weight" in s else ""))
-            out.append(f"  ambient {_fmt(s['ambient'])}")
+            if "ambient" in s:
+                out.append(f"  ambient {_fmt(s['ambient'])}")
             for li in s["lights"]:
                 out.append(f"  light {li['light']}: l {_fmt(li['l'])}  h {_fmt(li['h'])}  "
                            f"r {_fmt(li['r'])}  I {_fmt(li['I'])}")
-                out.append(f"    n·l {li['n.l']:.5f}  n·h {li['n.h']:.5f}  v·r {li['v.r']:.5f}"
-                           f"  -> diffuse {_fmt(li['diffuse'])}  specular {_fmt(li['specular'])}")
+                if "n.l" in li:
+                    out.append(f"    n·l {li['n.l']:.5f}  n·h {li['n.h']:.5f}  v·r "
+                               f"{li['v.r']:.5f}  -> diffuse {_fmt(li['diffuse'])}  specular "
+                               f"{_fmt(li['specular'])}")
+            if "shader_rgb" in s:
+                out.append(f"  shader output {_fmt(s['shader_rgb'])}")
         for k, t in self.terms.items():
             out.append(f"{k:>12}: {_fmt(t)}")
         if self.color is not None:
@@ -141,18 +146,42 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
     if not (0 <= x < W and 0 <= y < H):
         raise ValueError(f"pixel ({x}, {y}) is outside the {W}x{H} image")
     story = PixelStory(x, y, frame.mode)
-    px, py = x * SUBPIXEL, (H - 1 - y) * SUBPIXEL
-    keys, z, culled = _fragments_at(frame, px, py)
+    _fragment_history(story, frame, x, y)
+    story.color = _list(frame.color[y, x])
+    story.rgb8 = [int(c) for c in frame.rgb8()[y, x]]
+    g = frame.gbuffer
+    pix = y * W + x
+    i = int(np.searchsorted(g.pix, pix))
+    if i >= len(g.pix) or g.pix[i] != pix:
+        story.note = "background colour"
+        return story
+    face = int(g.face[i])
+    story.visible = {"face": face, "mesh": frame.mesh_names[int(frame.vertex_out.mesh_of(face))],
+                     "bary": _list(g.bary[i]), "depth": float(g.depth[i]),
+                     "front": bool(g.front[i]), "position": _list(g.position[i]),
+                     "normal": _list(g.normal[i])}
+    terms = frame.pixel_terms
+    if "unlit" in terms:
+        story.note = f"{frame.mode}: unlit — colour {_fmt(terms['unlit'][i])}, no lighting"
+    elif frame.shader_sites:
+        _shader_story(story, frame, i)
+    else:
+        _model_story(story, frame, i, face)
+    return story
+
+
+def _fragment_history(story, frame, x, y) -> None:
+    """Every fragment that reached pixel (x, y), in draw order, with its depth-test verdict."""
+    W, H = frame.size
+    keys, z, culled = _fragments_at(frame, x * SUBPIXEL, (H - 1 - y) * SUBPIXEL)
     z_test = frame.mode != "minimal"
     depth_test = frame.stage_functions["depth_test"]
     current = None
-    names = frame.mesh_names
     mesh_of = frame.vertex_out.mesh_of
-    pix = y * W + x
-    winner = int(frame.depth_out.winner[pix])
+    winner = int(frame.depth_out.winner[y * W + x])
     for k, zz, c in zip(keys, z, culled):
         face = int(k // MAX_SUB)
-        entry = {"face": face, "mesh": names[int(mesh_of(face))], "depth": float(zz),
+        entry = {"face": face, "mesh": frame.mesh_names[int(mesh_of(face))], "depth": float(zz),
                  "sub_triangle": int(k % MAX_SUB)}
         if c:
             entry["verdict"] = "culled (back face): never rasterized"
@@ -168,24 +197,49 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
         if int(k) == winner:
             entry["verdict"] += " — VISIBLE"
         story.fragments.append(entry)
-    story.color = _list(frame.color[y, x])
-    story.rgb8 = [int(c) for c in frame.rgb8()[y, x]]
+
+
+def _shader_story(story, frame, i) -> None:
+    """The shader's inputs (P, n, v, per light l, h, r, I) and output at the site(s) that made
+    the colour of G-buffer pixel ``i``."""
     g = frame.gbuffer
-    i = int(np.searchsorted(g.pix, pix))
-    if i >= len(g.pix) or g.pix[i] != pix:
-        story.note = "background colour"
-        return story
-    face = int(g.face[i])
-    story.visible = {"face": face, "mesh": names[int(mesh_of(face))],
-                     "bary": _list(g.bary[i]), "depth": float(g.depth[i]),
-                     "front": bool(g.front[i]), "position": _list(g.position[i]),
-                     "normal": _list(g.normal[i])}
-    terms = frame.pixel_terms
-    if "unlit" in terms:
-        story.note = f"{frame.mode}: unlit — colour {_fmt(terms['unlit'][i])}, no lighting"
-        return story
+    mesh = int(frame.vertex_out.mesh_of(int(g.face[i])))
+    entry = next(e for e in frame.shader_sites if e["mesh"] == mesh)
+    grp, s, rgb = entry["group"], entry["sites"], entry["rgb"]
+    j = i if isinstance(grp.sel, slice) else int(np.searchsorted(grp.sel, i))
+    if s.kind == "pixel":
+        ks, weights, what = [j], None, ["this pixel"]
+    elif s.kind == "face":
+        ks, weights = [int(grp.index[j])], None
+        what = [f"face {int(g.face[i])} (one colour for the whole face)"]
+    else:
+        back = len(grp.P) if grp.two_sided and bool(grp.flip[j]) else 0
+        ks, weights = [int(k) + back for k in grp.index[j]], grp.bary[j]
+        what = [f"vertex {int(v)} of face {int(g.face[i])}"
+                for v in frame.vertex_out.faces[int(g.face[i])]]
+    for n, k in enumerate(ks):
+        site = {"site": what[n], "P": _list(s.P[k]), "n": _list(s.n[k]), "v": _list(s.v[k]), "lights": [],
+                "shader_rgb": _list(rgb[k])}
+        if weights is not None:
+            site["weight"] = float(weights[n])
+        for li, light in enumerate(s.lights):
+            I = light.I if np.ndim(light.I) == 1 else light.I[k]
+            site["lights"].append({"light": li, "l": _list(light.l[k]), "h": _list(light.h[k]),
+                                   "r": _list(light.r[k]), "I": _list(I)})
+        story.sites.append(site)
+    story.note = (f"shader {frame.options['shader']} ran per {s.kind}"
+                  + ("; the pixel's colour is the vertices' outputs weighted by bary"
+                     if s.kind == "vertex" else "")
+                  + (" (back face, two-sided: lit with -n)"
+                     if frame.options["two_sided"] and not bool(g.front[i]) else ""))
+    story.terms["shader"] = _list(frame.pixel_terms["shader"][i])
+
+
+def _model_story(story, frame, i, face) -> None:
+    """Every vector and term of the built-in model at the shading site(s) of pixel ``i``."""
+    g, terms = frame.gbuffer, frame.pixel_terms
     lights, materials, Ia = frame.scene_state
-    mat = materials[int(mesh_of(face))]
+    mat = materials[int(frame.vertex_out.mesh_of(face))]
     vert, fns, opt = frame.vertex_out, frame.stage_functions, frame.options
     flip = opt["two_sided"] and not bool(g.front[i])
     sign = -1.0 if flip else 1.0
@@ -223,4 +277,3 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
     for key in ("diffuse", "specular"):
         for li, t in enumerate(terms[key]):
             story.terms[f"{key}[{li}]"] = [0.0, 0.0, 0.0] if t is None else _list(t[i])
-    return story

@@ -117,10 +117,11 @@ class Frame:
         self.stage_functions, self.specular_stage = fns, specular_stage
         #: The shading stage's terms at the visible pixels (P, 3) (see ``shade.run_shade``).
         self.pixel_terms = terms
-        #: With a shader: per mesh on screen, dict(mesh, sites (ShadingSites), rgb (K, 3) the
-        #: shader's output at them); else [].
+        #: With a shader: per mesh on screen, dict(mesh, sites (ShadingSites), rgb (K, 3) float64
+        #: the shader's output at them, group (the lighting stage's SiteGroup: how sites map to
+        #: pixels)); else [].
         self.shader_sites = [
-            {"mesh": int(vert.mesh_of(g.face[grp.sel][0])), "sites": s, "rgb": rgb}
+            {"mesh": int(vert.mesh_of(g.face[grp.sel][0])), "sites": s, "rgb": rgb, "group": grp}
             for grp, s, rgb in terms.get("shader_sites", ())]
         self._memo = {}
         n = len(terms["diffuse"])
