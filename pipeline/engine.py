@@ -144,11 +144,14 @@ def rasterize_depth(vert, clip_out, proj, o: Options):
                                  o.vtk)
 
 
-def interpolate(raster, vert, proj, o: Options):
+def interpolate(raster, vert, proj, camera, o: Options):
     """The G-buffer: readable when ``perspective_barycentrics`` is substituted, else fast."""
     if o.custom_bary:
         return run_interpolate(raster, vert, proj, o.size, o.fns["perspective_barycentrics"])
-    return fast_interpolate(raster, vert, proj, o.size, o.dtype, weights=o.mode == "gouraud")
+    # float32: positions relative to the eye (lighting.py says why); float64: world positions
+    origin = np.asarray(camera.eye, dtype=np.float64) if o.dtype == np.float32 else None
+    return fast_interpolate(raster, vert, proj, o.size, o.dtype, weights=o.mode == "gouraud",
+                            origin=origin)
 
 
 def lighting(g, vert, lights, camera, o: Options):
@@ -223,7 +226,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     clip_out = run("clip", geo, lambda: run_clip(vert.clip, vert.faces))
     proj = run("project", geo, lambda: run_project(vert.clip, o.size))
     raster = run("rasterize", raster_key, lambda: rasterize_depth(vert, clip_out, proj, o))
-    g = run("interpolate", raster_key + (precision,), lambda: interpolate(raster, vert, proj, o))
+    g = run("interpolate", raster_key + (precision,),
+            lambda: interpolate(raster, vert, proj, camera, o))
     groups = run("lighting", light_key, lambda: lighting(g, vert, lights, camera, o),
                  lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})
     terms, notes = run("shade", shade_key, lambda: shading(groups, g, vert, lights, materials,

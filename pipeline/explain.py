@@ -158,7 +158,7 @@ def explain_pixel(frame, x: int, y: int) -> PixelStory:
     face = int(g.face[i])
     story.visible = {"face": face, "mesh": frame.mesh_names[int(frame.vertex_out.mesh_of(face))],
                      "bary": _list(g.bary[i]), "depth": float(g.depth[i]),
-                     "front": bool(g.front[i]), "position": _list(g.position[i]),
+                     "front": bool(g.front[i]), "position": _list(g.world(i)),
                      "normal": _list(g.normal[i])}
     terms = frame.pixel_terms
     if "unlit" in terms:
@@ -251,7 +251,7 @@ def _model_story(story, frame, i, face) -> None:
         return shade.view_vector(P, frame.camera.eye, forward)
 
     if frame.mode == "phong" or (frame.mode == "flat" and opt["flat_per_pixel"]):
-        P = g.position[i][None]
+        P = g.world(i)[None]
         n = (g.normal[i] if frame.mode == "phong" else vert.face_normals([face])[0])[None] * sign
         site = _site_story(frame, P, n, view(P), mat, lights, Ia, fns)
         site["site"] = "this pixel" + (" (face normal)" if frame.mode == "flat" else "")

@@ -193,7 +193,7 @@ class Frame:
 
     @property
     def position(self):
-        return self._lazy("position", lambda: self._image(self.gbuffer.position))
+        return self._lazy("position", lambda: self._image(self.gbuffer.world()))
 
     @property
     def front(self):

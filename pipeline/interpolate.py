@@ -38,6 +38,9 @@ class GBuffer:
       interpolated normal vanishes), in the shading precision (float64 or float32). The fast
       path stores them component-major, (3, P), and these are transposed views of that storage
       (``position.T`` is the contiguous (3, P) array).
+    - ``origin`` None, or (3,) float64: then ``position`` is relative to it (world axes; the
+      float32 frames store positions relative to the eye, so that a scene far from the world
+      origin keeps float32's digits for l and v). ``world()`` gives float64 world positions.
     - ``bary`` (P, 3) float64 perspective-correct barycentrics in the ORIGINAL face and
       ``depth`` (P,) float64 window depth: shading needs neither, so the fast path computes them
       only when first read (the Frame's bary / depth buffers, ``explain``).
@@ -48,12 +51,18 @@ class GBuffer:
     """
 
     def __init__(self, pix, face, front, position, normal, bary=None, depth=None, lazy=None,
-                 weights=None, lazy_weights=None):
+                 weights=None, lazy_weights=None, origin=None):
         self.pix, self.face, self.front = pix, face, front
         self.position, self.normal = position, normal
+        self.origin = origin
         self._bary, self._depth, self._lazy = bary, depth, lazy
         self._weights, self._lazy_weights = weights, lazy_weights
         readonly(*(a for a in (pix, face, front, position, normal, weights) if a is not None))
+
+    def world(self, rows=slice(None)) -> np.ndarray:
+        """(R, 3) float64 world-space positions of the rows ``rows`` (``origin`` added back)."""
+        P = np.asarray(self.position[rows], dtype=np.float64)
+        return P if self.origin is None else P + self.origin
 
     @property
     def weights(self) -> np.ndarray | None:

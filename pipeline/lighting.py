@@ -16,16 +16,22 @@ stage keeps, depending on what the shading stage will evaluate:
   shader reads them, see ``pipeline.shader``);
 - neither: the substituted term functions of ``pipeline.stages`` evaluate everything in ``shade``.
 Two-sided lighting lights a back-facing site with -n.
+
+Far from the world origin float32 has few digits left for l = light - P and v = eye - P: when
+the G-buffer's positions are relative to an origin (``GBuffer.origin``: the eye, in float32
+frames), the sites' P, the eye and the point lights are taken relative to it too — differences
+formed in float64 before anything is rounded to float32.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from . import shade
 from .interpolate import GBuffer
 from .project import face_vertices
+from .scene import PointLight
 
 
 def distinct(ids: np.ndarray, n: int):
@@ -66,6 +72,7 @@ class SiteGroup:
       lights its sites twice, with n and with -n, when any is).
     - ``front``, ``back``: per-light factors for n and -n, or None; ``lights``, ``back_lights``:
       per-light vectors (``light_vectors``) for n and -n, or None.
+    - ``origin`` None, or (3,) float64: ``P`` and ``eye`` are relative to it (world axes).
     """
 
     sel: np.ndarray
@@ -81,6 +88,7 @@ class SiteGroup:
     back: list | None = None
     lights: list | None = None
     back_lights: list | None = None
+    origin: np.ndarray | None = None
 
     def view(self, P=None) -> np.ndarray:
         """v for the sites (or for positions ``P``, a block of them)."""
@@ -159,6 +167,12 @@ def light_vectors(P, n, v, lights, light_vector=shade.light_vector) -> list:
     return out
 
 
+def relative(lights, origin) -> tuple:
+    """The lights as seen from ``origin``: point lights moved by -origin (float64)."""
+    return tuple(replace(li, position=tuple(np.subtract(li.position, origin)))
+                 if isinstance(li, PointLight) else li for li in lights)
+
+
 def run_lighting(sites, g: GBuffer, vert, lights, camera, two_sided, dtype, local_viewer,
                  factors=None, vectors=False, light_vector=shade.light_vector) -> list:
     """Stage "lighting": the shading sites of every mesh on screen (``sites``: the mode's
@@ -168,6 +182,9 @@ def run_lighting(sites, g: GBuffer, vert, lights, camera, two_sided, dtype, loca
     if sites is None:
         return []
     forward = view_forward(camera, local_viewer)
+    origin, eye = g.origin, camera.eye
+    if origin is not None:      # positions relative to the G-buffer's origin (see above)
+        eye, lights = tuple(np.subtract(camera.eye, origin)), relative(lights, origin)
     groups = []
     n_meshes = len(vert.face_offsets) - 1
     mesh_of_pixel = vert.mesh_of(g.face) if n_meshes > 1 else None
@@ -179,11 +196,13 @@ def run_lighting(sites, g: GBuffer, vert, lights, camera, two_sided, dtype, loca
         count = len(g.pix) if len(ids) == 1 else len(sel)
         flip = (~g.front[sel]) if two_sided else np.zeros(count, dtype=bool)
         kind, P, n, extra = sites(g, vert, sel, flip, dtype)
-        grp = SiteGroup(sel, kind, P, n, camera.eye, forward, **extra)
+        if origin is not None and kind != "pixel":     # (the G-buffer's are relative already)
+            P = P - origin
+        grp = SiteGroup(sel, kind, P, n, eye, forward, origin=origin, **extra)
         if factors is not None:
-            grp.front = factors(grp.P, grp.n, camera.eye, forward, lights, dtype)
+            grp.front = factors(grp.P, grp.n, eye, forward, lights, dtype)
             if grp.two_sided:
-                grp.back = factors(grp.P, -grp.n, camera.eye, forward, lights, dtype)
+                grp.back = factors(grp.P, -grp.n, eye, forward, lights, dtype)
         if vectors:
             v = grp.v
             grp.lights = light_vectors(grp.P, grp.n, v, lights, light_vector)

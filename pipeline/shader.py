@@ -138,6 +138,8 @@ def sites_of(grp, material, Ia) -> ShadingSites:
     """The ShadingSites of a lighting-stage site group (``lighting.SiteGroup`` with its
     ``lights`` vectors): for a two-sided Gouraud group, the sites lit with n then with -n."""
     P = np.asarray(grp.P, dtype=np.float64)
+    if grp.origin is not None:                  # (float32 frames: relative to the eye)
+        P = P + grp.origin
     n = np.asarray(grp.n, dtype=np.float64)
     v = np.asarray(grp.v, dtype=np.float64)
     per_light = grp.lights

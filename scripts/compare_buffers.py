@@ -55,6 +55,7 @@ def scenes():
     yield "inside", s3, Camera.look_at(eye=(0.3, 0.2, 1.9), target=(0, 0, 0), fov=70, near=0.2)
     yield "ortho", s, Camera.orthographic(eye=(0.5, 2, 3), target=(0, 0, 0), height=2.5)
 
+# (indices 2 and 8 are the float32 renders)
 OPTIONS = [dict(), dict(conventions="vtk"), dict(precision="float32"),
            dict(specular="phong"), dict(two_sided=True), dict(cull_backfaces=True),
            dict(tie_rule="bottom-left"), dict(unlit="face"),
@@ -155,6 +156,10 @@ def main(argv=None) -> int:
                 bad.append(k)
         for k in bad[:40]:
             print("DIFFERENT:", k)
+        groups = sorted({k.rsplit("/", 1)[0].split("/terms")[0].split("/explain")[0]
+                         .split("/vertices")[0].split("/triangles")[0] for k in bad})
+        if groups:
+            print("renders that differ:", ", ".join(groups))
         print(f"{len(a.files)} arrays compared, {len(bad)} differ")
         return 1 if bad else 0
 

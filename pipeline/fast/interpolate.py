@@ -20,39 +20,46 @@ SUB_SHIFT = MAX_SUB.bit_length() - 1
 assert MAX_SUB == 1 << SUB_SHIFT
 
 
-def interpolation_inputs(vert, proj, dtype) -> dict:
+def interpolation_inputs(vert, proj, dtype, origin=None) -> dict:
     """What the fast interpolation reads per vertex, component-major, in ``dtype``, each (V,):
     window x, y of the vertex minus 0.5 (so that subtracting a pixel's column and GL row gives
-    its offset from the pixel centre, in pixels), 1/w, world position P0..P2 and normal N0..N2
-    (the last six kept while they are a static mesh's: the same read-only arrays)."""
+    its offset from the pixel centre, in pixels), 1/w, world position P0..P2 (minus ``origin``,
+    subtracted in float64, when given) and normal N0..N2 (the last six kept while they are a
+    static mesh's: the same read-only arrays)."""
     return {"wx": (proj.window[:, 0] - 0.5).astype(dtype),
             "wy": (proj.window[:, 1] - 0.5).astype(dtype),
-            "inv_w": proj.inv_w.astype(dtype), **_surface_inputs(vert.world, vert.normal, dtype)}
+            "inv_w": proj.inv_w.astype(dtype),
+            **_surface_inputs(vert.world, vert.normal, dtype, origin)}
 
 
-#: (weak references to world and normal, {dtype: their component-major copies}) of the last
+#: (weak references to world and normal, {(dtype, origin): their component-major copies}) of the last
 #: frame's mesh (one tuple, replaced whole: threads see one or the other; dropped with the
 #: mesh's arrays).
 _LAST_SURFACE = (None, None, {})
 
 
-def _surface_inputs(world, normal, dtype) -> dict:
+def _surface_inputs(world, normal, dtype, origin=None) -> dict:
     """P0..P2, N0..N2 of ``interpolation_inputs``: reused while ``world`` and ``normal`` are
-    the same read-only arrays (a static mesh's, frame after frame), in either precision."""
+    the same read-only arrays (a static mesh's, frame after frame), in either precision (and
+    for the last origin only)."""
     global _LAST_SURFACE
     static = not (world.flags.writeable or normal.flags.writeable)
     last = _LAST_SURFACE
     same = (static and last[0] is not None and last[0]() is world
             and last[1]() is normal)
-    out = last[2].get(np.dtype(dtype)) if same else None
+    key = (np.dtype(dtype), None if origin is None else tuple(float(o) for o in origin))
+    out = last[2].get(key) if same else None
     if out is None:
-        out = {**{f"P{c}": np.ascontiguousarray(world[:, c], dtype=dtype) for c in range(3)},
+        P = [world[:, c] if origin is None else world[:, c] - origin[c] for c in range(3)]
+        out = {**{f"P{c}": np.ascontiguousarray(P[c], dtype=dtype) for c in range(3)},
                **{f"N{c}": np.ascontiguousarray(normal[:, c], dtype=dtype) for c in range(3)}}
         if static:
             readonly(*out.values())
             refs = last[:2] if same else (weakref.ref(world, _forget_surface),
                                           weakref.ref(normal, _forget_surface))
-            _LAST_SURFACE = refs + ({**(last[2] if same else {}), np.dtype(dtype): out},)
+            kept = {k: v for k, v in (last[2] if same else {}).items()
+                    if k[0] != key[0] or k[1] is None}    # (one moving origin per dtype)
+            _LAST_SURFACE = refs + ({**kept, key: out},)
     return out
 
 
@@ -145,7 +152,8 @@ def pixel_rows(visible: np.ndarray, size) -> np.ndarray:
     return np.repeat(np.arange(height, dtype=np.int32), per_row)
 
 
-def interpolate(raster, vert, proj, size, dtype=np.float64, weights=True) -> GBuffer:
+def interpolate(raster, vert, proj, size, dtype=np.float64, weights=True,
+                origin=None) -> GBuffer:
     """``interpolate.run_interpolate`` (with the default ``perspective_barycentrics``) for
     position and normal, component-major, in the shading precision ``dtype``.
 
@@ -162,11 +170,12 @@ def interpolate(raster, vert, proj, size, dtype=np.float64, weights=True) -> GBu
 
     ``weights``: keep the barycentrics computed on the way (Gouraud's interpolation uses them);
     else they are computed again only if read (``GBuffer.weights``).
+    ``origin`` (3,) float64 or None: store positions relative to it (``GBuffer.origin``).
     """
     pix = np.flatnonzero(raster.visible)
     face = raster.winner.take(pix) >> SUB_SHIFT     # draw key -> face (MAX_SUB is 2^SUB_SHIFT)
     position, normal, w = _fast_arrays(raster, vert, proj, size, pix, face, dtype, True,
-                                       weights)
+                                       weights, origin)
 
     def bary_depth():
         g = run_interpolate(raster, vert, proj, size, pix=pix)
@@ -177,10 +186,10 @@ def interpolate(raster, vert, proj, size, dtype=np.float64, weights=True) -> GBu
 
     return GBuffer(pix, face, ~raster.flags["back"].take(face), position.T, normal.T,
                    lazy=bary_depth, weights=None if w is None else w.T,
-                   lazy_weights=None if w is not None else lazy_weights)
+                   lazy_weights=None if w is not None else lazy_weights, origin=origin)
 
 
-def _fast_arrays(raster, vert, proj, size, pix, face, dtype, surface, weights):
+def _fast_arrays(raster, vert, proj, size, pix, face, dtype, surface, weights, origin=None):
     """(position, normal, weights) (3, P) in ``dtype`` of ``interpolate``, the first
     two only when ``surface``, the last only when ``weights`` (else None)."""
     n = len(pix)
@@ -193,7 +202,7 @@ def _fast_arrays(raster, vert, proj, size, pix, face, dtype, surface, weights):
     # (Gathered only when some face is clipped: the common frame has none.)
     clipped_px = raster.flags["clipped"].take(face) if raster.flags["clipped"].any() else None
     top_row = pixel_rows(raster.visible, size)
-    attrs = interpolation_inputs(vert, proj, dtype)
+    attrs = interpolation_inputs(vert, proj, dtype, origin)
     if clipped_px is None or not clipped_px.any():
         wanted = new_arrays()
         interpolate_pixels(vert, attrs, pix, face, top_row, size, *wanted)
@@ -209,7 +218,8 @@ def _fast_arrays(raster, vert, proj, size, pix, face, dtype, surface, weights):
         # the clipped faces' pixels: readable path, then copied in
         other = np.flatnonzero(clipped_px)
         g = run_interpolate(raster, vert, proj, size, pix=pix[other])
-        for a, v in zip(wanted, (g.position, g.normal, g.bary)):
+        P = g.position if origin is None else g.position - origin
+        for a, v in zip(wanted, (P, g.normal, g.bary)):
             if a is not None:
                 a[:, other] = v.T
     return wanted
