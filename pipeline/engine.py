@@ -58,6 +58,7 @@ class Options:
     custom_bary: bool        # perspective_barycentrics substituted (-> readable interpolate)
     sites: object            # lighting.SITES[mode] (None: an unlit mode)
     shader: object
+    vertex_shader: object
 
     @property
     def z_test(self) -> bool:
@@ -69,8 +70,11 @@ class Options:
                     tie_rule=self.tie_rule, cull_backfaces=self.cull,
                     two_sided=self.two_sided, precision=self.precision, unlit=self.unlit,
                     flat_per_pixel=self.vtk, local_viewer=self.vtk,
-                    shader=None if self.shader is None else getattr(
-                        self.shader, "__name__", type(self.shader).__name__))
+                    shader=_name(self.shader), vertex_shader=_name(self.vertex_shader))
+
+
+def _name(fn):
+    return None if fn is None else getattr(fn, "__name__", type(fn).__name__)
 
 
 def _check_size(size):
@@ -93,7 +97,7 @@ def _choose(name, value, allowed):
 
 
 def options(scene, camera, mode, size, specular, conventions, tie_rule, cull_backfaces,
-            two_sided, precision, unlit, overrides, shader) -> Options:
+            two_sided, precision, unlit, overrides, shader, vertex_shader=None) -> Options:
     """Validate ``render``'s arguments (a one-line ValueError naming the problem)."""
     _choose("mode", mode, MODES)
     _choose("conventions", conventions, CONVENTIONS)
@@ -110,6 +114,9 @@ def options(scene, camera, mode, size, specular, conventions, tie_rule, cull_bac
     if shader is not None and not callable(shader):
         raise ValueError(f"shader must be a function of the shading sites, got "
                          f"{type(shader).__name__}")
+    if vertex_shader is not None and not callable(vertex_shader):
+        raise ValueError(f"vertex_shader must be a function (P, N) -> (P, N), got "
+                         f"{type(vertex_shader).__name__}")
     if shader is not None and mode in ("minimal", "zbuffer"):
         raise ValueError(f"shader needs a lit mode (flat, gouraud or phong): {mode} is unlit")
     size = _check_size(size)
@@ -129,7 +136,8 @@ def options(scene, camera, mode, size, specular, conventions, tie_rule, cull_bac
         np.float32 if precision == "float32" else np.float64, unlit, fns,
         tuple(sorted(k for k in stages.RASTER_STAGES if k in given)),
         any(k in given for k in stages.SHADING_STAGES),
-        "perspective_barycentrics" in given, (SITES_VTK if vtk else SITES).get(mode), shader)
+        "perspective_barycentrics" in given, (SITES_VTK if vtk else SITES).get(mode), shader,
+        vertex_shader)
 
 
 # -- the dispatcher: core or fast, per stage -------------------------------------------------------
@@ -180,7 +188,7 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
            specular: str | None = None, conventions: str = "textbook", tie_rule: str | None = None,
            cull_backfaces: bool = False, two_sided: bool | None = None,
            precision: str = "float64", unlit: str = "material", overrides: dict | None = None,
-           cache: bool = True, shader=None) -> Frame:
+           cache: bool = True, shader=None, vertex_shader=None) -> Frame:
     """Render ``scene`` through ``camera``; returns a Frame holding every buffer.
 
     - ``mode``: ``minimal`` (no z test, last drawn wins, unlit) | ``zbuffer`` (nearest wins,
@@ -206,13 +214,17 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
       this scene (default True); False computes everything afresh and stores nothing.
     - ``shader``: ``fragment(s) -> (K, 3)`` run at the mode's shading sites instead of the
       built-in model (lit modes only; see ``pipeline.shader``).
+    - ``vertex_shader``: ``fn(P, N) -> (P, N)`` on the world positions and normals (V, 3) of
+      the scene's vertices before clipping, e.g. a displacement (``vertex.shaded_vertices``;
+      ``frame.vertices`` then has its inputs as "world_in", "normal_in" and its output as
+      "world", "normal").
     """
     o = options(scene, camera, mode, size, specular, conventions, tie_rule, cull_backfaces,
-                two_sided, precision, unlit, overrides, shader)
+                two_sided, precision, unlit, overrides, shader, vertex_shader)
     store = scene_cache(scene) if cache else StageCache()
     meshes, lights = list(scene.meshes), tuple(scene.lights)
     materials, Ia = tuple(m.material for m in meshes), tuple(scene.ambient)
-    geo = (tuple((m, m.version) for m in meshes), camera, o.size)
+    geo = (tuple((m, m.version) for m in meshes), camera, o.size, vertex_shader)
     raster_key = geo + (o.tie_rule, o.z_test, o.cull, o.vtk,
                         tuple((k, o.fns[k]) for k in o.user_raster))
     light_key = (raster_key, mode, o.spec_model, o.two_sided, precision, o.vtk, lights,
@@ -222,7 +234,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     run = partial(_run, store, records, o)
 
     vert = run("vertex", geo, lambda: run_vertex(meshes, camera.view_matrix(),
-                                                  camera.projection_matrix(o.size[0] / o.size[1])))
+                                                  camera.projection_matrix(o.size[0] / o.size[1]),
+                                                  vertex_shader))
     clip_out = run("clip", geo, lambda: run_clip(vert.clip, vert.faces))
     proj = run("project", geo, lambda: run_project(vert.clip, o.size))
     raster = run("rasterize", raster_key, lambda: rasterize_depth(vert, clip_out, proj, o))

@@ -92,7 +92,9 @@ class Frame:
       vertex, per pixel); the built-in terms are then not computed (0).
     Per vertex (V = the scene's concatenated vertices): ``vertices`` dict "clip" (V, 4), "ndc"
     (V, 3), "window" (V, 3) float64 (window: x, y pixels with y UP, z depth; rows of vertices
-    behind the eye hold 0 — their triangles were clipped). Per face (F,): ``triangles`` dict of
+    behind the eye hold 0 — their triangles were clipped); with a vertex shader also "world_in",
+    "normal_in" (its inputs) and "world", "normal" (its output), (V, 3) float64 world space.
+    Per face (F,): ``triangles`` dict of
     bool "culled", "clipped", "degenerate", "offscreen" (entirely outside the view frustum),
     "no_pixel_centre" (covers no pixel centre), "visible" (wins at least one pixel).
     ``stages`` list of StageRecord; ``options`` the render options used.
@@ -209,7 +211,12 @@ class Frame:
         clip = self.vertex_out.clip
         w = clip[:, 3:4]
         ndc = np.divide(clip[:, :3], w, out=np.zeros((len(clip), 3)), where=w > 0)
-        return {"clip": clip, "ndc": ndc, "window": p.window}
+        out = {"clip": clip, "ndc": ndc, "window": p.window}
+        v = self.vertex_out
+        if v.world_in is not None:      # a vertex shader: its inputs and its output
+            out.update(world_in=v.world_in, normal_in=v.normal_in, world=v.world,
+                       normal=v.normal)
+        return out
 
     @property
     def triangles(self):

@@ -16,6 +16,8 @@ import weakref
 
 import numpy as np
 
+from .stages_error import StageError
+
 
 @dataclass
 class VertexOut:
@@ -29,6 +31,8 @@ class VertexOut:
     - ``faces``  (F, 3) int64 vertex indices into the concatenated arrays (mesh offsets applied).
     - ``face_offsets`` (M + 1,) int64: faces of mesh i are ids face_offsets[i] .. [i+1] - 1;
       ``mesh_of(ids)`` gives the mesh index of faces (computed, not stored per face).
+    - ``world_in``, ``normal_in`` (V, 3) float64: with a vertex shader, the positions and
+      normals it was given (``world``, ``normal`` are its output); else None.
     ``face_normals(ids)`` gives unit geometric normals of faces on demand (only flat shading
     needs them, and only for visible faces). ``faces_cm`` is ``faces`` component-major.
     """
@@ -38,6 +42,8 @@ class VertexOut:
     clip: np.ndarray
     faces: np.ndarray
     face_offsets: np.ndarray
+    world_in: np.ndarray | None = None
+    normal_in: np.ndarray | None = None
 
     @cached_property
     def faces_cm(self) -> np.ndarray:
@@ -72,12 +78,8 @@ def transform(p: np.ndarray, M: np.ndarray) -> np.ndarray:
     """``p @ M.T`` for rows of points ``p`` (V, k) and a matrix ``M`` (j, k), never through BLAS.
 
     Why not ``@``: NumPy hands such products to OpenBLAS, whose threads then busy-wait on the
-    other core after every call — stealing it from a second process drawing the same frame
-    (``pipeline.parallel``; measured: a 202k-face frame took 80 instead of 52 ms with two
-    processes, 64 instead of 40 at 98k). Whether BLAS threads depends on the operands'
-    layout and size (a 49k-vertex product did not, a 101k one did), so no layout trick is
-    safe: ``einsum``'s own loop never calls BLAS (1.1 ms for 49k vertices, BLAS on one thread
-    0.35)."""
+    other cores after every call — stealing them from whatever else the machine runs (other
+    sessions of a server); ``einsum``'s own loop never calls BLAS."""
     return np.einsum("vk,jk->vj", p, M)
 
 
@@ -112,8 +114,8 @@ def _forget_cm(ref) -> None:
 def clip_coordinates(world: np.ndarray, view_proj: np.ndarray) -> np.ndarray:
     """(V, 4) clip coordinates [world, 1] @ view_proj.T of world positions (V, 3), as a
     transposed view of component-major storage: row j of the (4, V) array is one coordinate of
-    every vertex, contiguous, which is how the clip and project stages read it (0.6 ms here
-    instead of 1.4 for 49k vertices, and their column copies vanish). Each row is a sum of
+    every vertex, contiguous, which is how the clip and project stages read it (no column
+    copies there). Each row is a sum of
     three products, in this order: the same numbers as the matrix product."""
     wt = _component_major(world)
     clip_cm = np.empty((4, len(world)))
@@ -126,8 +128,37 @@ def clip_coordinates(world: np.ndarray, view_proj: np.ndarray) -> np.ndarray:
     return clip_cm.T
 
 
-def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
-    """Transform every mesh's vertices and normals; concatenate meshes in scene order."""
+def shaded_vertices(vertex_shader, P: np.ndarray, N: np.ndarray):
+    """``vertex_shader(P, N) -> (P', N')``: world positions and unit normals (V, 3) float64 in,
+    displaced positions and normals out (checked: two (V, 3) arrays of finite real numbers;
+    the normals renormalised). Any problem is ``StageError("vertex_shader", ...)``."""
+    name = getattr(vertex_shader, "__name__", type(vertex_shader).__name__)
+    try:
+        out = vertex_shader(P, N)
+    except Exception as exc:     # the user's bug, reported as theirs
+        raise StageError("vertex_shader", f"{name} raised {type(exc).__name__}: {exc}") from exc
+    if not isinstance(out, (tuple, list)) or len(out) != 2:
+        raise StageError("vertex_shader", f"{name} must return (P, N), two arrays")
+    try:
+        P2, N2 = (np.asarray(a) for a in out)
+    except Exception as exc:
+        raise StageError("vertex_shader", f"{name} returned something not an array") from exc
+    for what, a in (("P", P2), ("N", N2)):
+        if a.dtype == object or not np.issubdtype(a.dtype, np.number) or np.iscomplexobj(a):
+            raise StageError("vertex_shader", f"{name} returned {what} of dtype {a.dtype}, "
+                                              f"not real numbers")
+        if a.shape != P.shape:
+            raise StageError("vertex_shader", f"{name} returned {what} of shape {a.shape}, "
+                                              f"expected {P.shape}")
+        if not np.all(np.isfinite(a)):
+            raise StageError("vertex_shader", f"{name} returned NaN/inf in {what}")
+    return np.asarray(P2, dtype=np.float64), normalize(np.asarray(N2, dtype=np.float64))
+
+
+def run_vertex(meshes, view: np.ndarray, projection: np.ndarray,
+               vertex_shader=None) -> VertexOut:
+    """Transform every mesh's vertices and normals; concatenate meshes in scene order; then the
+    user's ``vertex_shader`` on the world positions and normals, if any."""
     world, normal, faces = [], [], []
     offset = 0
     for mesh in meshes:
@@ -142,9 +173,17 @@ def run_vertex(meshes, view: np.ndarray, projection: np.ndarray) -> VertexOut:
         faces.append(mesh.faces + offset if offset else mesh.faces)
         offset += len(mesh.vertices)
     world = world[0] if len(world) == 1 else np.concatenate(world)
-    clip = clip_coordinates(world, projection @ view)
-    face_offsets = np.concatenate([[0], np.cumsum([len(f) for f in faces])]).astype(np.int64)
     # One mesh (the common case): its own read-only arrays, no copies.
     one = len(faces) == 1
-    return VertexOut(world=world, normal=normal[0] if one else np.concatenate(normal), clip=clip,
-                     faces=faces[0] if one else np.concatenate(faces), face_offsets=face_offsets)
+    normal = normal[0] if one else np.concatenate(normal)
+    world_in = normal_in = None
+    if vertex_shader is not None:
+        world_in, normal_in = world, normal
+        world, normal = shaded_vertices(vertex_shader, world, normal)
+        for a in (world, normal):
+            a.flags.writeable = False
+    clip = clip_coordinates(world, projection @ view)
+    face_offsets = np.concatenate([[0], np.cumsum([len(f) for f in faces])]).astype(np.int64)
+    return VertexOut(world=world, normal=normal, clip=clip,
+                     faces=faces[0] if one else np.concatenate(faces), face_offsets=face_offsets,
+                     world_in=world_in, normal_in=normal_in)

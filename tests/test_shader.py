@@ -250,3 +250,35 @@ def test_explain_shows_the_shaders_inputs_and_output(mode):
     if mode == "flat":
         assert "face" in sites[0]["site"]
     assert "shader output" in str(f.explain(x, y))
+
+
+def test_a_vertex_shader_displaces_the_geometry():
+    """Pushing every vertex out along its normal by 0.25: the same as rendering the bigger
+    sphere, with its own buffers; the vertex shader's errors are StageErrors too."""
+    ico = trimesh.creation.icosphere(subdivisions=3)
+    mat = Material(color=(0.8, 0.5, 0.3), ka=0.1, kd=0.6, ks=0.5, n=40)
+    cam = Camera.look_at((0.5, 0.3, 4), (0, 0, 0), fov=45)
+    lights = [DirectionalLight(SUN), PointLight((2, 3, 2))]
+    small = Scene([Mesh(ico.vertices, ico.faces, normals=ico.vertices, material=mat)], lights)
+    big = Scene([Mesh(ico.vertices * 1.25, ico.faces, normals=ico.vertices, material=mat)],
+                lights)
+
+    def inflate(P, N):
+        return P + 0.25 * N, N
+
+    for mode in ("zbuffer",) + LIT:
+        f = render(small, cam, mode, (80, 60), vertex_shader=inflate)
+        want = render(big, cam, mode, (80, 60))
+        np.testing.assert_array_equal(f.face, want.face)
+        np.testing.assert_allclose(f.color, want.color, atol=1e-12)
+        np.testing.assert_array_equal(f.vertices["world_in"], small.meshes[0].vertices)
+        np.testing.assert_allclose(f.vertices["world"], big.meshes[0].vertices, atol=1e-15)
+    assert "world_in" not in render(small, cam, "phong", (80, 60)).vertices
+    # a new vertex shader re-runs the geometry: the vertex stage is not cached
+    g = render(small, cam, "phong", (80, 60), vertex_shader=lambda P, N: (P * 0.5, N))
+    assert g.stage("vertex").skipped is None and (g.face >= 0).sum() < (f.face >= 0).sum()
+    for bad, message in ((lambda P, N: P, "must return"), (lambda P, N: (P[:3], N), "shape"),
+                         (lambda P, N: (P * np.nan, N), "NaN"), (lambda P, N: 1 / 0, "raised")):
+        with pytest.raises(StageError, match=message) as err:
+            render(small, cam, "phong", (40, 30), vertex_shader=bad)
+        assert err.value.stage == "vertex_shader"
