@@ -415,20 +415,21 @@ def _headline(cfg, specular, log, use_pyvista=True):
     out["stages_ms"] = {r.name: r.ms for r in f.stages}
 
     # Shading-only updates vs the engine's own full frame (float32, culling off), interleaved.
-    mats = [scene.meshes[0].material, replace(scene.meshes[0].material, ks=0.5, n=24.0)]
-    lights = [LIGHT, PointLight(position=(-2.0, 2.5, 4.0))]
+    # Every update is a value not seen before (the stage cache keeps the last two keys: an
+    # A/B alternation would find both cached and time nothing).
+    mat0 = scene.meshes[0].material
     state = {"i": 0}
     upd_scene, _ = sphere_scene(hc["tess"])
 
     def material_update():
         state["i"] += 1
-        upd_scene.meshes[0].material = mats[state["i"] % 2]
+        upd_scene.meshes[0].material = replace(mat0, ks=0.2 + 1e-4 * state["i"])
         return render(upd_scene, cam, "phong", size, conventions="vtk", specular=specular,
                       precision="float32")
 
     def light_update():
         state["i"] += 1
-        upd_scene.lights[0] = lights[state["i"] % 2]
+        upd_scene.lights[0] = PointLight(position=(2.0, 2.5, 4.0 + 1e-4 * state["i"]))
         return render(upd_scene, cam, "phong", size, conventions="vtk", specular=specular,
                       precision="float32")
 
@@ -572,21 +573,21 @@ def _skips(cfg, specular, progress, log):
         full = lambda s=scene, c=cam, **kw: render(s, c, "phong", size, cache=False,  # noqa
                                                    **(opts | kw))
 
-        # 1. the stage cache: material change and light change vs a full frame
-        mats = [[m.material for m in scene.meshes],
-                [replace(m.material, ks=m.material.ks * 0.5 + 0.1) for m in scene.meshes]]
-        lights = [list(scene.lights), [DirectionalLight(direction=(-1.0, -1.0, -1.0))]]
+        # 1. the stage cache: material change and light change vs a full frame (each update a
+        # value not seen before: the cache keeps the last two keys)
+        mats = [[m.material for m in scene.meshes]]
+        lights = [list(scene.lights)]
         st = {"i": 0}
 
         def mat_update():
             st["i"] += 1
-            for m, mat in zip(scene.meshes, mats[st["i"] % 2]):
-                m.material = mat
+            for m, mat in zip(scene.meshes, mats[0]):
+                m.material = replace(mat, ks=mat.ks * 0.5 + 1e-4 * st["i"])
             return render(scene, cam, "phong", size, **opts)
 
         def light_update():
             st["i"] += 1
-            scene.lights[:] = lights[st["i"] % 2]
+            scene.lights[:] = [DirectionalLight(direction=(-1.0, -1.0, -1.0 - 1e-4 * st["i"]))]
             return render(scene, cam, "phong", size, **opts)
 
         t = interleaved({"full": full, "mat": mat_update, "light": light_update}, reps, 1)
