@@ -906,6 +906,8 @@ def markdown(result) -> str:
              f"- date: {meta['date']}", f"- cores: {meta['cores']} (`nproc`); {meta['machine']}",
              f"- python {meta['python']}, numpy {meta['numpy']}, vtk {meta.get('vtk', '–')}",
              f"- git: {meta.get('git', '–')}", f"- wall time of the run: {meta['wall_s']:.0f} s",
+             f"- load average (1, 5, 15 min) before / after the run: "
+             f"{meta.get('load_before', '–')} / {meta.get('load_after', '–')}",
              "- the machine is shared and noisy (other jobs were running): compare the ratios "
              "measured in the same run, not lone absolute times; every repeat is in the JSON.", ""]
     h = result.get("headline")
@@ -1019,7 +1021,8 @@ def _meta(preset, command):
             "cores": int(run("nproc") or os.cpu_count() or 0),
             "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
             "python": platform.python_version(), "numpy": np.__version__,
-            "git": run("git", "rev-parse", "--short", "HEAD")}
+            "git": run("git", "rev-parse", "--short", "HEAD"),
+            "load_before": [round(x, 2) for x in os.getloadavg()]}
     try:
         import vtk
         meta["vtk"] = vtk.vtkVersion.GetVTKVersion()
@@ -1059,6 +1062,7 @@ def run_bench(preset="quick", parts=PARTS, out_dir="docs/benchmarks", specular="
         log("depth precision ...")
         result["depth"] = _depth_precision(cfg, log)
     result["meta"]["wall_s"] = time.perf_counter() - t0
+    result["meta"]["load_after"] = [round(x, 2) for x in os.getloadavg()]
     files = []
     if plots:
         files += plot_all(result, out_dir, preset)
