@@ -64,6 +64,11 @@ class Options:
     def z_test(self) -> bool:
         return self.mode != "minimal"
 
+    @property
+    def relative(self) -> bool:
+        """float32 G-buffer positions relative to the eye (``GBuffer.origin``)."""
+        return self.dtype == np.float32 and not self.custom_shading
+
     def record(self) -> dict:
         """``Frame.options``: the options as the user sees them."""
         return dict(mode=self.mode, specular=self.specular, conventions=self.conventions,
@@ -156,8 +161,9 @@ def interpolate(raster, vert, proj, camera, o: Options):
     """The G-buffer: readable when ``perspective_barycentrics`` is substituted, else fast."""
     if o.custom_bary:
         return run_interpolate(raster, vert, proj, o.size, o.fns["perspective_barycentrics"])
-    # float32: positions relative to the eye (lighting.py says why); float64: world positions
-    origin = np.asarray(camera.eye, dtype=np.float64) if o.dtype == np.float32 else None
+    # float32: positions relative to the eye (lighting.py says why) — except for substituted
+    # shading stages, which get world positions and the scene's lights as documented
+    origin = np.asarray(camera.eye, dtype=np.float64) if o.relative else None
     return fast_interpolate(raster, vert, proj, o.size, o.dtype, weights=o.mode == "gouraud",
                             origin=origin)
 
@@ -239,7 +245,7 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     clip_out = run("clip", geo, lambda: run_clip(vert.clip, vert.faces))
     proj = run("project", geo, lambda: run_project(vert.clip, o.size))
     raster = run("rasterize", raster_key, lambda: rasterize_depth(vert, clip_out, proj, o))
-    g = run("interpolate", raster_key + (precision,),
+    g = run("interpolate", raster_key + (precision, o.relative),
             lambda: interpolate(raster, vert, proj, camera, o))
     groups = run("lighting", light_key, lambda: lighting(g, vert, lights, camera, o),
                  lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})

@@ -28,3 +28,26 @@ def test_float32_stays_within_one_level_of_float64_far_from_the_origin(T):
             # the G-buffer's world positions too: float32 relative to the eye, not world
             err = np.abs(a.position - b.position)[a.face >= 0].max()
             assert err < 1e-5, (mode, err)
+
+
+def test_substituted_shading_stages_get_world_positions_in_float32():
+    """A substituted shading stage is called with world positions and the scene's own lights,
+    in float32 too (only the engine's own lighting works relative to the eye)."""
+    from explorer.scenes import build_scene
+    from pipeline import shade
+    seen = []
+
+    def light_vector(P, light):
+        seen.append((P.dtype, np.abs(P).max(), light))
+        return shade.light_vector(P, light)
+
+    bulb = PointLight((2, 3, 4))
+    s, c = build_scene("sphere", lights=[bulb])
+    for mode in ("flat", "gouraud", "phong"):
+        a = render(s, c, mode, (64, 64), precision="float32",
+                   overrides={"light_vector": light_vector}).rgb8().astype(int)
+        b = render(s, c, mode, (64, 64), overrides={"light_vector": light_vector}
+                   ).rgb8().astype(int)
+        assert np.abs(a - b).max() <= 1, mode
+    assert all(light is bulb for _, _, light in seen)
+    assert all(m < 1.5 for _, m, _ in seen)        # on the unit sphere, not eye-relative
