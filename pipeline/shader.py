@@ -26,6 +26,9 @@ strings and the ``Material``, so it can be sent to another process and rebuilt t
 ``lecture_model`` is the lecture's model written as a shader: it gives the built-in image
 (``specular="blinn"``) to rounding (tests check 1e-12).
 
+With a shader, the substituted term functions of ``overrides`` (ambient, diffuse, specular)
+are not called — the shader is the model; a substituted ``light_vector`` still gives ``l``.
+
 The shader's result is checked — a tuple or array of numbers, shape (K, 3), finite — and every
 problem, an exception inside the shader included, raises ``StageError`` with stage "shader".
 """
