@@ -1,0 +1,191 @@
+"""The wire format between a trusted parent and its sandboxed child: NO pickle, sizes checked.
+
+This module is shared, as SOURCE, by both sides: the parent imports it, and the child receives
+its text as part of its program (the child cannot import the project). It therefore imports
+only the standard library and NumPy.
+
+A message is
+
+    8-byte little-endian body length L | body
+
+and a body is
+
+    4-byte little-endian header length J | J bytes of JSON header | raw array bytes
+
+The header is a JSON object. Values travel in ``header["v"]`` as a tagged tree: JSON scalars
+(str, int, float incl. NaN/inf, bool, null) stand for themselves; ``{"l": [...]}`` is a list,
+``{"t": [...]}`` a tuple, ``{"d": [[key, value], ...]}`` a dict with str keys, ``{"a": i}`` the
+i-th array of ``header["arrays"]``, whose entries are ``[dtype, shape, nbytes]`` and whose bytes
+follow the header in order. Only plain little-endian numeric dtypes (and bool) are accepted, so
+decoding never runs code and never allocates more than the message holds.
+"""
+import json
+import struct
+
+import numpy as np
+
+#: dtypes accepted on the wire (numpy ``dtype.str``).
+DTYPES = frozenset(["|b1", "|i1", "<i2", "<i4", "<i8", "|u1", "<u2", "<u4", "<u8",
+                    "<f4", "<f8"])
+#: Largest nesting depth and number of nodes in one value tree.
+MAX_DEPTH = 32
+MAX_NODES = 100_000
+MAX_NDIM = 8
+
+
+class WireError(Exception):
+    """A message is not well formed, too big, or holds a value the wire does not carry."""
+
+
+class _Encoder:
+    def __init__(self, max_bytes):
+        self.arrays = []
+        self.blobs = []
+        self.size = 0
+        self.nodes = 0
+        self.max_bytes = max_bytes
+
+    def value(self, obj, depth=0, namespace_types=()):
+        self.nodes += 1
+        if self.nodes > MAX_NODES:
+            raise WireError(f"more than {MAX_NODES} values in one message")
+        if depth > MAX_DEPTH:
+            raise WireError(f"values nested deeper than {MAX_DEPTH} levels")
+        if obj is None or type(obj) in (bool, str):
+            if type(obj) is str:
+                self.size += len(obj)
+                self._check_size()
+            return obj
+        if type(obj) is int:
+            if not -(1 << 63) <= obj < (1 << 64):
+                raise WireError("an int does not fit in 64 bits")
+            return obj
+        if type(obj) is float:
+            return obj
+        if isinstance(obj, np.ndarray):
+            return self.array(obj)
+        if isinstance(obj, np.generic):
+            if isinstance(obj, np.bool_):
+                return bool(obj)
+            if isinstance(obj, np.integer):
+                return int(obj)
+            if isinstance(obj, np.floating):
+                return float(obj)
+            raise WireError(f"a NumPy scalar of dtype {obj.dtype} is not carried")
+        if type(obj) is list:
+            return {"l": [self.value(v, depth + 1, namespace_types) for v in obj]}
+        if type(obj) is tuple:
+            return {"t": [self.value(v, depth + 1, namespace_types) for v in obj]}
+        if type(obj) is dict or (namespace_types and isinstance(obj, namespace_types)):
+            items = obj.items() if type(obj) is dict else vars(obj).items()
+            out = []
+            for k, v in items:
+                if type(k) is not str:
+                    raise WireError(f"a dict key of type {type(k).__name__} (only str keys)")
+                self.size += len(k)
+                out.append([k, self.value(v, depth + 1, namespace_types)])
+            return {"d": out}
+        raise WireError(f"a value of type {type(obj).__name__} is not carried (arrays, "
+                        f"numbers, str, bool, None, lists, tuples and dicts are)")
+
+    def array(self, arr):
+        if arr.dtype.kind not in "biuf":
+            raise WireError(f"an array of dtype {arr.dtype} (only bool, int, uint and float)")
+        if arr.dtype.kind == "f" and arr.dtype.itemsize not in (4, 8):
+            arr = arr.astype(np.float64)
+        little = arr.dtype.newbyteorder("<")
+        if arr.dtype != little or not arr.flags.c_contiguous or type(arr) is not np.ndarray:
+            arr = np.array(arr, dtype=little, order="C", subok=False)  # keeps 0-d arrays 0-d
+        if arr.ndim > MAX_NDIM:
+            raise WireError(f"an array of {arr.ndim} dimensions (at most {MAX_NDIM})")
+        self.size += arr.nbytes
+        self._check_size()
+        self.arrays.append([arr.dtype.str, list(arr.shape), arr.nbytes])
+        self.blobs.append(arr)
+        return {"a": len(self.arrays) - 1}
+
+    def _check_size(self):
+        if self.size > self.max_bytes:
+            raise WireError(f"the message exceeds the limit of {self.max_bytes} bytes")
+
+
+def encode(header, value=None, max_bytes=1 << 30, namespace_types=()):
+    """Bytes of one message: ``header`` (a dict of JSON scalars) plus ``value`` as
+    ``header["v"]``. ``namespace_types``: extra types encoded like dicts (their ``vars()``)."""
+    enc = _Encoder(max_bytes)
+    head = dict(header)
+    head["v"] = enc.value(value, 0, namespace_types)
+    head["arrays"] = enc.arrays
+    raw = json.dumps(head, allow_nan=True, separators=(",", ":")).encode()
+    size = 4 + len(raw) + sum(a.nbytes for a in enc.blobs)
+    if size > max_bytes:
+        raise WireError(f"the message exceeds the limit of {max_bytes} bytes")
+    parts = [struct.pack("<QI", size, len(raw)), raw]
+    parts.extend(memoryview(a).cast("B") for a in enc.blobs if a.nbytes)
+    return b"".join(parts)
+
+
+def decode(body, make_dict=dict):
+    """(header, value) of one message ``body`` (bytes or bytearray, WITHOUT its 8-byte length).
+    Arrays are views of ``body`` (writable when it is a bytearray). ``make_dict(pairs)`` builds
+    each dict (the child uses an attribute-access namespace). Raises WireError."""
+    if len(body) < 4:
+        raise WireError("message too short")
+    (jlen,) = struct.unpack_from("<I", body, 0)
+    if jlen > len(body) - 4:
+        raise WireError("header length exceeds the message")
+    try:
+        header = json.loads(bytes(body[4:4 + jlen]).decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise WireError(f"bad header: {exc}") from None
+    if type(header) is not dict:
+        raise WireError("the header is not a JSON object")
+    entries = header.pop("arrays", [])
+    if type(entries) is not list or len(entries) > MAX_NODES:
+        raise WireError("'arrays' is not a list")
+    arrays = []
+    offset = 4 + jlen
+    for entry in entries:
+        if (type(entry) is not list or len(entry) != 3 or entry[0] not in DTYPES
+                or type(entry[1]) is not list or len(entry[1]) > MAX_NDIM
+                or type(entry[2]) is not int):
+            raise WireError(f"bad array entry {str(entry)[:80]}")
+        dtype, shape, nbytes = np.dtype(entry[0]), entry[1], entry[2]
+        count = 1
+        for s in shape:
+            if type(s) is not int or s < 0:
+                raise WireError(f"bad array shape {shape}")
+            count *= s
+        if count * dtype.itemsize != nbytes or offset + nbytes > len(body):
+            raise WireError(f"array of shape {shape} {dtype} does not match its {nbytes} bytes")
+        arr = np.frombuffer(body, dtype=dtype, count=count, offset=offset).reshape(tuple(shape))
+        arrays.append(arr)
+        offset += nbytes
+    if offset != len(body):
+        raise WireError("trailing bytes after the last array")
+    nodes = [0]
+
+    def build(node, depth):
+        nodes[0] += 1
+        if depth > MAX_DEPTH or nodes[0] > MAX_NODES:
+            raise WireError("value tree too deep or too large")
+        if node is None or type(node) in (bool, int, float, str):
+            return node
+        if type(node) is dict and len(node) == 1:
+            ((tag, inner),) = node.items()
+            if tag == "a" and type(inner) is int and 0 <= inner < len(arrays):
+                return arrays[inner]
+            if tag in ("l", "t") and type(inner) is list:
+                items = [build(v, depth + 1) for v in inner]
+                return items if tag == "l" else tuple(items)
+            if tag == "d" and type(inner) is list:
+                pairs = []
+                for pair in inner:
+                    if type(pair) is not list or len(pair) != 2 or type(pair[0]) is not str:
+                        raise WireError("bad dict entry")
+                    pairs.append((pair[0], build(pair[1], depth + 1)))
+                return make_dict(pairs)
+        raise WireError(f"bad value node {str(node)[:80]}")
+
+    value = build(header.pop("v", None), 0)
+    return header, value
