@@ -81,6 +81,12 @@ def test_values_round_trip_exactly():
         x = np.arange(3.0)
         assert np.array_equal(box.call("modify", (x,)), [0, 2, 4])
         assert np.array_equal(x, [0, 1, 2])
+        # large arrays (through the shared region) both ways, several in one call
+        big = [rng.normal(size=(150_000, 3)), rng.integers(0, 9, size=(300, 400), dtype=np.int32)]
+        (back, _), _kw = box.call("echo", (big, 1))
+        assert all(np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(back, big))
+        y = rng.normal(size=(100_000, 3))
+        assert np.array_equal(box.call("modify", (y.copy(),)), 2 * y)
 
 
 def test_user_error_has_line_number_and_only_user_frames_and_box_lives_on():
@@ -381,26 +387,34 @@ def test_forged_replies_are_refused_not_trusted():
     src = ("import os, struct\n"
            "def big():\n    os.write(%d, struct.pack('<Q', 1 << 40))\n    return 1\n"
            "def garbage():\n    os.write(%d, struct.pack('<Q', 12) + b'\\xff' * 12)\n"
+           "    return 1\n"
+           "def outside():\n"
+           "    h = b'{\"ok\":true,\"v\":{\"a\":0},\"arrays\":[[\"<f8\",[8],64,0]]}'\n"
+           "    os.write(%d, struct.pack('<QI', 4 + len(h), len(h)) + h)\n"
            "    return 1\n")
     # find the reply descriptor the harness uses (argv[2]) and aim at it
     probe = "import sys\ndef fd():\n    return int(sys.argv[2])\n"
     with Sandbox(probe, limits=FAST) as box:
         fd = box.call("fd", ())
-    with Sandbox(src % (fd, fd), limits=FAST) as box:
+    with Sandbox(src % (fd, fd, fd), limits=FAST) as box:
         with pytest.raises(SandboxCrashed) as info:
             box.call("big", ())
         assert "larger than the limit" in str(info.value)
         with pytest.raises(SandboxCrashed) as info:
             box.call("garbage", ())
         assert "garbled" in str(info.value)
+        with pytest.raises(SandboxCrashed) as info:  # an array in the REQUEST half: refused
+            box.call("outside", ())
+        assert "outside the shared region" in str(info.value)
 
 
 def test_wire_refuses_pickles_objects_and_lies():
     body = bytearray(wire.encode({"x": 1}, {"a": np.arange(4)})[8:])
     assert wire.decode(body)[1]["a"].tolist() == [0, 1, 2, 3]
     import json
-    for header, tail in (({"v": {"a": 0}, "arrays": [["|O", [1], 8]]}, b"\0" * 8),
-                         ({"v": {"a": 0}, "arrays": [["<f8", [1000], 8]]}, b"\0" * 8),
+    for header, tail in (({"v": {"a": 0}, "arrays": [["|O", [1], 8, -1]]}, b"\0" * 8),
+                         ({"v": {"a": 0}, "arrays": [["<f8", [1000], 8, -1]]}, b"\0" * 8),
+                         ({"v": {"a": 0}, "arrays": [["<f8", [1], 8, 64]]}, b""),
                          ({"v": {"a": 5}, "arrays": []}, b""),
                          ({"v": {"x": 1}, "arrays": []}, b"")):
         raw = json.dumps(header).encode()

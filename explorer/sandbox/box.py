@@ -29,6 +29,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import json
+import mmap
 import os
 import pwd
 import select
@@ -121,6 +122,7 @@ class SandboxLimits:
     output_bytes: int = 64 << 10      # user output (print) kept; the rest is counted
     result_bytes: int = 64 << 20      # largest reply of one call
     request_bytes: int = 512 << 20    # largest request the parent sends
+    shared_mb: int = 128              # shared region for large arrays (half each way; 0: pipes)
 
 
 #: Modules the child may use (imported before the user's code runs; nothing else is offered).
@@ -285,6 +287,16 @@ class _Child:
         req_r, req_w = os.pipe()
         resp_r, resp_w = os.pipe()
         out_r, out_w = os.pipe()
+        shm_fd, self.map = None, None
+        size = int(box.limits.shared_mb) << 20
+        if size and hasattr(os, "memfd_create"):
+            shm_fd = os.memfd_create("explorer-sandbox", os.MFD_CLOEXEC)
+            os.ftruncate(shm_fd, size)
+            self.map = mmap.mmap(shm_fd, size)
+            half = size // 2
+            self.regions = ((memoryview(self.map), 0, half),
+                            (memoryview(self.map), half, size))
+        box._config["shm_fd"], box._config["shm_size"] = shm_fd, size if shm_fd else 0
         for fd in (req_w, resp_r):
             try:
                 fcntl.fcntl(fd, 1031, 1 << 20)  # F_SETPIPE_SZ: 1 MB pipes, fewer round trips
@@ -297,12 +309,14 @@ class _Child:
             self.proc = subprocess.Popen(
                 [sys.executable, "-I", "-S", "-B", "-c", _program(), str(req_r), str(resp_w),
                  json.dumps(box._config["import_paths"])],
-                stdin=subprocess.DEVNULL, stdout=out_w, stderr=out_w, pass_fds=(req_r, resp_w),
+                stdin=subprocess.DEVNULL, stdout=out_w, stderr=out_w,
+                pass_fds=(req_r, resp_w) + ((shm_fd,) if shm_fd is not None else ()),
                 cwd=box.workdir, env=env, start_new_session=True)
         finally:
-            for fd in (req_r, resp_w, out_w):
+            for fd in (req_r, resp_w, out_w) + ((shm_fd,) if shm_fd is not None else ()):
                 os.close(fd)
         self.req, self.resp, self.out = req_w, resp_r, out_r
+        self.shm = None
         self.fds = [req_w, resp_r, out_r]
         for fd in self.fds:
             os.set_blocking(fd, False)
@@ -323,6 +337,13 @@ class _Child:
             except OSError:
                 pass
         self.fds = []
+        if self.map is not None:
+            self.regions = None
+            try:
+                self.map.close()
+            except BufferError:  # a view is still alive somewhere: the GC unmaps it later
+                pass
+            self.map = None
 
 
 class Sandbox:
@@ -425,7 +446,8 @@ class Sandbox:
         try:
             payload = wire.encode({"call": str(name), "cpu_seconds": timeout + 1.0},
                                   [list(args), dict(kwargs or {})],
-                                  max_bytes=self.limits.request_bytes)
+                                  max_bytes=self.limits.request_bytes,
+                                  shm=self._child.regions[0] if self._child.map else None)
         except wire.WireError as exc:
             raise SandboxError(f"the arguments of {name!r} cannot be sent: {exc}") from None
         self.calls += 1
@@ -633,7 +655,8 @@ class Sandbox:
                         break
                     if body is not None and got == len(body):
                         try:
-                            return wire.decode(body)
+                            return wire.decode(body, shm=child.regions[1] if child.map
+                                               else None)
                         except wire.WireError as exc:
                             problem = f"the reply is garbled: {exc}"
                             break

@@ -40,6 +40,9 @@ def _read_exact(n):
     return b"".join(chunks)
 
 
+_SHM = None  # (request region, reply region): (memoryview, start, end) of the shared map
+
+
 def _read_message(make_dict=dict):
     import struct as _struct
     (n,) = _struct.unpack("<Q", _read_exact(8))
@@ -51,7 +54,7 @@ def _read_message(make_dict=dict):
         if k <= 0:
             os._exit(0)
         got += k
-    return decode(body, make_dict)
+    return decode(body, make_dict, shm=_SHM[0] if _SHM else None, copy_shared=False)
 
 
 def _send(data):
@@ -63,6 +66,7 @@ def _send(data):
 
 _job, _ = _read_message()
 _cfg = _job["config"]
+_SHM_FD, _SHM_SIZE = _cfg.get("shm_fd"), int(_cfg.get("shm_size") or 0)
 
 # 2. Everything the child will ever import, while the installation is still readable.
 sys.path[:] = list(_cfg["import_paths"])
@@ -75,6 +79,7 @@ for _name in _cfg["preload"]:
         pass
 sys.path[:] = list(_cfg["stdlib_paths"])
 import linecache  # noqa: E402
+import mmap  # noqa: E402
 import resource  # noqa: E402
 import signal  # noqa: E402
 import traceback  # noqa: E402
@@ -100,6 +105,13 @@ def _namespace(pairs):
         setattr(ns, k, v)
     return ns
 
+
+# The shared region for large arrays (mapped now: the hook refuses new maps later).
+if _SHM_FD is not None and _SHM_SIZE:
+    _map = memoryview(mmap.mmap(_SHM_FD, _SHM_SIZE))
+    os.close(_SHM_FD)
+    _half = _SHM_SIZE // 2
+    _SHM = ((_map, 0, _half), (_map, _half, _SHM_SIZE))
 
 # 3. Limits. Hard limits equal soft ones (they can only be lowered again), except the CPU limit,
 # whose soft value is moved before every call (hard = the whole life of the child).
@@ -395,7 +407,8 @@ def _serve():
         try:
             result = fn(*args, **(vars(kwargs) if isinstance(kwargs, Namespace) else {}))
             data = encode({"ok": True, "what": "call"}, result, max_bytes=_max_reply,
-                          namespace_types=(Namespace, types.SimpleNamespace))
+                          namespace_types=(Namespace, types.SimpleNamespace),
+                          shm=_SHM[1] if _SHM else None)
         except BaseException as exc:  # noqa: BLE001 — sys.exit() too: costs this call only
             if isinstance(exc, WireError):
                 info = {"type": "WireError", "message": f"the value returned by `{name}` "

@@ -15,9 +15,12 @@ and a body is
 The header is a JSON object. Values travel in ``header["v"]`` as a tagged tree: JSON scalars
 (str, int, float incl. NaN/inf, bool, null) stand for themselves; ``{"l": [...]}`` is a list,
 ``{"t": [...]}`` a tuple, ``{"d": [[key, value], ...]}`` a dict with str keys, ``{"a": i}`` the
-i-th array of ``header["arrays"]``, whose entries are ``[dtype, shape, nbytes]`` and whose bytes
-follow the header in order. Only plain little-endian numeric dtypes (and bool) are accepted, so
-decoding never runs code and never allocates more than the message holds.
+i-th array of ``header["arrays"]``, whose entries are ``[dtype, shape, nbytes, offset]``: offset
+-1 means the bytes follow the header (in order), otherwise they are at that offset of a shared
+memory region both sides mapped (one half for requests, one for replies: large arrays then cost
+one copy each way instead of three through the pipe). Only plain little-endian numeric dtypes
+(and bool) are accepted, every size and offset is checked against the message or the region,
+so decoding never runs code and never allocates more than the message holds.
 """
 import json
 import struct
@@ -37,13 +40,19 @@ class WireError(Exception):
     """A message is not well formed, too big, or holds a value the wire does not carry."""
 
 
+#: Arrays smaller than this travel inline even when a shared region is offered.
+SHARED_MIN_BYTES = 1 << 14
+
+
 class _Encoder:
-    def __init__(self, max_bytes):
+    def __init__(self, max_bytes, shm):
         self.arrays = []
         self.blobs = []
         self.size = 0
         self.nodes = 0
         self.max_bytes = max_bytes
+        self.shm = shm          # (memoryview, start, end) or None
+        self.shm_next = shm[1] if shm else 0
 
     def value(self, obj, depth=0, namespace_types=()):
         self.nodes += 1
@@ -100,7 +109,16 @@ class _Encoder:
             raise WireError(f"an array of {arr.ndim} dimensions (at most {MAX_NDIM})")
         self.size += arr.nbytes
         self._check_size()
-        self.arrays.append([arr.dtype.str, list(arr.shape), arr.nbytes])
+        if self.shm is not None and arr.nbytes >= SHARED_MIN_BYTES:
+            buf, _start, end = self.shm
+            offset = (self.shm_next + 63) & ~63
+            if offset + arr.nbytes <= end:
+                dst = np.frombuffer(buf, dtype=arr.dtype, count=arr.size, offset=offset)
+                dst[...] = arr.reshape(-1)
+                self.shm_next = offset + arr.nbytes
+                self.arrays.append([arr.dtype.str, list(arr.shape), arr.nbytes, offset])
+                return {"a": len(self.arrays) - 1}
+        self.arrays.append([arr.dtype.str, list(arr.shape), arr.nbytes, -1])
         self.blobs.append(arr)
         return {"a": len(self.arrays) - 1}
 
@@ -109,10 +127,11 @@ class _Encoder:
             raise WireError(f"the message exceeds the limit of {self.max_bytes} bytes")
 
 
-def encode(header, value=None, max_bytes=1 << 30, namespace_types=()):
+def encode(header, value=None, max_bytes=1 << 30, namespace_types=(), shm=None):
     """Bytes of one message: ``header`` (a dict of JSON scalars) plus ``value`` as
-    ``header["v"]``. ``namespace_types``: extra types encoded like dicts (their ``vars()``)."""
-    enc = _Encoder(max_bytes)
+    ``header["v"]``. ``namespace_types``: extra types encoded like dicts (their ``vars()``).
+    ``shm``: (writable memoryview, start, end): large arrays are copied there instead."""
+    enc = _Encoder(max_bytes, shm)
     head = dict(header)
     head["v"] = enc.value(value, 0, namespace_types)
     head["arrays"] = enc.arrays
@@ -125,10 +144,13 @@ def encode(header, value=None, max_bytes=1 << 30, namespace_types=()):
     return b"".join(parts)
 
 
-def decode(body, make_dict=dict):
+def decode(body, make_dict=dict, shm=None, copy_shared=True):
     """(header, value) of one message ``body`` (bytes or bytearray, WITHOUT its 8-byte length).
-    Arrays are views of ``body`` (writable when it is a bytearray). ``make_dict(pairs)`` builds
-    each dict (the child uses an attribute-access namespace). Raises WireError."""
+    Inline arrays are views of ``body`` (writable when it is a bytearray). ``make_dict(pairs)``
+    builds each dict (the child uses an attribute-access namespace). ``shm``: (memoryview,
+    start, end), the only part of the shared region arrays may lie in; ``copy_shared``: copy
+    them out (the parent does: the other side could change the region later) or keep views
+    (the child's arguments). Raises WireError."""
     if len(body) < 4:
         raise WireError("message too short")
     (jlen,) = struct.unpack_from("<I", body, 0)
@@ -146,21 +168,33 @@ def decode(body, make_dict=dict):
     arrays = []
     offset = 4 + jlen
     for entry in entries:
-        if (type(entry) is not list or len(entry) != 3 or entry[0] not in DTYPES
+        if (type(entry) is not list or len(entry) != 4 or entry[0] not in DTYPES
                 or type(entry[1]) is not list or len(entry[1]) > MAX_NDIM
-                or type(entry[2]) is not int):
+                or type(entry[2]) is not int or type(entry[3]) is not int):
             raise WireError(f"bad array entry {str(entry)[:80]}")
-        dtype, shape, nbytes = np.dtype(entry[0]), entry[1], entry[2]
+        dtype, shape, nbytes, where = np.dtype(entry[0]), entry[1], entry[2], entry[3]
         count = 1
         for s in shape:
             if type(s) is not int or s < 0:
                 raise WireError(f"bad array shape {shape}")
             count *= s
-        if count * dtype.itemsize != nbytes or offset + nbytes > len(body):
+        if count * dtype.itemsize != nbytes:
             raise WireError(f"array of shape {shape} {dtype} does not match its {nbytes} bytes")
-        arr = np.frombuffer(body, dtype=dtype, count=count, offset=offset).reshape(tuple(shape))
-        arrays.append(arr)
-        offset += nbytes
+        if count == 0:
+            arr = np.empty(0, dtype=dtype)
+            offset += 0 if where != -1 else nbytes
+        elif where == -1:
+            if offset + nbytes > len(body):
+                raise WireError("an array runs past the end of the message")
+            arr = np.frombuffer(body, dtype=dtype, count=count, offset=offset)
+            offset += nbytes
+        else:
+            if shm is None or where < shm[1] or where + nbytes > shm[2] or where % 64:
+                raise WireError("an array lies outside the shared region it may use")
+            arr = np.frombuffer(shm[0], dtype=dtype, count=count, offset=where)
+            if copy_shared:
+                arr = arr.copy()
+        arrays.append(arr.reshape(tuple(shape)))
     if offset != len(body):
         raise WireError("trailing bytes after the last array")
     nodes = [0]
