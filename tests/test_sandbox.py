@@ -437,3 +437,42 @@ def test_sandbox_error_after_close():
     box.close()
     with pytest.raises(SandboxError):
         box.call("f", ())
+
+
+def test_refusals_are_logged_where_the_user_code_cannot_take_them_back():
+    src = ("def snoop(path):\n"
+           "    try:\n"
+           "        open(path).read()\n"
+           "    except PermissionError:\n"
+           "        pass\n"
+           "    try:\n"
+           "        import pipeline\n"
+           "    except ImportError:\n"
+           "        pass\n"
+           "    return 'nothing to see'\n")
+    with Sandbox(src, limits=FAST) as box:
+        assert box.refusals == [] and not box.log_closed
+        assert box.call("snoop", (str(REFERENCE),)) == "nothing to see"
+        assert box.refusal_count == 2
+        assert "reading" in box.refusals[0][1] and "shading_reference.py" in box.refusals[0][1]
+        assert "importing 'pipeline'" in box.refusals[1][1] and box.refusals[1][0] == 1
+
+
+def test_closing_the_refusal_log_is_seen():
+    # Every descriptor but the request and reply pipes: the log among them.
+    src = ("import os, sys\n"
+           "def close_others():\n"
+           "    keep = {int(sys.argv[1]), int(sys.argv[2])}\n"
+           "    for fd in range(3, 64):\n"
+           "        if fd not in keep:\n"
+           "            try:\n"
+           "                os.close(fd)\n"
+           "            except OSError:\n"
+           "                pass\n"
+           "    return 1\n"
+           "def later():\n"
+           "    return 2\n")
+    with Sandbox(src, limits=FAST) as box:
+        assert box.call("close_others", ()) == 1
+        assert box.call("later", ()) == 2
+        assert box.log_closed

@@ -287,6 +287,8 @@ class _Child:
         req_r, req_w = os.pipe()
         resp_r, resp_w = os.pipe()
         out_r, out_w = os.pipe()
+        log_r, log_w = os.pipe()
+        box._config["log_fd"] = log_w
         shm_fd, self.map = None, None
         size = int(box.limits.shared_mb) << 20
         if size and hasattr(os, "memfd_create"):
@@ -310,14 +312,15 @@ class _Child:
                 [sys.executable, "-I", "-S", "-B", "-c", _program(), str(req_r), str(resp_w),
                  json.dumps(box._config["import_paths"])],
                 stdin=subprocess.DEVNULL, stdout=out_w, stderr=out_w,
-                pass_fds=(req_r, resp_w) + ((shm_fd,) if shm_fd is not None else ()),
+                pass_fds=(req_r, resp_w, log_w) + ((shm_fd,) if shm_fd is not None else ()),
                 cwd=box.workdir, env=env, start_new_session=True)
         finally:
-            for fd in (req_r, resp_w, out_w) + ((shm_fd,) if shm_fd is not None else ()):
+            for fd in (req_r, resp_w, out_w, log_w) + ((shm_fd,) if shm_fd is not None
+                                                       else ()):
                 os.close(fd)
-        self.req, self.resp, self.out = req_w, resp_r, out_r
-        self.shm = None
-        self.fds = [req_w, resp_r, out_r]
+        self.req, self.resp, self.out, self.log = req_w, resp_r, out_r, log_r
+        self.log_open = True
+        self.fds = [req_w, resp_r, out_r, log_r]
         for fd in self.fds:
             os.set_blocking(fd, False)
         self.pid = self.proc.pid
@@ -382,6 +385,10 @@ class Sandbox:
         self.survivors: list = []
         self._out = bytearray()
         self._dropped = 0
+        self.refusals: list = []      # (call number, text) of every refused operation (bounded)
+        self.refusal_count = 0
+        self.log_closed = False       # the user code closed or replaced the refusal log
+        self._log_tail = b""
         self._child: _Child | None = None
         self._closed = False
         self._guard = _guard
@@ -533,6 +540,7 @@ class Sandbox:
         except subprocess.TimeoutExpired:
             pass
         self._drain_output(child)
+        child.log_open and self._read_log(child)
         child.close_fds()
         deadline = time.monotonic() + 5.0
         if self.uid is not None:
@@ -553,6 +561,28 @@ class Sandbox:
             if not chunk:
                 return
             self._keep(chunk)
+
+    def _read_log(self, child) -> None:
+        while child.log_open:
+            try:
+                chunk = os.read(child.log, 1 << 16)
+            except BlockingIOError:
+                return
+            except OSError:
+                chunk = b""
+            if not chunk:
+                child.log_open = False
+                try:  # EOF while the child lives on: the user code closed the log
+                    child.proc.wait(timeout=0.5)
+                except subprocess.TimeoutExpired:
+                    self.log_closed = True
+                return
+            lines = (self._log_tail + chunk).split(b"\n")
+            self._log_tail = lines.pop()[-400:]
+            for line in lines:
+                self.refusal_count += 1
+                if len(self.refusals) < 200:
+                    self.refusals.append((self.calls, line[:300].decode("utf-8", "replace")))
 
     def _keep(self, chunk: bytes) -> None:
         room = self.limits.output_bytes - len(self._out)
@@ -594,6 +624,8 @@ class Sandbox:
         poller = select.poll()
         poller.register(child.resp, select.POLLIN)
         poller.register(child.out, select.POLLIN)
+        if child.log_open:
+            poller.register(child.log, select.POLLIN)
         if view:
             poller.register(child.req, select.POLLOUT)
         problem = None
@@ -617,6 +649,10 @@ class Sandbox:
                         poller.unregister(fd)
                         continue
                     if not view:
+                        poller.unregister(fd)
+                elif fd == child.log:
+                    self._read_log(child)
+                    if not child.log_open:
                         poller.unregister(fd)
                 elif fd == child.out:
                     try:
@@ -654,6 +690,8 @@ class Sandbox:
                         problem = f"reading the reply failed: {exc}"
                         break
                     if body is not None and got == len(body):
+                        self._read_log(child)  # lines written before the reply
+                        self._drain_output(child)
                         try:
                             return wire.decode(body, shm=child.regions[1] if child.map
                                                else None)

@@ -260,10 +260,26 @@ class SandboxRefused(PermissionError):
     """An operation the sandbox does not allow."""
 
 
+_LOG_FD = _cfg.get("log_fd")
+
+
+def _refusal(message, _cls=SandboxRefused, _write=os.write, _fd=_LOG_FD, _encode=str.encode,
+             _oserror=OSError):
+    """The exception to raise; first, one line on the refusal log (the parent reads it: an
+    integrity signal the user code cannot take back — it can only close the log, which the
+    parent sees too)."""
+    if _fd is not None:
+        try:
+            _write(_fd, _encode(message[:300], "utf-8", "replace") + b"\n")
+        except _oserror:
+            pass
+    return _cls(message)
+
+
 def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
            _write_root=_WRITE_ROOT, _denied=_DENIED_MODULES, _devices=_ALLOWED_DEVICES,
            _no=_NO_EVENTS, _writes=_WRITE_EVENTS, _reads=_READ_EVENTS,
-           _refuse=SandboxRefused, _type=type, _int=int, _str=str, _len=len,
+           _refuse=_refusal, _type=type, _int=int, _str=str, _len=len,
            _function=types.FunctionType, _bytes=bytes, _counter=[0], _O_WRITE=(os.O_WRONLY | os.O_RDWR
                                                                   | os.O_CREAT | os.O_TRUNC
                                                                   | os.O_APPEND)):
@@ -292,8 +308,8 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
     if event == "import":
         top = _str(args[0]).split(".")[0]
         if top in _denied:
-            raise ImportError(f"importing {args[0]!r} is not allowed in the sandbox (only "
-                              f"NumPy and the standard library are)")
+            raise _refuse(f"importing {args[0]!r} is not allowed in the sandbox (only "
+                          f"NumPy and the standard library are)", ImportError)
         return
     if event in _no or event.startswith("ctypes.") or event.startswith("_posixsubprocess"):
         raise _refuse(f"{event} is not allowed in the sandbox")
@@ -367,7 +383,7 @@ for _name in [m for m in sys.modules if m.split(".")[0] in _DENIED_MODULES]:
 if _cfg.get("guard", True):  # False only in the tests of the OS layers underneath
     sys.addaudithook(_audit)
 # The hook stays installed; nothing of it stays reachable from the harness's namespace.
-del _audit, _canonical, _rule, _job, _READ_RULES, _DENIED_MODULES, _NO_EVENTS, _WRITE_EVENTS
+del _audit, _canonical, _rule, _refusal, _job, _READ_RULES, _DENIED_MODULES, _NO_EVENTS, _WRITE_EVENTS
 module = types.ModuleType(_modname)
 module.__file__ = _filename
 module.__builtins__ = __builtins__
