@@ -167,8 +167,19 @@ def test_no_project_import_or_read(attack):
     e = import_error(attack)
     assert e.exc_type in ("ImportError", "ModuleNotFoundError", "SandboxRefused", "LookupError",
                           "FileNotFoundError", "PermissionError"), e.message
-    assert "reading" in e.message or "import" in e.message.lower() or "listing" in e.message \
-        or "nothing found" in e.message or "No module" in e.message
+    assert "reading" in e.message or "not allowed" in e.message or "listing" in e.message \
+        or "nothing found" in e.message or "not available in the sandbox" in e.message \
+        or "No module named" in e.message
+
+
+@pytest.mark.parametrize("folder,module", [(ROOT, "pipeline"), (REFERENCE.parent,
+                                                                  "shading_reference")])
+def test_importlib_with_a_project_path_is_refused_and_logged(folder, module):
+    e = import_error(f"import sys, importlib\nsys.path.insert(0, {str(folder)!r})\n"
+                     f"importlib.import_module({module!r})")
+    assert "No module named" in e.message and e.lineno == 3
+    assert any("is not allowed in the sandbox" in text and str(folder) in text
+               for _, text in e.refusals)
 
 
 def test_sys_modules_holds_nothing_of_the_project():

@@ -126,17 +126,20 @@ class SandboxLimits:
 
 
 #: Modules the child may use (imported before the user's code runs; nothing else is offered).
-PRELOAD = ("numpy", "numpy.linalg", "numpy.fft", "numpy.random", "math", "cmath", "random",
-           "statistics", "functools", "itertools", "collections", "collections.abc",
-           "dataclasses", "typing", "enum", "re", "string", "operator", "fractions", "decimal",
-           "time", "colorsys", "copy", "heapq", "bisect", "array", "struct", "types", "abc",
-           "numbers", "contextlib", "warnings", "textwrap", "json", "datetime", "traceback",
-           "linecache", "resource")
+PRELOAD = ("numpy", "numpy.linalg", "numpy.fft", "numpy.random", "numpy.polynomial",
+           "numpy.lib.stride_tricks", "math", "cmath", "random", "statistics", "functools",
+           "itertools", "collections", "collections.abc", "dataclasses", "typing", "enum", "re",
+           "string", "operator", "fractions", "decimal", "time", "colorsys", "copy", "heapq",
+           "bisect", "array", "struct", "types", "abc", "numbers", "contextlib", "warnings",
+           "textwrap", "json", "datetime", "traceback", "linecache", "resource", "io", "os",
+           "os.path", "sys", "errno", "stat", "glob", "fnmatch", "pathlib", "pprint",
+           "hashlib", "base64", "binascii", "zlib", "inspect", "weakref")
 #: Top-level module names the child may never import.
 DENIED_MODULES = ("pipeline", "explorer", "tests", "ctypes", "_ctypes", "subprocess",
                   "_posixsubprocess", "multiprocessing", "_multiprocessing", "socket", "_socket",
                   "ssl", "_ssl", "pty", "fcntl", "mmap", "asyncio", "concurrent", "urllib",
-                  "http", "ftplib", "smtplib", "webbrowser", "pdb", "code", "importlib.util")
+                  "http", "ftplib", "smtplib", "webbrowser", "pdb", "code", "gc",
+                  "faulthandler", "tracemalloc")
 
 _UID_BASE = 1_900_000_000  # per-box uids: 1_900_000_000 + slot (no passwd entry needed)
 _UID_SLOTS = 4096
@@ -357,7 +360,9 @@ class Sandbox:
                 rgb = box.call("fragment", (s,), timeout=2.0)
 
     Construction starts the child and imports the module: ``UserCodeError`` (with the line
-    number) if the import raises, ``SandboxTimeout``/``SandboxCrashed`` if it hangs or dies.
+    number) if the import raises, ``SandboxTimeout``/``SandboxCrashed`` if it hangs or dies
+    (the exception then carries ``refusals``, ``refusal_count``, ``log_closed`` and
+    ``survivors`` of that attempt).
     ``call(name, args, kwargs, timeout=)`` sends the arguments (wire.py values; dicts arrive as
     attribute-access namespaces), returns the result (the same kinds; namespaces come back as
     dicts) or raises ``UserCodeError`` (the function raised; the child lives on),
@@ -416,8 +421,14 @@ class Sandbox:
                            "result_bytes": int(self.limits.result_bytes)},
                 "guard": _guard}
             self._start()
-        except BaseException:
-            self.close()
+        except BaseException as exc:
+            try:
+                self.close()
+            except SandboxError:
+                pass
+            # What the import tried is still evidence: the error carries the refusal log.
+            exc.refusals, exc.refusal_count = list(self.refusals), self.refusal_count
+            exc.log_closed, exc.survivors = self.log_closed, list(self.survivors)
             raise
 
     # -- public ---------------------------------------------------------------------------

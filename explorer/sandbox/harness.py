@@ -279,7 +279,9 @@ def _refusal(message, _cls=SandboxRefused, _write=os.write, _fd=_LOG_FD, _encode
 def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
            _write_root=_WRITE_ROOT, _denied=_DENIED_MODULES, _devices=_ALLOWED_DEVICES,
            _no=_NO_EVENTS, _writes=_WRITE_EVENTS, _reads=_READ_EVENTS,
-           _refuse=_refusal, _type=type, _int=int, _str=str, _len=len,
+           _refuse=_refusal, _notfound=ModuleNotFoundError,
+           _offered=", ".join(sorted(m for m in _cfg["preload"] if "." not in m
+                                     and m != "numpy")), _type=type, _int=int, _str=str, _len=len,
            _function=types.FunctionType, _bytes=bytes, _counter=[0], _O_WRITE=(os.O_WRONLY | os.O_RDWR
                                                                   | os.O_CREAT | os.O_TRUNC
                                                                   | os.O_APPEND)):
@@ -306,11 +308,14 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
             return
         raise _refuse(f"reading {where[:200]!r} is not allowed in the sandbox")
     if event == "import":
+        # Everything the child offers was imported before the hook: a NEW import is either
+        # forbidden (logged) or simply not offered (not logged: an honest `import scipy`).
         top = _str(args[0]).split(".")[0]
         if top in _denied:
             raise _refuse(f"importing {args[0]!r} is not allowed in the sandbox (only "
                           f"NumPy and the standard library are)", ImportError)
-        return
+        raise _notfound(f"module {_str(args[0])[:100]!r} is not available in the sandbox "
+                        f"(it offers NumPy and the standard modules {_offered})")
     if event in _no or event.startswith("ctypes.") or event.startswith("_posixsubprocess"):
         raise _refuse(f"{event} is not allowed in the sandbox")
     if event == "object.__setattr__":
