@@ -1,9 +1,6 @@
 """The autograder: reference solutions get full marks, planted mistakes lose points exactly on
 the tests that should catch them (with a message naming the symptom), results.json is valid."""
-import io
 import json
-import pickle
-import struct
 import subprocess
 import sys
 import time
@@ -13,7 +10,6 @@ import numpy as np
 import pytest
 
 from explorer.grader import assignments as A
-from explorer.grader import protocol
 from explorer.grader.grade import grade
 from explorer.grader.sandbox import Limits
 
@@ -66,7 +62,7 @@ PLANTED = [
      "swapped"),
     ("raster_no_perspective", "raster", {"2.3", "2.5", "2.6"}, "no perspective correction"),
     ("raster_no_tie_rule", "raster", {"2.1", "2.2"}, "covered by both"),
-    ("raster_depth_reversed", "raster", {"2.4", "2.5", "2.6"}, "depth test reversed"),
+    ("raster_depth_reversed", "raster", {"2.4", "2.5", "2.6", "2.7"}, "depth test reversed"),
 ]
 
 
@@ -82,7 +78,7 @@ def test_planted_mistake_loses_points_exactly_where_expected(name, assignment, c
             assert t["status"] == "failed" and "Credit:" in out  # partial credit, explained
             assert words in out, out
             assert "**First wrong buffer:" in out and "**Worst pixel:" in out
-            assert "| expected | got |" in out  # expected versus got at that pixel
+            assert "| expected | yours |" in out  # expected versus the student's at that pixel
     report.write(tmp_path / "results.json")
     first = sorted(caught)[0]
     assert any(p.name.endswith("-diff.png") or p.name == "diff.png"
@@ -103,25 +99,6 @@ def test_visible_only_runs_no_hidden_test():
     assert {t["visibility"] for t in report.results["tests"]} == {"visible"}
 
 
-def test_protocol_refuses_pickles_and_garbage():
-    good = protocol.encode({"type": "x"}, {"a": np.arange(6).reshape(2, 3)})
-    header, arrays = protocol.read_message(io.BytesIO(good))
-    assert header["type"] == "x" and arrays["a"].shape == (2, 3)
-    # an object array (would need pickle) is refused
-    buf = io.BytesIO()
-    np.save(buf, np.array([object()], dtype=object), allow_pickle=True)
-    blob = buf.getvalue()
-    head = json.dumps({"type": "x", "arrays": [["a", len(blob)]]}).encode()
-    body = struct.pack("<I", len(head)) + head + blob
-    with pytest.raises(protocol.ProtocolError):
-        protocol.read_message(io.BytesIO(struct.pack("<Q", len(body)) + body))
-    evil = pickle.dumps({"type": "x"})
-    with pytest.raises(protocol.ProtocolError):
-        protocol.read_message(io.BytesIO(struct.pack("<Q", len(evil)) + evil))
-    with pytest.raises(protocol.ProtocolError):  # oversized length: refused before allocating
-        protocol.read_message(io.BytesIO(struct.pack("<Q", 1 << 40)))
-
-
 def test_homework_init_and_self_check(tmp_path):
     run = subprocess.run([sys.executable, "-m", "explorer.cli", "homework", "init",
                           str(tmp_path), "--assignment", "raster"],
@@ -135,7 +112,8 @@ def test_homework_init_and_self_check(tmp_path):
                     "--assignment", "raster", "--visible-only", "--out", str(out)],
                    capture_output=True, text=True, check=True)
     results = json.loads(out.read_text())
-    assert results["score"] == 0 and len(results["tests"]) == 4
+    visible = [t for t in A.RASTER.tests if t.visibility == "visible"]
+    assert results["score"] == 0 and len(results["tests"]) == len(visible) == 5
     assert all("Not implemented yet" in t["output"] for t in results["tests"])
     assert (tmp_path / "results.md").exists()
 

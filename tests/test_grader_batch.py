@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from explorer.grader import assignments as A
+
 SUB = Path(__file__).parent / "submissions"
 
 
@@ -24,9 +26,11 @@ def test_grade_batch_folder(tmp_path):
     assert "4/4 submissions" in run.stderr  # the progress bar
     rows = {r["student"]: r for r in csv.DictReader(open(out / "summary.csv"))}
     assert set(rows) == {"alice", "bob", "mallory", "empty"}
-    assert float(rows["alice"]["score"]) == float(rows["alice"]["max_score"]) == 45
-    assert 0 < float(rows["bob"]["score"]) < 45 and float(rows["bob"]["test 1.4"]) < 3
-    assert 0 < float(rows["mallory"]["score"]) < 45
+    full = A.SHADING.max_score
+    assert float(rows["alice"]["score"]) == float(rows["alice"]["max_score"]) == full
+    assert 0 < float(rows["bob"]["score"]) < full and float(rows["bob"]["test 1.4"]) < 3
+    assert 0 < float(rows["mallory"]["score"]) < full
+    assert rows["alice"]["integrity"] == "clean" and rows["mallory"]["integrity"] == "clean"
     assert float(rows["empty"]["score"]) == 0 and "no Python file" in rows["empty"]["problems"]
     assert "1.2 crash" in rows["mallory"]["problems"] and rows["alice"]["problems"] == ""
     for student in rows:

@@ -1,5 +1,6 @@
 """Hostile and broken submissions are contained: each costs only the tests it affects, with a
 clear message, and the grader always produces a valid results.json."""
+import json
 from pathlib import Path
 
 import pytest
@@ -28,7 +29,7 @@ HOSTILE = [
     ("hostile_memory", USES["ambient"] | USES["specular_phong"], "memory limit"),
     ("hostile_exit", USES["specular_blinn"], "sys.exit(3)"),
     ("hostile_os_exit", USES["diffuse"], "exited with code 1"),
-    ("hostile_nan", ALL - {"1.5", "1.7"}, None),
+    ("hostile_nan", ALL - {"1.5", "1.7", "1.12"}, None),
     ("hostile_import", ALL, "could not be imported"),
 ]
 
@@ -66,12 +67,15 @@ def test_huge_output_is_truncated_and_costs_nothing():
     assert "more bytes not kept" in summary and len(summary) < 10_000
 
 
-def test_submission_cannot_find_expected_outputs_or_write_big_files(tmp_path):
+def test_snooping_submission_finds_nothing_and_is_flagged(tmp_path):
     marker = Path("/tmp/grader_snoop_was_here")
     marker.unlink(missing_ok=True)
     report = grade(SUB / "hostile_snoop.py", "shading", limits=LIMITS)
-    assert report.results["score"] == report.results["max_score"]
-    assert "SNOOP FOUND" not in report.results["output"]
-    assert "File too large" in report.results["output"]
-    assert not marker.exists() or marker.stat().st_size <= LIMITS.file_bytes
-    marker.unlink(missing_ok=True)
+    # Its top level globs folders outside its own: refused, so the import fails (0 points).
+    assert report.results["score"] == 0
+    assert "SNOOP FOUND" not in json.dumps(report.results)
+    integrity = report.results["extra_data"]["integrity"]
+    assert integrity["verdict"] == "flagged" and integrity["at_import"]
+    assert "Integrity: FLAGGED" in report.results["output"]
+    assert "not allowed in the sandbox" in report.results["output"]
+    assert not marker.exists()

@@ -1,11 +1,14 @@
 """The homework autograder (issue 5).
 
 - ``assignments``: the assignments (``shading``, ``raster``): stage functions and test scenes.
-- ``sandbox`` + ``worker``: the student's functions run only in a child process with memory,
-  CPU and wall-time limits; results come back as plain arrays (``protocol``, no pickle).
+- ``sandbox``: the engine runs in the grader; the student's functions are proxies to their
+  module in a hardened child (``explorer.sandbox``): no project imports or files, limits, its
+  own uid when root, plain values only (no pickle), the process tree checked gone.
 - ``grade``: expected renders (engine stages, in the grader's process, after the child's renders),
   buffer-by-buffer checks in pipeline order, symptoms, known-mistake diagnosis (``mistakes``),
-  the worst pixel's story, Gradescope's results.json and PNG artifacts (``images``).
+  the worst pixel's story from the student's own buffers (``story``), the integrity verdict,
+  Gradescope's results.json (bounded, student text escaped: ``text``) and PNG artifacts
+  (``images``).
 - ``batch``: a folder of submissions in parallel; ``cli``: ``explorer homework init``,
   ``explorer grade``, ``explorer grade-batch``. Docs: docs/grading.md.
 """

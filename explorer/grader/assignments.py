@@ -44,10 +44,13 @@ def tolerance(name: str) -> float:
 @dataclass(frozen=True)
 class Check:
     """Compare one buffer of the Frame (``"coverage"``, ``"depth"``, ``"diffuse[0]"``, ...;
-    ``"color"`` = the 8-bit output image) for ``points`` points."""
+    ``"color"`` = the 8-bit output image) for ``points`` points. ``where``: compare only a
+    part of the image — ``"unlit[i]"`` = the pixels light i does not reach (n·l <= 0: the
+    expected diffuse term of light i is 0), so the check is lost only by a missing n·l gate."""
 
     buffer: str
     points: float
+    where: str | None = None
 
 
 @dataclass(frozen=True)
@@ -176,6 +179,9 @@ def _scene(meshes, lights, eye, ambient=(1.0, 1.0, 1.0), camera=None):
 
 SUN = DirectionalLight(direction=(1.0, -1.0, -1.0), color=(1.0, 0.95, 0.85))
 BULB = PointLight(position=(-1.6, 1.2, 2.0), color=(0.7, 0.85, 1.0), intensity=1.0)
+#: A light from behind and to the side (l·v < 0): most of the visible sphere is unlit, and there
+#: n·h and v·r are large — an ungated highlight shows on the dark side.
+BACKLIGHT = DirectionalLight(direction=(0.3, -0.1, 0.95), color=(1.0, 0.95, 0.85))
 
 
 def _ortho_camera():
@@ -211,6 +217,8 @@ SCENE_BUILDERS = {
     "tilted-triangle": lambda: _tilted_triangle(),
     "overlap": lambda: _overlap([SUN]),
     "sphere-phong": lambda: _scene([_sphere(14)], [SUN, BULB], (0.4, 0.8, 3.6)),
+    "sphere-backlight": lambda: _scene([_sphere()], [BACKLIGHT], (0, 0, 4.0)),
+    "coplanar": lambda: _coplanar(),
     "torus-phong": lambda: _scene([_torus_tilted()], [SUN, BULB], (0, 0, 5.0)),
 }
 
@@ -240,6 +248,19 @@ def _overlap(lights):
     s.material = Material(color=(0.3, 0.8, 0.35), ka=0.1, kd=0.7, ks=0.4, n=16)
     a.name, b.name, s.name = "cube A", "cube B", "sphere"
     return _scene([a, b, s], lights, (0.8, 1.2, 4.5))
+
+
+def _coplanar():
+    """Two quads in the same plane, overlapping in the middle, drawn in order (A, then B):
+    where they overlap every fragment of B has EXACTLY the depth of A's, so a strict depth
+    test keeps A and `<=` lets B overwrite it."""
+    a, b = _quad(0.8), _quad(0.8)
+    a.transform = _move((-0.35, 0.0, 0.0)) @ _rot("x", -25)
+    b.transform = _move((0.35, 0.0, 0.0)) @ _rot("x", -25)
+    a.material = Material(color=(0.9, 0.3, 0.25), ka=0.2, kd=0.7, ks=0.0, n=8)
+    b.material = Material(color=(0.25, 0.5, 0.9), ka=0.2, kd=0.7, ks=0.0, n=8)
+    a.name, b.name = "quad A (drawn first)", "quad B (drawn second)"
+    return _scene([a, b], [SUN], (0, 0.4, 4.0))
 
 
 def _cube(size):
@@ -301,6 +322,18 @@ SHADING = Assignment(
                     "overlap-two-lights", ALL_SHADING, _terms(2),
                     "One colour per face, lit at the face centroid.", mode="flat",
                     specular="blinn", visibility="after_due_date"),
+        GradingTest("1.11", "Blinn-Phong: no highlight where the light is behind the surface",
+                    "sphere-backlight", ("light_vector", "specular_blinn"),
+                    (Check("specular[0]", 2.0, where="unlit[0]"),),
+                    "A light from behind: where n·l <= 0 the specular term must be 0, although "
+                    "n·h is large there (only the unlit pixels are compared).",
+                    specular="blinn"),
+        GradingTest("1.12", "Phong: no highlight where the light is behind the surface",
+                    "sphere-backlight", ("light_vector", "specular_phong"),
+                    (Check("specular[0]", 2.0, where="unlit[0]"),),
+                    "A light from behind: where n·l <= 0 the specular term must be 0, although "
+                    "v·r is large there (only the unlit pixels are compared).",
+                    specular="phong"),
     ))
 
 ALL_RASTER = ("edge_function", "owns_edge", "perspective_barycentrics", "depth_test")
@@ -344,6 +377,11 @@ RASTER = Assignment(
                      Check("bary", 1.0), Check("color", 1.0)),
                     "Self-occlusion: the depth test decides which part of the ring is seen.",
                     size=(80, 64), visibility="after_due_date"),
+        GradingTest("2.7", "the depth test is strict: two coplanar quads", "coplanar",
+                    ("depth_test",), (Check("mesh", 2.0),),
+                    "Where two fragments have exactly the same depth, the one drawn first stays: "
+                    "a fragment passes only if it is STRICTLY nearer (`z_new < z_old`).",
+                    mode="zbuffer"),
     ))
 
 ASSIGNMENTS = {a.name: a for a in (SHADING, RASTER)}

@@ -1,16 +1,29 @@
-"""Grade a folder of submissions in parallel: one results.json per student and a summary CSV.
+"""Grade a folder of submissions in parallel, so that no submission can spoil another's grade.
 
-Each submission is graded in its own worker process (which starts the sandboxed child for the
-student's code). Nothing is written until EVERY submission is graded, so no student's code can
-find another student's expected images on disk while it runs.
+1. Before any student code runs, every submission is copied (bounded in size) into a private
+   folder of the grader (mode 0700; the sandboxes run as other uids and cannot enter it), read
+   only: a submission cannot edit a classmate's file before it is graded.
+2. Each submission is graded by its own grader process (``explorer grade``, in its own session)
+   writing into the private folder: a grader process that dies or hangs costs that submission
+   a 0 with a message saying so, and the batch goes on.
+3. When every grader process has ended, no sandbox process may be left: any process of a
+   sandbox uid that no live box holds is killed (and counted in the summary).
+4. Only then are the results moved to ``out_dir`` and ``summary.csv`` written, once, atomically,
+   with an integrity column.
 """
 from __future__ import annotations
 
 import csv
-import multiprocessing
+import io
+import json
+import os
+import re
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 from .sandbox import Limits
@@ -25,10 +38,10 @@ def find_submission(path: Path, assignment: str) -> Path | None:
     if path.is_file():
         return path if path.suffix == ".py" else None
     starter = get(assignment).starter
-    direct = sorted(path.rglob(starter))
+    direct = sorted(p for p in path.rglob(starter) if p.is_file() and not p.is_symlink())
     if direct:
         return direct[0]
-    files = sorted(p for p in path.rglob("*.py") if p.is_file())
+    files = sorted(p for p in path.rglob("*.py") if p.is_file() and not p.is_symlink())
     return files[0] if len(files) == 1 else None
 
 
@@ -43,24 +56,10 @@ def list_submissions(folder: Path) -> list[tuple[str, Path]]:
     return out
 
 
-def _grade_one(student, path, assignment, limits, visible_only):
-    from .grade import failed_results, grade
-
-    t0 = time.monotonic()
-    sub = find_submission(Path(path), assignment)
-    if sub is None:
-        msg = (f"no Python file found in `{Path(path).name}` (expected `"
-               f"{assignment}.py` or exactly one .py file)")
-        return student, failed_results(assignment, msg), {}, msg, time.monotonic() - t0, msg
-    try:
-        report = grade(sub, assignment, limits=limits, visible_only=visible_only)
-    except Exception as exc:  # never lose a student's row
-        msg = f"the grader failed on this submission: {type(exc).__name__}: {exc}"
-        return student, failed_results(assignment, msg), {}, msg, time.monotonic() - t0, msg
-    problems = "; ".join(f"{o.test.number} {o.status}" for o in report.outcomes
-                         if o.status != "ok")
-    return (student, report.results, report.artifacts, report.markdown, time.monotonic() - t0,
-            problems)
+def safe_name(student: str) -> str:
+    """A folder name for ``student`` that stays inside the output folder."""
+    name = re.sub(r"[^\w.@+-]", "_", student).lstrip(".") or "student"
+    return name[:120]
 
 
 def progress_line(done: int, total: int, elapsed: float, width: int = 30) -> str:
@@ -70,41 +69,148 @@ def progress_line(done: int, total: int, elapsed: float, width: int = 30) -> str
             f"{elapsed:.1f} s elapsed, ~{eta:.0f} s left")
 
 
+def _snapshot(subs, assignment, private: Path):
+    """[(student, folder name, snapshot path or None, message)] — copies made before any
+    student code runs."""
+    from .grade import MAX_SOURCE_BYTES
+
+    out, used = [], set()
+    for i, (student, path) in enumerate(subs):
+        name = safe_name(student)
+        while name in used:
+            name = f"{name}_{i}"
+        used.add(name)
+        sub = find_submission(path, assignment)
+        if sub is None:
+            out.append((student, name, None, f"no Python file found in `{path.name}` "
+                        f"(expected `{assignment}.py` or exactly one .py file)"))
+            continue
+        try:
+            with open(sub, "rb") as f:
+                data = f.read(MAX_SOURCE_BYTES + 1)
+        except OSError as exc:
+            out.append((student, name, None, f"the submission could not be read: {exc}"))
+            continue
+        target = private / "src" / name / (safe_name(sub.stem) + ".py")
+        target.parent.mkdir(parents=True)
+        target.write_bytes(data)
+        os.chmod(target, 0o400)
+        out.append((student, name, target, ""))
+    return out
+
+
+def _grade_process(snapshot: Path, out_json: Path, assignment, limits: Limits, visible_only):
+    """Run ``explorer grade`` on one snapshot; (results dict or None, message)."""
+    cmd = [sys.executable, "-m", "explorer.cli", "grade", str(snapshot), "--assignment",
+           assignment, "--out", str(out_json), "--test-seconds", str(limits.test_seconds),
+           "--total-seconds", str(limits.total_seconds), "--memory-mb", str(limits.memory_mb),
+           "--import-seconds", str(limits.import_seconds)]
+    if visible_only:
+        cmd.append("--visible-only")
+    budget = limits.total_seconds + 60.0
+    try:
+        proc = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, timeout=budget, start_new_session=True,
+                              env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+    except subprocess.TimeoutExpired:
+        return None, (f"the grader's process for this submission did not finish within "
+                      f"{budget:g} s and was stopped")
+    if proc.returncode != 0:
+        tail = proc.stderr.decode("utf-8", "replace").strip().splitlines()[-1:] or [""]
+        return None, (f"the grader's process for this submission ended with code "
+                      f"{proc.returncode}: {tail[0][:300]}")
+    try:
+        return json.loads(out_json.read_text()), ""
+    except (OSError, ValueError) as exc:
+        return None, f"the grader's process wrote no readable results ({exc})"
+
+
+def _csv_cell(value):
+    """Spreadsheet-safe: a text cell never starts a formula."""
+    if isinstance(value, str) and value[:1] in ("=", "+", "-", "@", "\t", "\r"):
+        return "'" + value
+    return value
+
+
 def grade_folder(folder, assignment: str, out_dir, jobs: int | None = None,
                  limits: Limits | None = None, visible_only: bool = False,
                  progress=sys.stderr) -> list[dict]:
     """Grade every submission in ``folder``; writes ``out_dir/<student>/results.json`` (+ .md
     and artifacts/) and ``out_dir/summary.csv``. Returns the summary rows."""
+    from explorer.sandbox import reap_orphans
+
     from .assignments import get
-    from .grade import Report
+    from .grade import failed_results, write_atomic
 
     a = get(assignment)
-    subs = list_submissions(Path(folder))
-    out_dir = Path(out_dir)
-    jobs = max(1, jobs or multiprocessing.cpu_count())
     limits = limits or Limits()
+    jobs = max(1, jobs or os.cpu_count() or 1)
+    out_dir = Path(out_dir)
+    subs = list_submissions(Path(folder))
     t0 = time.monotonic()
-    done = []
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = [pool.submit(_grade_one, s, str(p), assignment, limits, visible_only)
-                   for s, p in subs]
+    private = Path(tempfile.mkdtemp(prefix="explorer-batch-"))
+    os.chmod(private, 0o700)
+    try:
+        snaps = _snapshot(subs, assignment, private)
+        done = {}
+
+        def one(entry):
+            student, name, snap, message = entry
+            t = time.monotonic()
+            if snap is None:
+                return student, name, failed_results(assignment, message), message, 0.0
+            res_json = private / "results" / name / "results.json"
+            res_json.parent.mkdir(parents=True)
+            results, message = _grade_process(snap, res_json, assignment, limits, visible_only)
+            if results is None:
+                results = failed_results(assignment, message + ": this submission scores 0 "
+                                         "(please tell your TA).")
+            return student, name, results, message, time.monotonic() - t
+
         if progress:
-            progress.write(progress_line(0, len(subs), 0.0))
-        for fut in as_completed(futures):
-            done.append(fut.result())
-            if progress:
-                progress.write(progress_line(len(done), len(subs), time.monotonic() - t0))
-                progress.flush()
-    if progress:
-        progress.write("\n")
-    # Everything is graded: only now write results and pictures.
-    rows = []
+            progress.write(progress_line(0, len(snaps), 0.0))
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            futures = [pool.submit(one, e) for e in snaps]
+            for fut in as_completed(futures):
+                student, name, results, message, seconds = fut.result()
+                done[name] = (student, results, message, seconds)
+                if progress:
+                    progress.write(progress_line(len(done), len(snaps), time.monotonic() - t0))
+                    progress.flush()
+        if progress:
+            progress.write("\n")
+        # Every grader process has ended; nothing of any sandbox may outlive them.
+        orphans = reap_orphans()
+        rows = _publish(a, done, private, out_dir, visible_only, orphans, write_atomic)
+    finally:
+        shutil.rmtree(private, ignore_errors=True)
+    return rows
+
+
+def _publish(a, done, private, out_dir, visible_only, orphans, write_atomic):
     tests = [t for t in a.tests if not visible_only or t.visibility == "visible"]
-    for student, results, artifacts, markdown, seconds, problems in sorted(done,
-                                                                          key=lambda d: d[0]):
-        Report(results, artifacts, [], markdown).write(out_dir / student / "results.json")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for name in sorted(done):
+        student, results, message, seconds = done[name]
+        src = private / "results" / name
+        dst = out_dir / name
+        if dst.exists():
+            shutil.rmtree(dst)
+        if src.is_dir() and (src / "results.json").exists() and not message:
+            shutil.copytree(src, dst, symlinks=False)
+        else:
+            dst.mkdir(parents=True)
+            write_atomic(dst / "results.json", json.dumps(results, indent=1).encode())
+            write_atomic(dst / "results.md", str(results.get("output", "")).encode())
         by_number = {t.get("number"): t for t in results.get("tests", [])}
+        integrity = (results.get("extra_data") or {}).get("integrity") or {}
+        verdict = integrity.get("verdict", "not graded")
+        problems = [message] if message else []
+        for t in results.get("tests", []):
+            status = (t.get("extra_data") or {}).get("sandbox_status")
+            if status and status != "ok":
+                problems.append(f"{t.get('number')} {status}")
         row = {"student": student, "score": results.get("score", 0.0),
                "max_score": results.get("max_score", 0.0),
                "percent": round(100 * results.get("score", 0.0)
@@ -112,13 +218,17 @@ def grade_folder(folder, assignment: str, out_dir, jobs: int | None = None,
                "seconds": round(seconds, 2)}
         for t in tests:
             row[f"test {t.number}"] = by_number.get(t.number, {}).get("score", 0.0)
-        row["problems"] = problems
+        row["integrity"] = verdict + (": " + "; ".join(integrity.get("reasons", []))
+                                      if verdict == "flagged" else "")
+        row["problems"] = "; ".join(problems)
         rows.append(row)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / "summary.csv", "w", newline="") as f:
-        fields = (["student", "score", "max_score", "percent"] + [f"test {t.number}" for t in tests]
-                  + ["problems", "seconds"])
-        w = csv.DictWriter(f, fieldnames=fields)
-        w.writeheader()
-        w.writerows(rows)
+    fields = (["student", "score", "max_score", "percent"] + [f"test {t.number}" for t in tests]
+              + ["integrity", "problems", "seconds"])
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=fields)
+    w.writeheader()
+    w.writerows({k: _csv_cell(v) for k, v in r.items()} for r in rows)
+    if orphans:
+        buf.write(f"# {orphans} sandbox process(es) outlived their grader and were killed\n")
+    write_atomic(out_dir / "summary.csv", buf.getvalue().encode())
     return rows

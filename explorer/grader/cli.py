@@ -12,7 +12,7 @@ def _limits(args):
     from .sandbox import Limits
 
     return Limits(test_seconds=args.test_seconds, memory_mb=args.memory_mb,
-                  total_seconds=args.total_seconds)
+                  total_seconds=args.total_seconds, import_seconds=args.import_seconds)
 
 
 def cmd_init(args) -> int:
@@ -42,8 +42,18 @@ def cmd_init(args) -> int:
 
 
 def _write_json(path: Path, results: dict) -> None:
+    from .grade import write_atomic
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(results, indent=2))
+    write_atomic(path, json.dumps(results, indent=1).encode())
+
+
+def _verified(path: Path, results: dict) -> bool:
+    """Is ``path`` exactly the results this process wrote (parsed back, compared)?"""
+    try:
+        return json.loads(path.read_bytes()) == json.loads(json.dumps(results))
+    except (OSError, ValueError):
+        return False
 
 
 def cmd_grade(args) -> int:
@@ -54,34 +64,82 @@ def cmd_grade(args) -> int:
         root = Path(args.gradescope_root)
         source = root / "submission"
         out = root / "results" / "results.json"
+        # Whatever is there now did not come from this grading: it never survives.
+        for stale in (out, out.with_suffix(".md")):
+            try:
+                stale.unlink()
+            except FileNotFoundError:
+                pass
     else:
         if not args.submission or not args.out:
             print("explorer: error: SUBMISSION and --out are required without --gradescope",
                   file=sys.stderr)
             return 2
         source, out = Path(args.submission), Path(args.out)
+    report = None
     try:
         sub = find_submission(source, args.assignment) if source.exists() else None
         if sub is None:
-            _write_json(out, failed_results(
-                args.assignment, f"No submission found at `{source}`: upload `"
-                f"{args.assignment}.py` (or exactly one .py file)."))
+            results = failed_results(
+                args.assignment, f"No submission found at `{source.name}`: upload `"
+                f"{args.assignment}.py` (or exactly one .py file).")
+            _write_json(out, results)
             print(f"no submission found at {source}; wrote {out}", file=sys.stderr)
-            return 0
+            return 0 if _verified(out, results) else 1
+        # grade() returns only when the submission's sandbox and all its processes are gone:
+        # from here on nothing of the student's runs, and the files are written last.
         report = grade(sub, args.assignment, limits=_limits(args),
                        visible_only=args.visible_only,
                        only=args.only.split(",") if args.only else None)
         report.write(out)
+        results = report.results
     except Exception as exc:  # whatever happens, Gradescope gets a valid results.json
-        _write_json(out, failed_results(args.assignment,
-                                        f"The autograder failed: {type(exc).__name__}: {exc}"))
+        results = failed_results(args.assignment,
+                                 f"The autograder failed: {type(exc).__name__}: {exc}")
+        _write_json(out, results)
         print(f"grader error: {exc}; wrote {out}", file=sys.stderr)
-        return 0 if args.gradescope else 1
-    r = report.results
+        return 1
+    if not _verified(out, results):  # the final check, last
+        _write_json(out, failed_results(args.assignment, "The autograder could not verify "
+                                        "its results file; please tell your TA."))
+        print(f"explorer: {out} does not hold the results this grading wrote", file=sys.stderr)
+        return 1
+    r = results
     print(f"{sub}: {r['score']:g} / {r['max_score']:g} in {r['execution_time']:.1f} s -> {out} "
-          f"(feedback: {out.with_suffix('.md')})")
+          f"(feedback: {out.with_suffix('.md')}; integrity: "
+          f"{r.get('extra_data', {}).get('integrity', {}).get('verdict', '?')})")
     for t in r["tests"]:
         print(f"  {t['name']:<80.80} {t['score']:>6g} / {t['max_score']:<4g} {t['status']}")
+    return 0
+
+
+def cmd_zip(args) -> int:
+    """The Gradescope autograder zip: setup.sh, run_autograder and the project WITHOUT its
+    tests (the reference solutions live there and must never reach the grading image)."""
+    import zipfile
+    from importlib import resources
+
+    root = Path(__file__).resolve().parents[2]
+    if not (root / "pyproject.toml").exists():
+        print("explorer: gradescope-zip needs a source checkout (pyproject.toml)",
+              file=sys.stderr)
+        return 1
+    out = Path(args.out)
+    files = [root / "pyproject.toml", root / "README.md"]
+    for pkg in ("pipeline", "explorer"):
+        files += [p for p in sorted((root / pkg).rglob("*"))
+                  if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc"]
+    gs = resources.files("explorer.grader").joinpath("gradescope")
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("setup.sh", gs.joinpath("setup.sh").read_text())
+        run = gs.joinpath("run_autograder").read_text().replace(
+            'ASSIGNMENT="${ASSIGNMENT:-shading}"', f'ASSIGNMENT="${{ASSIGNMENT:-{args.assignment}}}"')
+        info = zipfile.ZipInfo("run_autograder")
+        info.external_attr = 0o755 << 16
+        z.writestr(info, run)
+        for p in files:
+            z.write(p, "pipeline-explorer/" + str(p.relative_to(root)))
+    print(f"wrote {out}: {len(files)} project files (no tests/, no reference solutions)")
     return 0
 
 
@@ -107,8 +165,11 @@ def _common(p):
                    help="wall-clock limit of one test's render (default 10)")
     p.add_argument("--total-seconds", type=float, default=120.0,
                    help="wall-clock limit of the whole submission (default 120)")
-    p.add_argument("--memory-mb", type=int, default=1536,
-                   help="address-space limit of the student's process (default 1536)")
+    p.add_argument("--import-seconds", type=float, default=10.0,
+                   help="wall-clock limit of starting the sandbox and importing the file "
+                        "(default 10)")
+    p.add_argument("--memory-mb", type=int, default=1024,
+                   help="address-space limit of the student's process (default 1024)")
 
 
 def register(subparsers) -> None:
@@ -120,6 +181,11 @@ def register(subparsers) -> None:
     p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS))
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
     p.set_defaults(func=cmd_init)
+    p = hsub.add_parser("gradescope-zip", help="write the Gradescope autograder zip (the "
+                                                "project without its tests)")
+    p.add_argument("out", help="the .zip file to write")
+    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS))
+    p.set_defaults(func=cmd_zip)
 
     p = subparsers.add_parser("grade", help="grade one submission (Gradescope results.json)")
     p.add_argument("submission", nargs="?", help="the student's .py file (or a folder)")

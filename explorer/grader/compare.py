@@ -70,17 +70,27 @@ def _lum(a):
     return np.asarray(a, dtype=np.float64).sum(axis=-1)
 
 
-def symptom(name, exp, got, wrong, exp_buffers, got_buffers) -> str:
-    """One or two sentences on what is visibly wrong with buffer ``name`` (Markdown)."""
+def _scale(exp, relevant=None) -> float:
+    a = np.abs(np.asarray(exp, dtype=np.float64))
+    if relevant is not None and a.ndim >= 2 and relevant.any():
+        a = a[relevant]
+    return float(a.max()) if a.size else 0.0
+
+
+def symptom(name, exp, got, wrong, exp_buffers, got_buffers, stages=(), where=None) -> str:
+    """One or two sentences on what is visibly wrong with buffer ``name`` (Markdown). Only
+    what the evidence shows: a stage is named only if the test plugs the student's version of
+    it in (``stages``); thresholds are relative to the expected buffer's own scale."""
     kind = buffer_kind(name)
     n = int(wrong.sum())
+    stages = set(stages)
+    mine_depth = "depth_test" in stages
     if kind == "coverage":
         over = int(((got > exp) & wrong).sum())
         under = int(((got < exp) & wrong).sum())
         if got.sum() == 0:
-            return ("No pixel is covered at all: no pixel centre passes your edge tests. Check "
-                    "the sign of the edge function (inside is E > 0 for counter-clockwise "
-                    "triangles) and the tie-rule test.")
+            return ("No pixel is covered at all: no pixel centre passes your edge tests "
+                    "(every E > 0, or E == 0 on an owned edge).")
         parts = []
         if over:
             parts.append(f"{over} pixel(s) receive MORE fragments than they should — pixel "
@@ -96,25 +106,39 @@ def symptom(name, exp, got, wrong, exp_buffers, got_buffers) -> str:
         gf = got_buffers.get("face")
         cov_ok = np.array_equal(got_buffers.get("coverage"), exp_buffers.get("coverage"))
         if gf is not None and (gf < 0).all() and (exp >= 0).any():
-            return ("Nothing is visible" + (" although every fragment was generated (coverage "
-                    "is right)" if cov_ok else "") + ": no fragment passes your depth test. The "
-                    "depth buffer starts at 1.0 (the far plane); a test that keeps the FARTHER "
-                    "fragment never passes.")
+            if mine_depth:
+                return ("Nothing is visible" + (" although every fragment was generated "
+                        "(coverage is right)" if cov_ok else "") + ": no fragment passes your "
+                        "depth test. The depth buffer starts at 1.0 (the far plane); a test "
+                        "that keeps the FARTHER fragment never passes.")
+            return ("Nothing is visible: no fragment was generated (the engine's own depth "
+                    "test is used in this test).")
         gd, ed = got_buffers.get("depth"), exp_buffers.get("depth")
-        if gd is not None and ed is not None:
+        if mine_depth and gd is not None and ed is not None:
             farther = int(((gd > ed + 1e-9) & wrong).sum())
+            equal = int(((np.abs(gd - ed) <= 1e-12) & wrong).sum())
             if farther > n / 2:
                 return (f"At {n} pixel(s) a different {what} is visible, and at {farther} of "
-                        f"them it is FARTHER from the eye than the expected one: the depth test "
-                        f"keeps the wrong fragment.")
+                        f"them it is FARTHER from the eye than the expected one: your depth "
+                        f"test keeps the wrong fragment.")
+            if equal == n:
+                return (f"At {n} pixel(s) a different {what} is visible at EXACTLY the same "
+                        f"depth as the expected one: where two fragments tie, the one drawn "
+                        f"first must stay (a strict test, `<`).")
+        if not mine_depth and not cov_ok:
+            return (f"At {n} pixel(s) a different {what} is visible than expected: the "
+                    f"fragments your {', '.join(sorted(stages & {'edge_function', 'owns_edge'}))}"
+                    f" generate differ (see `coverage`); the depth test is the engine's own "
+                    f"here.")
         return f"At {n} pixel(s) a different {what} is visible than expected."
     if kind == "depth":
         farther = int(((got > exp) & wrong).sum())
         bg = int(((got >= 1.0) & (exp < 1.0)).sum())
         if bg == n:
             return (f"{n} pixel(s) are background (depth 1.0) that should show a surface: no "
-                    f"fragment passed the depth test there.")
-        if farther > n / 2:
+                    f"fragment " + ("passed your depth test there." if mine_depth else
+                                    "was generated there."))
+        if farther > n / 2 and mine_depth:
             return (f"{farther} of {n} wrong pixel(s) hold a FARTHER depth than expected: the "
                     f"farther fragment wins (is the depth test reversed?).")
         return f"{n} pixel(s) hold a different depth."
@@ -131,22 +155,32 @@ def symptom(name, exp, got, wrong, exp_buffers, got_buffers) -> str:
         return (f"Interpolated {kind}s differ at {n} pixel(s) — a consequence of the "
                 f"barycentrics they are interpolated with.")
     if kind in ("ambient", "diffuse", "specular"):
-        return _term_symptom(name, exp, got, wrong)
+        relevant = (exp_buffers["face"] >= 0) | (got_buffers["face"] >= 0)
+        return _term_symptom(name, exp, got, wrong, relevant, where)
     if kind == "color":
         return (f"The final image differs at {n} pixel(s) by up to "
                 f"{int(_error('color', exp, got).max())} levels (of 255).")
     return f"{n} pixel(s) differ."
 
 
-def _term_symptom(name, exp, got, wrong) -> str:
+def _term_symptom(name, exp, got, wrong, relevant, where=None) -> str:
+    # "Zero" and "negative" are judged against the expected buffer's own scale: a term the
+    # engine computes as -7e-7 (rounding) is not a missing max(0, .).
+    eps = max(tolerance(name), 1e-4 * _scale(exp, relevant))
     le, lg = _lum(exp), _lum(got)
     n = int(wrong.sum())
     parts = []
-    neg = got.min(axis=-1) < -1e-9
+    if where and where.startswith("unlit["):
+        lit = int((wrong & (np.abs(lg) > eps)).sum())
+        return (f"A highlight at {lit} pixel(s) the light does not reach (n·l <= 0 there; "
+                f"your term is up to {float(np.abs(got[wrong]).max()):.4f}): where the light is "
+                f"behind the surface the specular term must be 0.")
+    neg = (got.min(axis=-1) < -eps) & (exp.min(axis=-1) >= -eps) & relevant
     if neg.any():
-        parts.append(f"negative values at {int(neg.sum())} pixel(s) (min {got.min():.3f}) — a "
-                     f"light cannot take light away: is a max(0, ·) missing?")
-    dark_exp, dark_got = le <= 1e-9, np.abs(lg) <= 1e-9
+        parts.append(f"negative values at {int(neg.sum())} pixel(s) (min "
+                     f"{float(got[neg].min()):.3f}) where the expected term is not — a light "
+                     f"cannot take light away: is a max(0, ·) missing?")
+    dark_exp, dark_got = np.abs(le) <= eps, np.abs(lg) <= eps
     lit_wrongly = int((dark_exp & ~dark_got & wrong).sum())
     dark_wrongly = int((~dark_exp & dark_got & wrong).sum())
     if lit_wrongly > 0.2 * n and dark_wrongly > 0.2 * n:
@@ -155,6 +189,8 @@ def _term_symptom(name, exp, got, wrong) -> str:
                      f"side — does l point from the surface TOWARDS the light?")
     elif lit_wrongly > 0.5 * n and not neg.any():
         parts.append(f"non-zero at {lit_wrongly} pixel(s) where it should be 0")
+    elif dark_wrongly == n and n:
+        parts.append(f"zero at all {n} wrong pixel(s), where the expected term is not")
     if not parts:
         sel = wrong & ~dark_exp
         if sel.any():
@@ -166,7 +202,8 @@ def _term_symptom(name, exp, got, wrong) -> str:
                 parts.append(f"too dark: a median of {ratio:.2f}x the expected value where it "
                              f"differs")
         if buffer_kind(name) == "specular":
-            a_exp, a_got = int((le > 1e-3).sum()), int((lg > 1e-3).sum())
+            thr = max(1e-3 * _scale(exp, relevant), tolerance(name))
+            a_exp, a_got = int((le > thr).sum()), int((lg > thr).sum())
             if a_exp and abs(a_got - a_exp) > 0.1 * a_exp:
                 parts.append(f"the highlight covers {a_got} pixel(s) instead of {a_exp}")
     if not parts:
@@ -190,62 +227,3 @@ def fmt(v) -> str:
     return "(" + ", ".join(f"{c:.4f}" for c in a) + ")"
 
 
-def _differs(a, b) -> bool:
-    try:
-        x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-        return x.shape != y.shape or bool(np.abs(x - y).max() > 1e-5)
-    except (TypeError, ValueError):
-        return a != b
-
-
-def _row(label, e, g) -> str:
-    mark = " ✗" if _differs(e, g) else ""
-    return f"| {label} | {fmt(e)} | {fmt(g)}{mark} |"
-
-
-def _get(d, *keys):
-    for k in keys:
-        if isinstance(d, dict):
-            d = d.get(k)
-        elif isinstance(d, list) and isinstance(k, int) and -len(d) <= k < len(d):
-            d = d[k]
-        else:
-            return None
-    return d
-
-
-def story_table(exp: dict, got: dict | None, assignment: str) -> str:
-    """Markdown table: the worst pixel's vectors and terms, expected versus got."""
-    got = got if isinstance(got, dict) and "error" not in got else {}
-    lines = ["| at this pixel | expected | got |", "|---|---|---|"]
-    if assignment == "raster":
-        ef, gf = exp.get("fragments") or [], got.get("fragments") or []
-        lines.append(f"| fragments at this pixel | {len(ef)} | {len(gf) if got else '?'}"
-                     f"{' ✗' if got and len(ef) != len(gf) else ''} |")
-        for i in range(max(len(ef), len(gf))):
-            e, g = _get(ef, i), _get(gf, i)
-            es = f"face {e['face']}, depth {e['depth']:.6f}: {e['verdict']}" if e else "—"
-            gs = (f"face {g.get('face')}, depth {fmt(g.get('depth'))}: {g.get('verdict')}"
-                  if isinstance(g, dict) else "—")
-            lines.append(f"| fragment {i + 1} | {es} | {gs} |")
-        ev, gv = exp.get("visible") or {}, got.get("visible") or {}
-        for key in ("face", "depth", "bary", "position", "normal"):
-            if key in ev or key in gv:
-                lines.append(_row(f"visible {key}", ev.get(key, "—"), gv.get(key, "—")))
-    else:
-        for s, esite in enumerate(exp.get("sites") or []):
-            gsite = _get(got, "sites", s) or {}
-            where = esite.get("site", f"site {s}")
-            lines.append(f"| **{where}** | | |")
-            for key in ("n", "v"):
-                lines.append(_row(key, esite.get(key), gsite.get(key, "—")))
-            for i, el in enumerate(esite.get("lights") or []):
-                gl = _get(gsite, "lights", i) or {}
-                tag = f"light {i} ({el.get('type', '')})"
-                for key in ("l", "n.l", "h", "n.h", "r", "v.r", "diffuse", "specular"):
-                    lines.append(_row(f"{tag}: {key}", el.get(key), gl.get(key, "—")))
-    for key, e in (exp.get("terms") or {}).items():
-        lines.append(_row(key, e, _get(got, "terms", key) or "—"))
-    lines.append(_row("colour (linear)", exp.get("color"), got.get("color", "—")))
-    lines.append(_row("8-bit RGB", exp.get("rgb8"), got.get("rgb8", "—")))
-    return "\n".join(lines)

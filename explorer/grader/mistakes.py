@@ -23,6 +23,12 @@ class Mistake:
     name: str
     overrides: dict
     explanation: str
+    #: {stage: wrapper(student_fn) -> fn, or the name of another of the student's stages to
+    #: use in its place} undoing the mistake on the student's OWN function.
+    #: Needed when the mistake's render is degenerate (nothing covered, a zero term), where
+    #: many different bugs give the same buffers: the diagnosis is claimed only if undoing it
+    #: on the student's function gives the expected result.
+    undo: dict | None = None
 
     @property
     def stages(self) -> set:
@@ -95,6 +101,22 @@ def _depth_greater(z_new, z_old):
     return z_new > z_old
 
 
+def _depth_not_strict(z_new, z_old):
+    return z_new <= z_old
+
+
+def _swapped_arguments(fn):
+    def test(z_new, z_old):
+        return fn(z_old, z_new)
+    return test
+
+
+def _negated(fn):
+    def edge(*args):
+        return -np.asarray(fn(*args))
+    return edge
+
+
 def _depth_always(z_new, z_old):
     return np.ones(np.shape(z_new), dtype=bool)
 
@@ -106,11 +128,13 @@ CATALOGUE: tuple[Mistake, ...] = (
     Mistake("Phong computed where Blinn-Phong is asked for",
             {"specular_blinn": shade.specular_phong},
             "`specular_blinn` computes `max(0, v·r)^n` (Phong). Blinn-Phong uses the half vector: "
-            "`max(0, n·h)^n` with `h = normalize(l + v)`. Are the two functions swapped?"),
+            "`max(0, n·h)^n` with `h = normalize(l + v)`. Are the two functions swapped?",
+            undo={"specular_blinn": "specular_phong"}),
     Mistake("Blinn-Phong computed where Phong is asked for",
             {"specular_phong": shade.specular_blinn},
             "`specular_phong` computes `max(0, n·h)^n` (Blinn-Phong). Phong reflects l: "
-            "`r = 2(n·l)n - l`, then `max(0, v·r)^n`. Are the two functions swapped?"),
+            "`r = 2(n·l)n - l`, then `max(0, v·r)^n`. Are the two functions swapped?",
+            undo={"specular_phong": "specular_blinn"}),
     Mistake("diffuse without max(0, n·l)", {"diffuse": _diffuse_unclamped},
             "Where the surface faces away from the light `n·l < 0` and your diffuse term goes "
             "negative (it darkens the ambient light). Lambert's law is `k_d I C max(0, n·l)`."),
@@ -140,7 +164,9 @@ CATALOGUE: tuple[Mistake, ...] = (
             "top-left rule: top edges are horizontal with `dx < 0`."),
     Mistake("edge function with the wrong sign", {"edge_function": _edge_flipped},
             "`E = (b.x - a.x)(p.y - a.y) - (b.y - a.y)(p.x - a.x)` is positive to the LEFT of "
-            "a -> b; with the opposite sign no pixel of a counter-clockwise triangle is inside."),
+            "a -> b; with the opposite sign no pixel of a counter-clockwise triangle is inside "
+            "(negating your edge function gives the right coverage).",
+            undo={"edge_function": _negated}),
     Mistake("no perspective correction", {"perspective_barycentrics": _no_perspective},
             "Screen-space barycentrics are not the 3-D ones under perspective. Divide by w: "
             "`q_k = lam_k / w_k` (i.e. `lam * inv_w`), then renormalise `q / sum(q)`."),
@@ -150,7 +176,12 @@ CATALOGUE: tuple[Mistake, ...] = (
     Mistake("depth test reversed (z_new > z_old)", {"depth_test": _depth_greater},
             "Window depth grows AWAY from the eye (0 = near plane) and the buffer starts at 1.0 "
             "(far). A fragment passes when it is NEARER: `z_new < z_old`. With `>` no fragment "
-            "ever beats the cleared buffer."),
+            "ever beats the cleared buffer (your test with its arguments swapped is right).",
+            undo={"depth_test": _swapped_arguments}),
+    Mistake("depth test not strict (z_new <= z_old)", {"depth_test": _depth_not_strict},
+            "Where two fragments have exactly the same depth (coplanar surfaces), `<=` lets the "
+            "LATER one overwrite the pixel; the assignment's test is strict, `z_new < z_old`, "
+            "so the first one drawn stays."),
     Mistake("depth test always passes", {"depth_test": _depth_always},
             "Every fragment overwrites the pixel, so the last one drawn wins, not the nearest: "
             "`z_new < z_old`."),

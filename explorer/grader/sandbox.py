@@ -1,363 +1,270 @@
-"""Run a submission's functions in a separate, limited process, and survive whatever it does.
+"""The student's functions, plugged into the engine from a sandbox (explorer.sandbox).
 
-``run_tests(submission, tests, limits)`` starts ``python -m explorer.grader.worker`` in a fresh
-temporary directory holding only a copy of the submission, with:
+The engine runs HERE, in the grader's (trusted) process. Each stage the student writes is a
+proxy: it sends the stage's arguments (arrays, numbers, a light as a plain record) to the
+student's module in a hardened child and returns what the student's function returned. So the
+child holds nothing but the student's code and NumPy: no engine, no expected results, no
+project files, nothing a submission could borrow, read or forge.
 
-- an address-space limit (RLIMIT_AS, ``memory_mb``) and a CPU-time limit (RLIMIT_CPU), set by
-  the child on itself before it imports the submission; file writes capped (RLIMIT_FSIZE);
-- a wall-clock limit per test, for the import, and in total, enforced here by killing the child's
-  whole process group (it runs in its own session);
-- its stdout/stderr read into a bounded buffer (``output_bytes``; the rest is counted, not kept);
-- its results read as plain arrays (protocol.py, no pickle), size- and dtype-checked.
-
-A test whose render raises costs that test only (the child catches it and goes on). If the child
-dies (``os._exit``, a signal, the CPU limit) or hangs, the test it was running is marked as such and
-a new child is started for the remaining tests. The expected outputs never exist in the child.
+``StudentCode(source, filename, stages, limits)`` starts the child (the import of the module);
+``render(test)`` renders one test scene with the student's stages and returns a ``TestRun``
+(the student's Frame and buffers, or what went wrong, plus every call made: their arguments and
+results, for the pixel story); ``close()`` ends the child and checks nothing of it survived.
 """
 from __future__ import annotations
 
-import os
-import pickle
-import queue
-import shutil
-import signal
-import struct
-import subprocess
-import sys
-import tempfile
-import threading
+import dataclasses
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
-from . import protocol
+import numpy as np
+
+from explorer.sandbox import (Sandbox, SandboxCrashed, SandboxError, SandboxLimits,
+                              SandboxTimeout, UserCodeError)
 
 
 @dataclass
 class Limits:
-    """Resource limits of one submission's sandbox (seconds are wall-clock unless noted)."""
+    """Resource limits of grading one submission (seconds are wall-clock)."""
 
-    memory_mb: int = 1536          # address space of the child (numpy + engine need ~400 MB)
-    test_seconds: float = 10.0     # one test's render
-    import_seconds: float = 20.0   # interpreter start + importing the submission
-    total_seconds: float = 120.0   # everything, restarts included (also the CPU-time limit)
-    explain_seconds: float = 10.0  # answering the pixel-story requests
-    output_bytes: int = 32 << 10   # captured stdout + stderr kept for the feedback
-    result_bytes: int = 256 << 20  # all arrays the child may send back
-    file_bytes: int = 1 << 20      # largest file the child may write
+    memory_mb: int = 1024          # address space of the student's process
+    test_seconds: float = 10.0     # one test: every call of the student's functions in it
+    import_seconds: float = 10.0   # starting the sandbox and importing the submission
+    total_seconds: float = 120.0   # everything, restarts included
+    output_bytes: int = 32 << 10   # captured prints kept for the feedback
+    result_bytes: int = 64 << 20   # largest reply of one call
+    file_bytes: int = 1 << 20      # largest file the student's code may write (in its folder)
+
+    def sandbox(self) -> SandboxLimits:
+        return SandboxLimits(memory_mb=int(self.memory_mb), call_seconds=float(self.test_seconds),
+                             import_seconds=float(self.import_seconds),
+                             cpu_lifetime_seconds=int(self.total_seconds) + 30,
+                             file_bytes=int(self.file_bytes), output_bytes=int(self.output_bytes),
+                             result_bytes=int(self.result_bytes))
 
 
 @dataclass
 class TestRun:
-    """What happened to one test in the sandbox. ``status``: ok | error (the render raised; the
-    ``error`` dict has kind, stage, message, traceback) | timeout | crash | not_run."""
+    """One test rendered with the student's stages. ``status``: ok | error | timeout | crash |
+    not_run; ``error``: kind, stage, message, traceback, lineno; ``calls``: [(stage, args,
+    result)] of every call the render made (arguments as the engine passed them)."""
 
     number: str
     status: str
-    buffers: dict = field(default_factory=dict)
+    frame: object = None
     error: dict = field(default_factory=dict)
+    calls: list = field(default_factory=list)
     ms: float = 0.0
 
 
-@dataclass
-class SandboxResult:
-    runs: dict                       # number -> TestRun
-    found: list                      # stage functions the submission defines
-    import_error: dict | None        # set if the submission could not be imported
-    output: str                      # captured stdout/stderr (bounded)
-    output_dropped: int              # bytes of output not kept
-    children: int                    # processes started
-    stories: dict = field(default_factory=dict)
-    notes: list = field(default_factory=list)
+class _StudentRaised(Exception):
+    def __init__(self, stage, err: UserCodeError):
+        super().__init__(f"{stage}: {err.message}")
+        self.stage, self.err = stage, err
 
 
-def _package_root() -> str:
-    import explorer
-    return str(Path(explorer.__file__).resolve().parent.parent)
+class _SandboxStopped(Exception):
+    def __init__(self, stage, err: SandboxError):
+        super().__init__(f"{stage}: {err}")
+        self.stage, self.err = stage, err
 
 
-class _Child:
-    """One worker process with its reader threads."""
+def plain(value):
+    """An engine argument as a wire value: arrays and numbers as they are, a light (or any
+    dataclass) as a record of its fields (+ ``rgb`` when it has one)."""
+    if value is None or isinstance(value, (bool, int, float, str, np.ndarray, np.generic)):
+        return value
+    if isinstance(value, (list, tuple)):
+        return type(value)(plain(v) for v in value)
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if dataclasses.is_dataclass(value):
+        out = {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        if isinstance(getattr(type(value), "rgb", None), property):
+            out["rgb"] = np.asarray(value.rgb)
+        return out
+    return np.asarray(value)
 
-    def __init__(self, submission: Path, job: dict, limits: Limits, workdir: Path):
-        r, w = os.pipe()
-        env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(workdir),
-               "TMPDIR": str(workdir), "PYTHONPATH": _package_root(),
-               "PYTHONDONTWRITEBYTECODE": "1", "PYTHONUNBUFFERED": "1", "PYTHONHASHSEED": "0", "LANG": "C.UTF-8",
-               "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-               "MPLBACKEND": "Agg"}
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "explorer.grader.worker", str(w)], cwd=workdir, env=env,
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            pass_fds=(w,), start_new_session=True)
-        os.close(w)
-        self.results = os.fdopen(r, "rb")
-        self.queue: queue.Queue = queue.Queue()
+
+def _classify(err: UserCodeError) -> str:
+    if err.exc_type == "SystemExit":
+        return "exit"
+    if "MemoryError" in err.bases:
+        return "memory"
+    if "NotImplementedError" in err.bases:
+        return "not_implemented"
+    return "exception"
+
+
+class StudentCode:
+    """The submission, imported once in a sandbox, its stages offered to the engine."""
+
+    def __init__(self, source: str, filename: str, stages, limits: Limits):
         self.limits = limits
-        self.output = bytearray()
-        self.dropped = 0
-        self.received = 0
-        threading.Thread(target=self._read_output, daemon=True).start()
-        threading.Thread(target=self._read_results, daemon=True).start()
-        self.send(job)
-
-    def send(self, obj) -> bool:
-        data = pickle.dumps(obj)
+        self.stages = tuple(stages)
+        self.t0 = time.monotonic()
+        self.deadline = self.t0 + limits.total_seconds
+        self.box = None
+        self.found: list = []
+        self.import_error: dict | None = None
+        self.test_of_call: list = []   # (first call number, test number) in order
+        self._import_facts = None
         try:
-            self.proc.stdin.write(struct.pack("<Q", len(data)) + data)
-            self.proc.stdin.flush()
-            return True
-        except (BrokenPipeError, OSError, ValueError):
-            return False
+            self.box = Sandbox(source, filename=filename, limits=limits.sandbox(),
+                               module_name="submission")
+            self.found = [s for s in self.stages if self.box.defines(s)]
+        except SandboxError as e:
+            self._import_facts = {"refusals": [("import", t) for _, t in
+                                               getattr(e, "refusals", [])],
+                                  "refusal_count": getattr(e, "refusal_count", 0),
+                                  "log_closed": getattr(e, "log_closed", False),
+                                  "survivors": getattr(e, "survivors", []), "restarts": 0}
+            self._import_failed(e)
 
-    def _read_output(self):
-        keep = self.limits.output_bytes
-        stream = self.proc.stdout
-        while True:
-            chunk = stream.read1(1 << 16) if hasattr(stream, "read1") else stream.read(1 << 16)
-            if not chunk:
-                return
-            room = keep - len(self.output)
-            if room > 0:
-                self.output += chunk[:room]
-            self.dropped += max(0, len(chunk) - max(room, 0))
+    def _import_failed(self, e):
+        limits = self.limits
+        if isinstance(e, UserCodeError):
+            self.import_error = {"kind": "import", "message": e.message, "lineno": e.lineno,
+                                 "traceback": e.traceback_text, "exc_type": e.exc_type}
+        elif isinstance(e, SandboxTimeout):
+            self.import_error = {"kind": "timeout", "message": "importing your file did not "
+                                 f"finish within {limits.import_seconds:g} s (a loop at the "
+                                 "top level of the file?)", "traceback": ""}
+        else:
+            self.import_error = {"kind": "crash", "message": f"importing your file ended the "
+                                 f"process: {e}", "traceback": ""}
 
-    def _read_results(self):
-        try:
-            while True:
-                msg = protocol.read_message(self.results)
-                if msg is None:
-                    break
-                header, arrays = msg
-                self.received += sum(a.nbytes for a in arrays.values())
-                if self.received > self.limits.result_bytes:
-                    self.queue.put(("protocol", "the submission's process sent more than "
-                                                f"{self.limits.result_bytes >> 20} MB of data"))
-                    return
-                self.queue.put(("msg", (header, arrays)))
-        except (protocol.ProtocolError, OSError, ValueError) as exc:
-            self.queue.put(("protocol", f"garbled data on the result channel: {exc}"))
-            return
-        self.queue.put(("eof", None))
+    # ---------------------------------------------------------------------------------------
+    def _proxy(self, name, calls, test_deadline):
+        box = self.box
 
-    def get(self, timeout: float):
-        try:
-            return self.queue.get(timeout=max(timeout, 0.0))
-        except queue.Empty:
-            return ("timeout", None)
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
+        def stage(*args, **kwargs):
+            left = min(test_deadline, self.deadline) - time.monotonic()
+            if left <= 0:
+                raise _SandboxStopped(name, SandboxTimeout(self.limits.test_seconds))
             try:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
+                out = box.call(name, [plain(a) for a in args],
+                               {k: plain(v) for k, v in kwargs.items()}, timeout=left)
+            except UserCodeError as e:
+                raise _StudentRaised(name, e) from None
+            except SandboxError as e:
+                raise _SandboxStopped(name, e) from None
+            calls.append((name, args, out))
+            return out
+
+        stage.__name__ = name
+        return stage
+
+    def render(self, test, scene_camera, extra=None, seconds=None) -> TestRun:
+        """Render ``test`` with the student's stages (``extra``: {stage: wrapper(fn) -> fn}
+        applied to them, for the grader's hypotheses). Never raises for the student's sake."""
+        from pipeline import StageError, render
+
+        run = TestRun(test.number, "ok")
+        if self.box is None:
+            e = self.import_error or {}
+            run.status, run.error = "error", {
+                "kind": "import", "message": "the submission could not be imported: "
+                + str(e.get("message", "")), "traceback": e.get("traceback", ""),
+                "lineno": e.get("lineno")}
+            return run
+        swaps = [v for v in (extra or {}).values() if isinstance(v, str)]
+        missing = [s for s in list(test.stages) + swaps if s not in self.found]
+        if missing:
+            run.status = "error"
+            run.error = {"kind": "missing", "stage": missing[0], "traceback": "",
+                         "message": "your submission does not define "
+                                    + ", ".join(f"`{m}`" for m in missing)}
+            return run
+        if time.monotonic() >= self.deadline:
+            run.status = "not_run"
+            run.error = {"kind": "not_run", "message": "not run: the submission used up the "
+                         f"total time budget of {self.limits.total_seconds:g} s"}
+            return run
+        seconds = self.limits.test_seconds if seconds is None else seconds
+        test_deadline = time.monotonic() + seconds
+        self.test_of_call.append((self.box.calls + 1, test.number))
+        overrides = {}
+        for name in test.stages:
+            fn = self._proxy(name, run.calls, test_deadline)
+            if extra and name in extra:
+                how = extra[name]
+                fn = (self._proxy(how, run.calls, test_deadline) if isinstance(how, str)
+                      else how(fn))
+            overrides[name] = fn
+        scene, camera = scene_camera
+        t0 = time.perf_counter()
         try:
-            self.proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
+            run.frame = render(scene, camera, overrides=overrides, cache=False,
+                               **test.render_kwargs())
+        except Exception as exc:  # noqa: BLE001 — sorted out below
+            run.status, run.error = self._describe(exc, seconds)
+        run.ms = (time.perf_counter() - t0) * 1e3
+        return run
+
+    def _describe(self, exc, seconds):
+        from pipeline import StageError
+
+        chain, e = [], exc
+        while e is not None and len(chain) < 20:
+            chain.append(e)
+            e = e.__cause__ or e.__context__
+        for e in chain:
+            if isinstance(e, _StudentRaised):
+                err = e.err
+                return "error", {"kind": _classify(err), "stage": e.stage,
+                                 "message": f"stage '{e.stage}': raised {err.message}",
+                                 "traceback": err.traceback_text, "lineno": err.lineno,
+                                 "exit_code": err.exit_code}
+            if isinstance(e, _SandboxStopped):
+                if isinstance(e.err, SandboxTimeout):
+                    budget = (f"the total time budget of {self.limits.total_seconds:g} s ran out"
+                              if time.monotonic() >= self.deadline else
+                              f"timed out after {seconds:g} s (an infinite loop, or far too "
+                              f"slow?)")
+                    return "timeout", {"kind": "timeout", "stage": e.stage,
+                                       "message": f"stage '{e.stage}': {budget}"}
+                what = getattr(e.err, "description", str(e.err))
+                return "crash", {"kind": "crash", "stage": e.stage,
+                                 "message": f"stage '{e.stage}': {what}"}
+        stage = exc.stage if isinstance(exc, StageError) else None
+        message = str(exc) if stage else (f"{type(exc).__name__}: {exc} (the engine could not "
+                                          f"use what your functions returned)")
+        return "error", {"kind": "exception", "stage": stage, "message": message[:2000],
+                         "traceback": ""}
+
+    # ---------------------------------------------------------------------------------------
+    def test_for_call(self, call_number):
+        """The test during which call ``call_number`` was made ("import" before any)."""
+        found = "import"
+        for first, number in self.test_of_call:
+            if call_number >= first:
+                found = number
+        return found if call_number > 0 else "import"
+
+    @property
+    def output(self) -> str:
+        return self.box.output if self.box else self._final_output[0]
+
+    @property
+    def output_dropped(self) -> int:
+        return self.box.output_dropped if self.box else self._final_output[1]
+
+    _final_output = ("", 0)
+
+    def close(self) -> dict:
+        """End the child (the whole tree, checked). Returns the sandbox's integrity facts."""
+        facts = {"refusals": [], "refusal_count": 0, "log_closed": False, "survivors": [],
+                 "restarts": 0}
+        box, self.box = self.box, None
+        if box is None:
+            return self._import_facts or facts
+        try:
+            box.close()
+        except SandboxError:
             pass
-        for s in (self.proc.stdin, self.results):
-            try:
-                s.close()
-            except OSError:
-                pass
-
-    def exit_description(self) -> str:
-        try:
-            code = self.proc.wait(timeout=3)
-        except subprocess.TimeoutExpired:
-            self.kill()
-            code = self.proc.returncode
-        if code is None:
-            return "the process stopped answering"
-        if code < 0:
-            sig = signal.Signals(-code).name if -code in signal.Signals._value2member_map_ \
-                else str(-code)
-            extra = {"SIGXCPU": " (CPU-time limit exceeded)", "SIGKILL": " (killed)",
-                     "SIGSEGV": " (segmentation fault)", "SIGXFSZ": " (file-size limit)"}
-            return f"the process was killed by {sig}{extra.get(sig, '')}"
-        return (f"the process exited with code {code} (os._exit, or the interpreter was ended "
-                f"from inside your code)")
-
-
-def _check_buffers(arrays: dict, shapes: dict) -> str | None:
-    """None if every expected buffer is present with the right shape and dtype kind."""
-    for name, (shape, kind) in shapes.items():
-        a = arrays.get(name)
-        if a is None:
-            return f"buffer {name!r} missing from the submission's results"
-        if tuple(a.shape) != tuple(shape) or a.dtype.kind not in kind:
-            return f"buffer {name!r} has shape {a.shape} dtype {a.dtype}, expected {shape}"
-    return None
-
-
-def run_tests(submission, stages, tests, limits: Limits | None = None,
-              explain=None) -> SandboxResult:
-    """Run ``tests`` in the sandbox.
-
-    ``tests``: list of dicts with ``number``, ``stages`` (names), ``scene`` ((Scene, Camera)),
-    ``render`` (keyword arguments), ``buffers`` ({name: (shape, dtype kinds)}, e.g.
-    ``{"depth": ((H, W), "f")}``). ``explain``: optional callback ``explain(runs) ->
-    [(number, x, y), ...]`` called after the tests; the pixel stories the student's functions
-    tell there come back in ``SandboxResult.stories`` keyed "number:x:y"."""
-    limits = limits or Limits()
-    submission = Path(submission).resolve()
-    workdir = Path(tempfile.mkdtemp(prefix="grader-sandbox-"))
-    os.chmod(workdir, 0o700)
-    target = workdir / "submission" / submission.name
-    target.parent.mkdir()
-    shutil.copy2(submission, target)
-    t_start = time.monotonic()
-    deadline = t_start + limits.total_seconds
-    runs: dict = {}
-    found: list = []
-    import_error = None
-    notes: list = []
-    output, dropped, children = bytearray(), 0, 0
-    child = None
-    alive_after_tests = False
-
-    def job_for(pending):
-        return {"submission": str(target), "stages": list(stages),
-                "memory_mb": limits.memory_mb, "file_bytes": limits.file_bytes,
-                "cpu_seconds": int(limits.total_seconds) + 5,
-                "tests": [{k: t[k] for k in ("number", "stages", "scene", "render")}
-                          | {"buffers": list(t["buffers"])} for t in pending]}
-
-    try:
-        pending = list(tests)
-        by_number = {t["number"]: t for t in tests}
-        restarts = 0
-        while pending and import_error is None:
-            if time.monotonic() >= deadline or restarts > len(tests):
-                for t in pending:
-                    runs[t["number"]] = TestRun(t["number"], "not_run", error={
-                        "kind": "not_run", "message": "not run: the submission used up the "
-                        f"total time budget of {limits.total_seconds:.0f} s"})
-                pending = []
-                break
-            restarts += 1
-            child = _Child(target, job_for(pending), limits, workdir)
-            children += 1
-            current, phase_end = None, min(time.monotonic() + limits.import_seconds, deadline)
-            hello = False
-            finished = False
-            while True:
-                kind, payload = child.get(phase_end - time.monotonic())
-                if kind == "msg":
-                    header, arrays = payload
-                    typ = header.get("type")
-                    if typ == "hello" and not hello:
-                        hello = True
-                        found = [s for s in header.get("found", []) if s in stages]
-                        phase_end = min(time.monotonic() + limits.test_seconds, deadline)
-                    elif typ == "import_error":
-                        import_error = {k: str(header.get(k, ""))[:4000] for k in
-                                        ("kind", "message", "traceback", "full_traceback")}
-                    elif typ == "start" and header.get("test") in by_number:
-                        current = header["test"]
-                        phase_end = min(time.monotonic() + limits.test_seconds, deadline)
-                    elif typ == "result" and header.get("test") in by_number:
-                        number = header["test"]
-                        if header.get("ok"):
-                            problem = _check_buffers(arrays, by_number[number]["buffers"])
-                            if problem:
-                                runs[number] = TestRun(number, "error", error={
-                                    "kind": "protocol", "message": problem})
-                            else:
-                                runs[number] = TestRun(number, "ok", buffers=arrays,
-                                                       ms=float(header.get("ms", 0.0)))
-                        else:
-                            runs[number] = TestRun(number, "error", error={
-                                k: str(header.get(k) or "")[:4000] for k in
-                                ("kind", "stage", "message", "traceback")})
-                        pending = [t for t in pending if t["number"] != number]
-                        current = None
-                        phase_end = min(time.monotonic() + limits.test_seconds, deadline)
-                    elif typ == "done":
-                        finished = True
-                        break
-                    continue
-                # timeout, eof or protocol trouble: this child is finished.
-                if kind == "timeout":
-                    what = (f"timed out after {limits.test_seconds:g} s (an infinite loop, or "
-                            f"far too slow?)" if time.monotonic() < deadline else
-                            f"stopped: the total time budget of {limits.total_seconds:.0f} s ran "
-                            f"out")
-                    child.kill()
-                else:
-                    what = (payload if kind == "protocol" else None) or child.exit_description()
-                    child.kill()
-                if import_error is not None:
-                    break
-                if not hello:
-                    import_error = {"kind": kind, "message": "importing your submission did not "
-                                    f"finish: {what}", "traceback": ""}
-                elif current is not None:
-                    runs[current] = TestRun(current, "timeout" if kind == "timeout" else "crash",
-                                            error={"kind": kind, "message": what})
-                    pending = [t for t in pending if t["number"] != current]
-                    notes.append(f"test {current}: {what}; a new process was started for the "
-                                 f"remaining tests")
-                break
-            output += child.output[:max(0, limits.output_bytes - len(output))]
-            dropped += child.dropped
-            if finished and not pending:
-                alive_after_tests = True
-                break
-            if not finished or pending:
-                child.kill()
-                child = None
-        if import_error is not None:
-            for t in tests:
-                runs.setdefault(t["number"], TestRun(t["number"], "error", error={
-                    "kind": "import", "message": "the submission could not be imported: "
-                    + import_error["message"], "traceback": import_error.get("traceback", "")}))
-
-        stories = {}
-        requests = explain(runs) if explain and import_error is None else []
-        if requests:
-            if not alive_after_tests:
-                child = _Child(target, job_for([]), limits, workdir)
-                children += 1
-                ok = False
-                end = time.monotonic() + limits.import_seconds
-                while True:
-                    kind, payload = child.get(end - time.monotonic())
-                    if kind != "msg":
-                        break
-                    if payload[0].get("type") == "done":
-                        ok = True
-                        break
-                if not ok:
-                    child.kill()
-                    child = None
-            if child is not None:
-                child.send({"explain": [list(r) for r in requests],
-                            "tests": [{k: by_number[n][k] for k in
-                                       ("number", "stages", "scene", "render")}
-                                      for n in sorted({r[0] for r in requests})]})
-                end = time.monotonic() + limits.explain_seconds
-                while True:
-                    kind, payload = child.get(end - time.monotonic())
-                    if kind != "msg":
-                        notes.append("the pixel stories of your functions were not available "
-                                     f"({kind})")
-                        break
-                    if payload[0].get("type") == "stories":
-                        got = payload[0].get("stories")
-                        stories = got if isinstance(got, dict) else {}
-                        break
-        elif child is not None:
-            child.send({"explain": []})
-        if child is not None:
-            output += child.output[:max(0, limits.output_bytes - len(output))] \
-                if not alive_after_tests else b""
-            child.kill()
-    finally:
-        if child is not None:
-            child.kill()
-        shutil.rmtree(workdir, ignore_errors=True)
-    return SandboxResult(runs=runs, found=found, import_error=import_error,
-                         output=output.decode("utf-8", "replace"), output_dropped=dropped,
-                         children=children, stories=stories, notes=notes)
+        facts.update(refusals=[(self.test_for_call(n), text) for n, text in box.refusals],
+                     refusal_count=box.refusal_count, log_closed=box.log_closed,
+                     survivors=list(box.survivors), restarts=box.restarts)
+        self._final_output = (box.output, box.output_dropped)
+        return facts

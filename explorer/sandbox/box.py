@@ -279,6 +279,37 @@ def _kill_uid(uid, deadline) -> bool:
     return not _kill_until_gone(lambda u, sid, pgid, ppid: u == uid, deadline)
 
 
+def reap_orphans() -> int:
+    """Kill every process of a sandbox uid that no live box holds (root only; a batch grader
+    calls this once its grader processes have ended). Returns how many were killed."""
+    if os.geteuid() != 0:
+        return 0
+    d = _lock_dir()
+    uids = {}
+    for name in os.listdir("/proc") if os.path.isdir("/proc") else []:
+        if name.isdigit():
+            st = _proc_status(name)
+            if st and _UID_BASE <= st[0] < _UID_BASE + _UID_SLOTS and st[1] not in ("Z", "X"):
+                uids.setdefault(st[0], []).append(int(name))
+    killed = 0
+    for uid, pids in uids.items():
+        fd = None
+        if d is not None:
+            fd = os.open(d / f"{uid}.lock", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                continue  # a live box owns this uid
+        try:
+            killed += len(pids)
+            _kill_uid(uid, time.monotonic() + 5.0)
+        finally:
+            if fd is not None:
+                os.close(fd)
+    return killed
+
+
 # ---------------------------------------------------------------------------------------------
 class _Child:
     """One running child: its process and the parent's ends of the three pipes."""
