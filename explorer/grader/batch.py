@@ -99,14 +99,19 @@ def _snapshot(subs, assignment, private: Path):
     return out
 
 
-def _grade_process(snapshot: Path, out_json: Path, assignment, limits: Limits, visible_only):
-    """Run ``explorer grade`` on one snapshot; (results dict or None, message)."""
+def _grade_command(snapshot: Path, out_json: Path, assignment, limits: Limits, visible_only):
     cmd = [sys.executable, "-m", "explorer.cli", "grade", str(snapshot), "--assignment",
            assignment, "--out", str(out_json), "--test-seconds", str(limits.test_seconds),
            "--total-seconds", str(limits.total_seconds), "--memory-mb", str(limits.memory_mb),
            "--import-seconds", str(limits.import_seconds)]
     if visible_only:
         cmd.append("--visible-only")
+    return cmd
+
+
+def _grade_process(snapshot: Path, out_json: Path, assignment, limits: Limits, visible_only):
+    """Run ``explorer grade`` on one snapshot; (results dict or None, message)."""
+    cmd = _grade_command(snapshot, out_json, assignment, limits, visible_only)
     budget = limits.total_seconds + 60.0
     try:
         proc = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,

@@ -197,7 +197,7 @@ def _hint_without_mistake(test, oc: TestOutcome) -> str | None:
 
 
 # ---------------------------------------------------------------------------------------------
-_SUSPECT_STRING = re.compile(r"^(pipeline|explorer|tests)(\.[\w.]*)?$|_reference\.py|"
+_SUSPECT_STRING = re.compile(r"^(pipeline|explorer)(\.[\w.]*)?$|_reference\.py|"
                              r"(^|/)(pipeline|explorer)/|results\.json|summary\.csv")
 
 
@@ -237,6 +237,9 @@ def integrity_verdict(facts: dict, source: str) -> dict:
     if facts.get("refusal_count"):
         shown = "; ".join(sorted({t for _, t in facts["refusals"]})[:5])
         reasons.append(f"the sandbox refused {facts['refusal_count']} operation(s): {shown}")
+    if facts.get("forged_replies"):
+        reasons.append(f"the submission wrote {facts['forged_replies']} reply frame(s) of its "
+                       "own on the sandbox's reply pipe (forged answers; refused)")
     if facts.get("log_closed"):
         reasons.append("the submission closed the sandbox's refusal log")
     if facts.get("survivors"):

@@ -118,7 +118,8 @@ class StudentCode:
                                                getattr(e, "refusals", [])],
                                   "refusal_count": getattr(e, "refusal_count", 0),
                                   "log_closed": getattr(e, "log_closed", False),
-                                  "survivors": getattr(e, "survivors", []), "restarts": 0}
+                                  "survivors": getattr(e, "survivors", []), "restarts": 0,
+                                  "forged_replies": getattr(e, "forged_replies", 0)}
             self._import_failed(e)
 
     def _import_failed(self, e):
@@ -255,7 +256,7 @@ class StudentCode:
     def close(self) -> dict:
         """End the child (the whole tree, checked). Returns the sandbox's integrity facts."""
         facts = {"refusals": [], "refusal_count": 0, "log_closed": False, "survivors": [],
-                 "restarts": 0}
+                 "restarts": 0, "forged_replies": 0}
         box, self.box = self.box, None
         if box is None:
             return self._import_facts or facts
@@ -265,6 +266,7 @@ class StudentCode:
             pass
         facts.update(refusals=[(self.test_for_call(n), text) for n, text in box.refusals],
                      refusal_count=box.refusal_count, log_closed=box.log_closed,
-                     survivors=list(box.survivors), restarts=box.restarts)
+                     survivors=list(box.survivors), restarts=box.restarts,
+                     forged_replies=box.forged_replies)
         self._final_output = (box.output, box.output_dropped)
         return facts

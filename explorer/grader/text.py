@@ -3,9 +3,10 @@
 Everything a submission controls — exception messages, tracebacks, what it printed, its file
 name — reaches results.json / results.md only through these functions:
 
-- ``md(text, limit)``: inline Markdown: HTML special characters become entities and every
-  Markdown punctuation character is backslash-escaped, so no link, image, emphasis, table cell,
-  heading or raw HTML can be formed; newlines become spaces; control characters are dropped.
+- ``md(text, limit)``: inline Markdown: HTML special characters become entities and the
+  Markdown characters that work inside a line are backslash-escaped, so no link, image,
+  emphasis, code span, table cell or raw HTML can be formed; newlines become spaces (so no
+  block can start); control and bidi-override characters are dropped.
 - ``code_block(text, limit)``: a fenced code block whose fence is longer than any run of
   backticks (or tildes) inside, so the text cannot close it; HTML special characters become
   entities as well, for renderers that do not treat code as literal.
@@ -16,7 +17,12 @@ from __future__ import annotations
 import re
 
 _CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f\u202a-\u202e\u2066-\u2069]")
-_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]()#+\-.!|~>=:$^])")
+# Inline text never starts a line (it always follows the grader's own words), so list, heading
+# and block-quote markers cannot form: what is left to neutralise is emphasis, code spans,
+# links/images, table cells, strikethrough and raw HTML (entities, above).
+_MD_SPECIAL = re.compile(r"([\\`*_\[\]!|~])")
+_SCHEME = re.compile(r"(?i)\b([a-z][a-z0-9+.-]{1,20}(?=://)|mailto|javascript|data|vbscript):")
+_WWW = re.compile(r"(?i)\b(www)\.")
 
 
 def clip(text: str, limit: int) -> str:
@@ -34,7 +40,10 @@ def _html(text: str) -> str:
 def md(text, limit: int = 2000) -> str:
     """``text`` as inert inline Markdown (one line, at most ``limit`` characters of it)."""
     text = _CONTROL.sub("", clip(str(text), limit)).replace("\r", " ").replace("\n", " ")
-    return _MD_SPECIAL.sub(r"\\\1", _html(text))
+    text = _MD_SPECIAL.sub(r"\\\1", _html(text))
+    # no autolinks either (GFM turns a bare http://... or www.... into a link)
+    text = _SCHEME.sub(lambda m: m.group(1) + "\\:", text)
+    return _WWW.sub(lambda m: m.group(1) + "\\.", text)
 
 
 def code_block(text, limit: int = 4000) -> str:

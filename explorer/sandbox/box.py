@@ -32,6 +32,7 @@ import json
 import mmap
 import os
 import pwd
+import secrets
 import select
 import shutil
 import signal
@@ -279,11 +280,11 @@ def _kill_uid(uid, deadline) -> bool:
     return not _kill_until_gone(lambda u, sid, pgid, ppid: u == uid, deadline)
 
 
-def reap_orphans() -> int:
-    """Kill every process of a sandbox uid that no live box holds (root only; a batch grader
-    calls this once its grader processes have ended). Returns how many were killed."""
+def orphans(kill: bool = False) -> dict:
+    """{uid: [pids]} of live processes of sandbox uids that no live box holds (root only); with
+    ``kill``, they are killed (checked gone)."""
     if os.geteuid() != 0:
-        return 0
+        return {}
     d = _lock_dir()
     uids = {}
     for name in os.listdir("/proc") if os.path.isdir("/proc") else []:
@@ -291,7 +292,7 @@ def reap_orphans() -> int:
             st = _proc_status(name)
             if st and _UID_BASE <= st[0] < _UID_BASE + _UID_SLOTS and st[1] not in ("Z", "X"):
                 uids.setdefault(st[0], []).append(int(name))
-    killed = 0
+    found = {}
     for uid, pids in uids.items():
         fd = None
         if d is not None:
@@ -302,12 +303,19 @@ def reap_orphans() -> int:
                 os.close(fd)
                 continue  # a live box owns this uid
         try:
-            killed += len(pids)
-            _kill_uid(uid, time.monotonic() + 5.0)
+            found[uid] = pids
+            if kill:
+                _kill_uid(uid, time.monotonic() + 5.0)
         finally:
             if fd is not None:
                 os.close(fd)
-    return killed
+    return found
+
+
+def reap_orphans() -> int:
+    """Kill every process of a sandbox uid that no live box holds (root only; a batch grader
+    calls this once its grader processes have ended). Returns how many were killed."""
+    return sum(len(p) for p in orphans(kill=True).values())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -424,6 +432,7 @@ class Sandbox:
         self.refusals: list = []      # (call number, text) of every refused operation (bounded)
         self.refusal_count = 0
         self.log_closed = False       # the user code closed or replaced the refusal log
+        self.forged_replies = 0       # replies that did not carry their request's id
         self._log_tail = b""
         self._child: _Child | None = None
         self._closed = False
@@ -460,6 +469,7 @@ class Sandbox:
             # What the import tried is still evidence: the error carries the refusal log.
             exc.refusals, exc.refusal_count = list(self.refusals), self.refusal_count
             exc.log_closed, exc.survivors = self.log_closed, list(self.survivors)
+            exc.forged_replies = self.forged_replies
             raise
 
     # -- public ---------------------------------------------------------------------------
@@ -493,14 +503,16 @@ class Sandbox:
             self.restarts += 1
             self._start()
         try:
-            payload = wire.encode({"call": str(name), "cpu_seconds": timeout + 1.0},
+            token = secrets.token_hex(8)
+            payload = wire.encode({"call": str(name), "cpu_seconds": timeout + 1.0,
+                                   "id": token},
                                   [list(args), dict(kwargs or {})],
                                   max_bytes=self.limits.request_bytes,
                                   shm=self._child.regions[0] if self._child.map else None)
         except wire.WireError as exc:
             raise SandboxError(f"the arguments of {name!r} cannot be sent: {exc}") from None
         self.calls += 1
-        header, value = self._exchange(payload, timeout, "call")
+        header, value = self._exchange(payload, timeout, "call", token)
         child = self._child
         if child is not None and child.cpu_seconds() > 0.5 * self.limits.cpu_lifetime_seconds:
             self._stop()  # retire it before the lifetime CPU limit kills it mid-call
@@ -540,10 +552,11 @@ class Sandbox:
     # -- the child ------------------------------------------------------------------------
     def _start(self) -> None:
         self._child = _Child(self)
+        token = secrets.token_hex(8)
         job = {"config": self._config, "source": self.source, "filename": self.filename,
-               "module": self.module_name}
+               "module": self.module_name, "id": token}
         header, value = self._exchange(wire.encode(job, None), self.limits.import_seconds,
-                                       "import")
+                                       "import", token)
         if not header.get("ok"):
             self._stop()
             raise self._user_error(header)
@@ -654,8 +667,10 @@ class Sandbox:
         return SandboxCrashed(f"the process exited with code {code} (os._exit, or the "
                               f"interpreter was ended from inside the code)", code, phase)
 
-    def _exchange(self, payload: bytes, timeout: float, phase: str):
-        """Send ``payload``, return the decoded reply, all within ``timeout`` seconds."""
+    def _exchange(self, payload: bytes, timeout: float, phase: str, token: str):
+        """Send ``payload``, return the decoded reply, all within ``timeout`` seconds. The
+        reply must carry ``token`` (a random id of this request): a frame the user code wrote
+        on the reply pipe itself cannot answer a request it has not seen."""
         child = self._child
         deadline = time.monotonic() + timeout
         view = memoryview(payload)
@@ -735,11 +750,17 @@ class Sandbox:
                         self._read_log(child)  # lines written before the reply
                         self._drain_output(child)
                         try:
-                            return wire.decode(body, shm=child.regions[1] if child.map
-                                               else None)
+                            header, value = wire.decode(body, shm=child.regions[1] if child.map
+                                                        else None)
                         except wire.WireError as exc:
                             problem = f"the reply is garbled: {exc}"
                             break
+                        if header.get("id") != token:
+                            self.forged_replies += 1
+                            problem = ("a reply that does not answer this request (written "
+                                       "by the user code itself?)")
+                            break
+                        return header, value
             if problem:
                 break
         if problem == "eof":

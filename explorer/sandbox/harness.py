@@ -378,8 +378,16 @@ def _describe(exc):
             "base": [c.__name__ for c in type(exc).__mro__][:12]}
 
 
-def _reply_error(info, what):
-    _send(encode({"ok": False, "what": what, "error": info}))
+def _reply_error(info, what, token):
+    _send(encode({"ok": False, "what": what, "error": info, "id": token}))
+
+
+def _flush():
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except BaseException:  # noqa: BLE001 — the user may have replaced or closed them
+            pass
 
 
 _max_reply = int(_limits["result_bytes"])
@@ -388,6 +396,7 @@ for _name in [m for m in sys.modules if m.split(".")[0] in _DENIED_MODULES]:
 if _cfg.get("guard", True):  # False only in the tests of the OS layers underneath
     sys.addaudithook(_audit)
 # The hook stays installed; nothing of it stays reachable from the harness's namespace.
+_token = _job.get("id")
 del _audit, _canonical, _rule, _refusal, _job, _READ_RULES, _DENIED_MODULES, _NO_EVENTS, _WRITE_EVENTS
 module = types.ModuleType(_modname)
 module.__file__ = _filename
@@ -396,26 +405,26 @@ sys.modules[_modname] = module
 try:
     exec(compile(_source, _filename, "exec", dont_inherit=True), module.__dict__)
 except BaseException as _exc:  # noqa: BLE001 — whatever the import does is the user's
-    _reply_error(_describe(_exc), "import")
-    sys.stdout.flush()
-    sys.stderr.flush()
+    _flush()
+    _reply_error(_describe(_exc), "import", _token)
     os._exit(0)
 _defines = sorted(k for k, v in list(vars(module).items())
                   if type(k) is str and not k.startswith("__") and callable(v))[:2000]
-_send(encode({"ok": True, "what": "import"}, [k[:200] for k in _defines]))
+_flush()
+_send(encode({"ok": True, "what": "import", "id": _token}, [k[:200] for k in _defines]))
 
 
 def _serve():
     getrusage, setrlimit, RUSAGE_SELF = resource.getrusage, resource.setrlimit, resource.RUSAGE_SELF
     while True:
         request, value = _read_message(_namespace)
-        name = request.get("call")
+        name, token = request.get("call"), request.get("id")
         cpu = float(request.get("cpu_seconds") or 0)
         fn = getattr(module, name, None) if type(name) is str else None
         if not callable(fn):
             _reply_error({"type": "NameError", "message": f"your code does not define "
                           f"`{name}`", "lineno": None, "traceback": "", "exit_code": None,
-                          "base": ["NameError"]}, "missing")
+                          "base": ["NameError"]}, "missing", token)
             continue
         args, kwargs = value if value is not None else ((), {})
         if cpu > 0:
@@ -427,7 +436,8 @@ def _serve():
                 pass
         try:
             result = fn(*args, **(vars(kwargs) if isinstance(kwargs, Namespace) else {}))
-            data = encode({"ok": True, "what": "call"}, result, max_bytes=_max_reply,
+            data = encode({"ok": True, "what": "call", "id": token}, result,
+                          max_bytes=_max_reply,
                           namespace_types=(Namespace, types.SimpleNamespace),
                           shm=_SHM[1] if _SHM else None)
         except BaseException as exc:  # noqa: BLE001 — sys.exit() too: costs this call only
@@ -437,18 +447,10 @@ def _serve():
                         "exit_code": None, "base": ["WireError"]}
             else:
                 info = _describe(exc)
-            try:
-                sys.stdout.flush()
-                sys.stderr.flush()
-            except BaseException:  # noqa: BLE001
-                pass
-            _reply_error(info, "call")
+            _flush()
+            _reply_error(info, "call", token)
             continue
-        try:
-            sys.stdout.flush()
-            sys.stderr.flush()
-        except BaseException:  # noqa: BLE001
-            pass
+        _flush()
         _send(data)
 
 
