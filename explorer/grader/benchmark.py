@@ -1,9 +1,12 @@
 """Benchmark: wall time to grade one submission, end to end (sandbox start, the student's
-renders, expected renders, checks, diagnosis, pixel stories, results.json and artifacts).
+renders, expected renders, checks, diagnosis, pixel stories, results.json and artifacts), and
+the sandbox's round trip for one call at the shader editor's size.
 
     python -m explorer.grader.benchmark [--repeat 5] [--write docs/benchmarks/grader.md]
 
 Uses the reference and planted-mistake submissions in tests/submissions/ of a source checkout.
+The round trip is paired with its peer, the same function called in this process on the same
+arguments (same run, alternating), so the overhead is a same-run difference and ratio.
 """
 from __future__ import annotations
 
@@ -18,7 +21,57 @@ from pathlib import Path
 
 CASES = (("shading", "shading_reference.py"), ("shading", "shading_l_away.py"),
          ("raster", "raster_reference.py"), ("raster", "raster_depth_reversed.py"))
-BUDGET_SECONDS = 10.0
+BUDGET_SECONDS = 5.0
+#: The shader editor's image: one call with every shading input of 384 x 384 pixel sites.
+ROUND_TRIP_SIDE = 384
+
+SHADER = """
+import numpy as np
+
+def fragment(s):
+    L = s.lights[0]
+    nl = np.einsum("ij,ij->i", s.n, L.l)
+    nh = np.maximum(np.einsum("ij,ij->i", s.n, L.h), 0.0)
+    return (s.material.kd * np.maximum(nl, 0.0)[:, None] * L.I
+            + s.material.ks * np.where(nl > 0, nh ** s.material.n, 0.0)[:, None] * L.I)
+"""
+
+
+def round_trip(repeat: int = 30) -> dict:
+    """Median / p95 ms of ``Sandbox.call`` versus the same function in-process, paired."""
+    from types import SimpleNamespace as NS
+
+    import numpy as np
+
+    from explorer.sandbox import Sandbox
+
+    K = ROUND_TRIP_SIDE * ROUND_TRIP_SIDE
+    rng = np.random.default_rng(0)
+    light = {k: rng.random((K, 3)) for k in ("l", "h", "r", "I")}
+    s = {"kind": "pixel", "P": rng.random((K, 3)), "n": rng.random((K, 3)),
+         "v": rng.random((K, 3)), "lights": [light], "ambient": np.ones(3),
+         "material": {"ka": 0.1, "kd": 0.7, "ks": 0.5, "n": 24.0, "color": np.ones(3),
+                      "specular_color": np.ones(3)}}
+    local = {}
+    exec(SHADER, local)
+    s_local = NS(**{**s, "lights": [NS(**light)], "material": NS(**s["material"])})
+    inputs = sum(a.nbytes for a in (s["P"], s["n"], s["v"], *light.values()))
+    boxed, direct = [], []
+    t0 = time.perf_counter()
+    with Sandbox(SHADER, filename="shader.py") as box:
+        start = time.perf_counter() - t0
+        box.call("fragment", (s,))
+        for _ in range(repeat):
+            t = time.perf_counter()
+            box.call("fragment", (s,))
+            boxed.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            local["fragment"](s_local)
+            direct.append(time.perf_counter() - t)
+    ms = lambda xs, q: float(np.percentile(xs, q)) * 1e3  # noqa: E731
+    return {"sites": K, "input_mb": inputs / 2 ** 20, "start_s": start,
+            "median": ms(boxed, 50), "p95": ms(boxed, 95), "direct": ms(direct, 50),
+            "overhead": ms(np.subtract(boxed, direct), 50)}
 
 
 def _cpu_model() -> str:
@@ -51,20 +104,24 @@ def run(repeat: int = 5, root: Path | None = None) -> list[dict]:
     return rows
 
 
-def markdown(rows, repeat) -> str:
+def markdown(rows, repeat, trip=None, load="") -> str:
     worst = max(r["max"] for r in rows)
     lines = [
         "# Grader benchmark: time to grade one submission",
         "",
         f"Date {datetime.date.today().isoformat()}; {os.cpu_count()} cores ({_cpu_model()}); "
-        f"Python {platform.python_version()}; {repeat} runs per submission.",
+        f"Python {platform.python_version()}; {repeat} runs per submission; load average "
+        f"before the run {load} (a shared machine: other jobs ran alongside); "
+        f"{'as root (one uid per sandbox)' if os.geteuid() == 0 else 'not root'}.",
         "",
         "Rerun: `python -m explorer.grader.benchmark --write docs/benchmarks/grader.md`",
         "",
         "End to end, as `explorer grade` does it: start the sandboxed child, import the "
-        "submission, render every test scene with the student's functions, render the expected "
-        "scenes, compare buffer by buffer, match known mistakes, tell the worst pixels' stories, "
-        "write results.json, results.md and the PNG artifacts. Budget: "
+        "submission, render every test scene here with the student's functions as proxies to "
+        "the sandbox, render the expected scenes, compare buffer by buffer, match known "
+        "mistakes (and try undoing them on the student's functions), close the sandbox and "
+        "check its process tree is gone, tell the worst pixels' stories, write results.json, "
+        "results.md and the PNG artifacts. Budget: "
         f"{BUDGET_SECONDS:g} s per submission.",
         "",
         "| assignment | submission | score | median s | max s |",
@@ -76,6 +133,30 @@ def markdown(rows, repeat) -> str:
     lines += ["", f"Slowest single grading: **{worst:.2f} s** "
                   f"({'within' if worst <= BUDGET_SECONDS else 'OVER'} the {BUDGET_SECONDS:g} s "
                   f"budget)."]
+    if trip:
+        lines += [
+            "",
+            "## The sandbox's round trip (shader editor size)",
+            "",
+            f"One `Sandbox.call(\"fragment\", (s,))` with every shading input of "
+            f"{ROUND_TRIP_SIDE} x {ROUND_TRIP_SIDE} = {trip['sites']} pixel sites "
+            f"(P, n, v and one light's l, h, r, I: {trip['input_mb']:.1f} MB of float64 in, "
+            f"{trip['sites'] * 24 / 2 ** 20:.1f} MB out), a Blinn-Phong fragment shader; its "
+            f"peer is the same function called in this process on the same arrays, paired "
+            f"run by run.",
+            "",
+            "| | median ms | p95 ms |",
+            "|---|---|---|",
+            f"| `Sandbox.call` (arguments out, shader, result back) | {trip['median']:.1f} | "
+            f"{trip['p95']:.1f} |",
+            f"| the same function in-process (peer) | {trip['direct']:.1f} | |",
+            "",
+            f"Overhead of the sandbox (median of the paired differences): "
+            f"**{trip['overhead']:.1f} ms** per call; ratio sandbox / in-process "
+            f"{trip['median'] / max(trip['direct'], 1e-9):.2f}. Starting a box (child, NumPy, "
+            f"the preloaded modules, import of the module): {trip['start_s']:.2f} s, once per "
+            f"box (a warm box answers every later call).",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -84,8 +165,10 @@ def main(argv=None) -> int:
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--write", help="write the Markdown table to this file")
     args = p.parse_args(argv)
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     rows = run(args.repeat)
-    text = markdown(rows, args.repeat)
+    trip = round_trip()
+    text = markdown(rows, args.repeat, trip, load)
     print(text)
     if args.write:
         Path(args.write).parent.mkdir(parents=True, exist_ok=True)
