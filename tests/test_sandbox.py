@@ -205,6 +205,34 @@ def test_symlink_tricks_cannot_reach_the_project():
     assert "reading" in e.message
 
 
+def test_a_path_that_changes_its_mind_is_refused():
+    # __fspath__ answers the hook one thing and the open() that follows another: refused.
+    attack = ("import os\n"
+              "class Shifty:\n"
+              "    calls = 0\n"
+              "    def __fspath__(self):\n"
+              "        Shifty.calls += 1\n"
+              "        return %r if Shifty.calls %% 2 else 'harmless.txt'\n"
+              "os.read(os.open(Shifty(), os.O_RDONLY), 100)\n" % str(REFERENCE))
+    for parity in (0, 1):
+        e = import_error(attack.replace("% 2 else", f"% 2 == {parity} else"))
+        # the path is converted once: whichever answer the open() uses, the hook saw it
+        assert e.exc_type in ("SandboxRefused", "FileNotFoundError"), e.message
+
+
+def test_no_directory_descriptor_for_dir_fd_escapes():
+    import numpy
+    numpy_dir = os.path.dirname(numpy.__file__)
+    depth = len(Path(numpy_dir).parts) - 1
+    rel = "../" * depth + str(REFERENCE).lstrip("/")
+    attack = ("import os\n"
+              f"fd = os.open({numpy_dir!r}, os.O_RDONLY)\n"
+              f"os.read(os.open({rel!r}, os.O_RDONLY, dir_fd=fd), 100)\n")
+    e = import_error(attack)
+    assert e.lineno == 2  # refused at the directory: the hook, or (as root) the uid already
+    assert "opening the directory" in e.message or (AS_ROOT and "Permission denied" in e.message)
+
+
 # ---------------------------------------------------------------------------------------------
 # No writes outside its folder; no processes, signals, sockets, ctypes; no hook tampering.
 def test_writes_only_in_its_own_folder(tmp_path):

@@ -173,10 +173,11 @@ os.environ.update({"HOME": _cfg["workdir"], "TMPDIR": _cfg["workdir"], "LANG": "
 # default argument to C functions and immutable tuples), so user code cannot re-bind a module
 # attribute to blind it; builtin types and C functions cannot be patched.
 def _canonical(path, _getcwd=os.getcwd, _lstat=os.lstat, _readlink=os.readlink,
-               _fspath=os.fspath, _str=str, _bytes=bytes, _type=type):
-    """The absolute path with every symlink resolved (C calls only), or None."""
+               _str=str, _bytes=bytes, _type=type):
+    """The absolute path with every symlink resolved (C calls only), or None. Only an exact
+    str or bytes is accepted: a subclass or a PathLike object could answer differently here
+    than to the open() that follows (its __fspath__ is called again), so it is refused."""
     try:
-        path = _fspath(path)
         if _type(path) is _bytes:
             path = path.decode("utf-8", "surrogateescape")
         if _type(path) is not _str:
@@ -282,7 +283,8 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
            _refuse=_refusal, _notfound=ModuleNotFoundError,
            _offered=", ".join(sorted(m for m in _cfg["preload"] if "." not in m
                                      and m != "numpy")), _type=type, _int=int, _str=str, _len=len,
-           _function=types.FunctionType, _bytes=bytes, _counter=[0], _O_WRITE=(os.O_WRONLY | os.O_RDWR
+           _function=types.FunctionType, _bytes=bytes, _stat=os.stat, _oserror=OSError,
+           _counter=[0], _O_WRITE=(os.O_WRONLY | os.O_RDWR
                                                                   | os.O_CREAT | os.O_TRUNC
                                                                   | os.O_APPEND)):
     if event == "open":
@@ -294,7 +296,18 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
                                          or "+" in mode)) or (
             mode is None and _type(flags) is _int and (flags & _O_WRITE))
         if where is None:
-            raise _refuse(f"the sandbox cannot resolve the path {_str(path)[:200]!r}")
+            if _type(path) is not _str and _type(path) is not _bytes:
+                raise _refuse(f"the sandbox accepts file names as str only (not "
+                              f"{_type(path).__name__}: use str(path))")
+            raise _refuse(f"the sandbox cannot resolve the path {path[:200]!r}")
+        if where != _write_root and not where.startswith(_write_root + "/"):
+            try:
+                is_dir = (_stat(where).st_mode & 0o170000) == 0o040000
+            except _oserror:
+                is_dir = False
+            if is_dir:  # a directory descriptor would let dir_fd= paths escape the check
+                raise _refuse(f"opening the directory {where[:200]!r} is not allowed in the "
+                              f"sandbox")
         if writing:
             if where == _write_root or where.startswith(_write_root + "/"):
                 _counter[0] += 1
@@ -345,7 +358,8 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
         where = _canonical(p)
         if where is None or not (where == _write_root or where.startswith(_write_root + "/")
                                  or _rule(where, _rules)):
-            raise _refuse(f"listing {_str(p)[:200]!r} is not allowed in the sandbox")
+            raise _refuse(f"listing {(where or _type(p).__name__)[:200]!r} is not allowed in "
+                          f"the sandbox")
 
 
 # 6. The user's module.
