@@ -201,8 +201,7 @@ def batch(tmp_path_factory):
     digest[out / "summary.csv"] = hashlib.sha256((out / "summary.csv").read_bytes()).hexdigest()
     time.sleep(3.5)  # the daemon's delay: anything left would strike now
     return {"run": run, "out": out, "folder": folder, "seconds": seconds, "digest": digest,
-            "rows": {r["student"]: r for r in csv.DictReader(open(out / "summary.csv"))
-                     if not r["student"].startswith("#")}}
+            "rows": {r["student"]: r for r in csv.DictReader(open(out / "summary.csv"))}}
 
 
 def test_batch_classmates_keep_full_marks(batch):

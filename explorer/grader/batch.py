@@ -234,6 +234,7 @@ def _publish(a, done, private, out_dir, visible_only, orphans, write_atomic):
     w.writeheader()
     w.writerows({k: _csv_cell(v) for k, v in r.items()} for r in rows)
     if orphans:
-        buf.write(f"# {orphans} sandbox process(es) outlived their grader and were killed\n")
+        print(f"explorer: {orphans} sandbox process(es) outlived their grader and were killed "
+              f"before anything was published", file=sys.stderr)
     write_atomic(out_dir / "summary.csv", buf.getvalue().encode())
     return rows

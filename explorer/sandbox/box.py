@@ -42,6 +42,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -437,6 +438,7 @@ class Sandbox:
         self._child: _Child | None = None
         self._closed = False
         self._guard = _guard
+        self._lock = threading.RLock()  # one call at a time; close() waits for it
         self.lease = _UidLease() if os.geteuid() == 0 else None
         self.uid = self.lease.uid if self.lease else None
         self.workdir = tempfile.mkdtemp(prefix="explorer-sandbox-")
@@ -493,7 +495,13 @@ class Sandbox:
 
     def call(self, name: str, args=(), kwargs=None, *, timeout: float | None = None):
         """``module.name(*args, **kwargs)`` in the child, within ``timeout`` seconds (default
-        ``limits.call_seconds``). Restarts the child first if the last call killed it."""
+        ``limits.call_seconds``). Restarts the child first if the last call killed it (the
+        restart has its own deadline, ``limits.import_seconds``). Thread-safe: calls from
+        several threads are served one after the other."""
+        with self._lock:
+            return self._call(name, args, kwargs, timeout)
+
+    def _call(self, name, args, kwargs, timeout):
         if self._closed:
             raise SandboxError("the sandbox is closed")
         if not isinstance(args, (list, tuple)):
@@ -522,6 +530,10 @@ class Sandbox:
 
     def close(self) -> None:
         """Kill the child's whole tree (checked), remove its folder, release its uid."""
+        with self._lock:
+            self._close()
+
+    def _close(self) -> None:
         if self._closed:
             return
         self._closed = True
