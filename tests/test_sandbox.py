@@ -323,6 +323,26 @@ def test_unprivileged_uid_of_its_own_per_box():
         assert os.stat(a.workdir).st_uid == a.uid and (os.stat(a.workdir).st_mode & 0o777) == 0o700
 
 
+@pytest.mark.skipif(not AS_ROOT, reason="the uid drop needs a root parent (CI runs as root)")
+def test_falls_back_to_nobody_where_its_own_uid_cannot_be_used(monkeypatch):
+    from explorer.sandbox import box as B
+
+    real = B._UidLease.__init__
+
+    def unusable(self):  # e.g. a user namespace that maps only a few uids
+        real(self)
+        self.uid = 1 << 32
+
+    monkeypatch.setattr(B._UidLease, "__init__", unusable)
+    src = "import os\ndef who():\n    return [os.getuid(), os.getgid(), os.getgroups()]\n"
+    with Sandbox(src, limits=FAST) as box:  # the parent cannot chown to it
+        assert box.shared_uid and box.call("who", ()) == [65534, 65534, []]
+    chown = os.chown
+    monkeypatch.setattr(B.os, "chown", lambda p, u, g: chown(p, u, g) if u < 1 << 32 else None)
+    with Sandbox(src, limits=FAST) as box:  # the child cannot become it
+        assert box.shared_uid and box.call("who", ()) == [65534, 65534, []]
+
+
 # ---------------------------------------------------------------------------------------------
 # The OS layers alone (audit hook switched off): what remains if the Python layer is bypassed.
 @pytest.mark.skipif(not AS_ROOT, reason="the uid layer needs a root parent (CI runs as root)")

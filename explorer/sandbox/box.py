@@ -144,6 +144,7 @@ DENIED_MODULES = ("pipeline", "explorer", "tests", "ctypes", "_ctypes", "subproc
                   "faulthandler", "tracemalloc")
 
 _UID_BASE = 1_900_000_000  # per-box uids: 1_900_000_000 + slot (no passwd entry needed)
+_NOBODY = 65534            # the fallback where those cannot be used
 _UID_SLOTS = 4096
 
 
@@ -441,10 +442,15 @@ class Sandbox:
         self._lock = threading.RLock()  # one call at a time; close() waits for it
         self.lease = _UidLease() if os.geteuid() == 0 else None
         self.uid = self.lease.uid if self.lease else None
+        self.shared_uid = False  # True once fallen back to "nobody" (see _start)
         self.workdir = tempfile.mkdtemp(prefix="explorer-sandbox-")
         try:
             if self.uid is not None:
-                os.chown(self.workdir, self.uid, self.uid)
+                try:
+                    os.chown(self.workdir, self.uid, self.uid)
+                except (OSError, OverflowError):  # an unmapped uid (user namespace)
+                    self.uid, self.shared_uid = _NOBODY, True
+                    os.chown(self.workdir, _NOBODY, _NOBODY)
             os.chmod(self.workdir, 0o700)
             import_paths, stdlib_paths, rules = _python_layout()
             rules += [(os.path.realpath(p), True) for p in read_paths]
@@ -507,9 +513,14 @@ class Sandbox:
         if not isinstance(args, (list, tuple)):
             raise TypeError("args must be a list or tuple of positional arguments")
         timeout = self.limits.call_seconds if timeout is None else float(timeout)
-        if self._child is None:
+        t0 = time.monotonic()
+        if self._child is None:  # the restart counts against this call's deadline too
             self.restarts += 1
-            self._start()
+            self._start(min(self.limits.import_seconds, timeout))
+            timeout -= time.monotonic() - t0
+            if timeout <= 0:
+                self._stop()
+                raise SandboxTimeout(self.limits.import_seconds, "import")
         try:
             token = secrets.token_hex(8)
             payload = wire.encode({"call": str(name), "cpu_seconds": timeout + 1.0,
@@ -540,7 +551,7 @@ class Sandbox:
         try:
             self._stop()
         finally:
-            if self.uid is not None and not self.survivors:
+            if self.uid is not None and not self.shared_uid and not self.survivors:
                 self.survivors = _kill_until_gone(
                     lambda u, sid, pgid, ppid, uid=self.uid: u == uid, time.monotonic() + 5.0)
             shutil.rmtree(getattr(self, "workdir", ""), ignore_errors=True)
@@ -562,13 +573,27 @@ class Sandbox:
             pass
 
     # -- the child ------------------------------------------------------------------------
-    def _start(self) -> None:
+    def _start(self, seconds: float | None = None) -> None:
+        seconds = self.limits.import_seconds if seconds is None else seconds
+        try:
+            self._start_once(seconds)
+        except SandboxCrashed as exc:
+            if exc.returncode != 72 or self.uid is None or self.shared_uid:
+                raise
+            # The per-box uid is not usable here (e.g. a user namespace maps only a few uids):
+            # fall back to "nobody", shared with other boxes — then the tree check goes by
+            # session and process group, not by uid. Never run user code as root.
+            self.uid, self.shared_uid = _NOBODY, True
+            self._config["uid"] = self._config["gid"] = _NOBODY
+            os.chown(self.workdir, _NOBODY, _NOBODY)
+            self._start_once(seconds)
+
+    def _start_once(self, seconds: float) -> None:
         self._child = _Child(self)
         token = secrets.token_hex(8)
         job = {"config": self._config, "source": self.source, "filename": self.filename,
                "module": self.module_name, "id": token}
-        header, value = self._exchange(wire.encode(job, None), self.limits.import_seconds,
-                                       "import", token)
+        header, value = self._exchange(wire.encode(job, None), seconds, "import", token)
         if not header.get("ok"):
             self._stop()
             raise self._user_error(header)
@@ -610,7 +635,7 @@ class Sandbox:
         child.log_open and self._read_log(child)
         child.close_fds()
         deadline = time.monotonic() + 5.0
-        if self.uid is not None:
+        if self.uid is not None and not self.shared_uid:
             left = _kill_until_gone(lambda u, sid, pgid, ppid, uid=self.uid: u == uid,
                                     deadline)
         else:
@@ -674,7 +699,7 @@ class Sandbox:
                      "SIGXFSZ": " (the file-size limit)", "SIGABRT": " (aborted)"}
             return SandboxCrashed(f"the process was killed by {name}{extra.get(name, '')}",
                                   code, phase)
-        if code in (70, 71):
+        if code in (70, 71, 72):
             return SandboxCrashed("the sandbox could not drop its privileges", code, phase)
         return SandboxCrashed(f"the process exited with code {code} (os._exit, or the "
                               f"interpreter was ended from inside the code)", code, phase)

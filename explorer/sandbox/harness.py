@@ -139,9 +139,12 @@ _set(resource.RLIMIT_AS, int(_limits["memory_bytes"]))
 # 4. Become nobody in particular.
 _uid, _gid = _cfg.get("uid"), _cfg.get("gid")
 if _uid is not None:
-    os.setgroups([])
-    os.setresgid(_gid, _gid, _gid)
-    os.setresuid(_uid, _uid, _uid)
+    try:
+        os.setgroups([])
+        os.setresgid(_gid, _gid, _gid)
+        os.setresuid(_uid, _uid, _uid)
+    except (OSError, OverflowError, ValueError):
+        os._exit(72)  # this uid cannot be used here (a user namespace?): the parent decides
     if os.getuid() != _uid or os.geteuid() != _uid or os.getgroups() not in ([], [_gid]):
         os._exit(70)
     try:
