@@ -482,6 +482,9 @@ def test_wire_refuses_pickles_objects_and_lies():
     import pickle
     with pytest.raises(wire.WireError):
         wire.decode(pickle.dumps({"x": 1}))
+    deep = b"[" * 200_000 + b"]" * 200_000  # would blow the parser's recursion
+    with pytest.raises(wire.WireError):
+        wire.decode(struct.pack("<I", len(deep)) + deep)
 
 
 def test_output_is_bounded():

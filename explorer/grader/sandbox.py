@@ -80,6 +80,7 @@ def plain(value):
         return {str(k): plain(v) for k, v in value.items()}
     if dataclasses.is_dataclass(value):
         out = {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        out["type"] = type(value).__name__
         if isinstance(getattr(type(value), "rgb", None), property):
             out["rgb"] = np.asarray(value.rgb)
         return out

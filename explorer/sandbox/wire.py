@@ -158,7 +158,7 @@ def decode(body, make_dict=dict, shm=None, copy_shared=True):
         raise WireError("header length exceeds the message")
     try:
         header = json.loads(bytes(body[4:4 + jlen]).decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as exc:
+    except (UnicodeDecodeError, ValueError, RecursionError, MemoryError) as exc:
         raise WireError(f"bad header: {exc}") from None
     if type(header) is not dict:
         raise WireError("the header is not a JSON object")

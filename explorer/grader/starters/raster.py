@@ -13,7 +13,8 @@ Conventions:
   all three edge functions are > 0, or == 0 on an edge the triangle owns (the tie rule).
 - Every argument is a NumPy array (any broadcastable shape; int64 for coordinates). Work
   element-wise and vectorised; return arrays of the broadcast shape.
-- Do not import the engine (``pipeline``): the grader notes submissions that do.
+- Your file runs in a sandbox: NumPy and the standard library only (the engine cannot be
+  imported), no files outside its working directory, no processes or threads.
 
 Self-check against the visible tests (the hidden ones are graded after the due date):
 

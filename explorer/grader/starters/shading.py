@@ -16,8 +16,10 @@ Conventions (the lecture's):
   RGB arrays of shape (3,) or (N, 3) (a point light's intensity can vary per point); products
   of colours are component-wise. Return float arrays of the shape stated — no NaN, no inf.
 - A light behind the surface (n·l <= 0) gives no highlight: gate the specular term by n·l > 0.
-- Use NumPy, vectorised (no Python loop over points). Do not import the engine (``pipeline``):
-  the grader notes submissions that do.
+- Use NumPy, vectorised (no Python loop over points). Your file runs in a sandbox: NumPy and
+  the standard library only (the engine cannot be imported), no files outside its working
+  directory, no processes or threads. A light arrives as a record of its fields
+  (``direction`` or ``position``, ``color``, ``intensity``, ...; ``light.type`` names it).
 
 Self-check against the visible tests (the hidden ones are graded after the due date):
 
