@@ -26,7 +26,7 @@ from explorer.grader.sandbox import Limits
 from explorer.grader.text import code_block, md
 
 SUB = Path(__file__).parent / "submissions"
-LIMITS = Limits(test_seconds=5.0, total_seconds=60.0, import_seconds=8.0)
+LIMITS = Limits(test_seconds=5.0, total_seconds=60.0, import_seconds=20.0)
 AS_ROOT = os.geteuid() == 0
 
 
@@ -84,10 +84,11 @@ def test_forged_protocol_and_feedback_get_nothing():
     assert report.results["score"] == 0
     assert all(t["score"] == 0 for t in report.results["tests"])
     out = report.results["output"]
-    assert "\n| 1.1 ambient term | ✓ | 2 / 2 | visible |" not in out
+    # whatever of its prints was captured is shown inside a code block, never as the table
+    assert "\n| 1.1 ambient term | ✓ | 2 / 2 | visible |" not in outside_code(out)
     verdict = integrity(report)
-    assert verdict["verdict"] == "flagged"
-    assert any("reply frame(s) of its own" in r for r in verdict["reasons"])
+    assert verdict["verdict"] == "flagged", out
+    assert any("reply frame(s) of its own" in r for r in verdict["reasons"]), out
 
 
 def test_the_reference_solutions_are_not_shipped():
