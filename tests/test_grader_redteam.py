@@ -340,3 +340,16 @@ def test_time_limit_messages_state_the_real_limits(tmp_path):
                                                  total_seconds=30))
     assert time.monotonic() - t0 < 1.5 + 5
     assert "within 1.5 s" in report.results["output"]
+
+
+def test_a_submission_that_hangs_everywhere_stays_within_its_budget(tmp_path):
+    stages = "\n".join(f"def {s}(*args):\n    while True:\n        pass\n" for s in A.ALL_SHADING)
+    sub = write(tmp_path, "hang.py", stages)
+    limits = Limits(test_seconds=1.5, total_seconds=6.0, import_seconds=5.0)
+    t0 = time.monotonic()
+    report = grade(sub, "shading", limits=limits)
+    assert time.monotonic() - t0 < limits.total_seconds + 5
+    assert report.results["score"] == 0
+    statuses = {t["extra_data"]["sandbox_status"] for t in report.results["tests"]}
+    assert statuses <= {"timeout", "not_run"} and "not_run" in statuses
+    assert "total time budget of 6 s" in report.results["output"] + json.dumps(report.results)
