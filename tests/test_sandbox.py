@@ -285,7 +285,7 @@ def test_writes_only_in_its_own_folder(tmp_path):
     ("import sys\nf = sys.modules['__main__']._describe\nf.__code__ = (lambda: 0).__code__",
      "changing a function's code"),
     ("import marshal\nmarshal.loads(b'')", "not allowed"),
-    ("import threading\nthreading.Thread(target=print).start()", "can't start new thread"),
+    ("import threading\nthreading.Thread(target=print).start()", "thread"),  # NPROC (3.11)
     ("import resource\nresource.setrlimit(resource.RLIMIT_NPROC, (100, 100))",
      "not allowed to raise"),
 ])

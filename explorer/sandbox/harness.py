@@ -245,7 +245,7 @@ _NO_EVENTS = frozenset((
     "os.lchown", "os.chflags", "os.lchflags", "os.mknod", "os.mkfifo", "cpython.run_command",
     "cpython.run_file", "cpython.run_module", "cpython.run_interactivehook",
     "cpython.run_startup", "webbrowser.open", "winreg.OpenKey", "_winapi.CreateProcess",
-    "resource.prlimit", "os.startfile", "mmap.__new__",
+    "resource.prlimit", "os.startfile", "mmap.__new__", "_thread.start_new_thread",
 ))
 #: event -> (positions of path arguments, positions of dir_fd arguments)
 _WRITE_EVENTS = types.MappingProxyType({
