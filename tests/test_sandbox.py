@@ -6,7 +6,6 @@ file written, no process left, the caller back within its deadline). docs/gradin
 in the threat model table.
 """
 import os
-import signal
 import struct
 import time
 from pathlib import Path

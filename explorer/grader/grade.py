@@ -32,7 +32,7 @@ from . import assignments as A
 from . import compare as C
 from .mistakes import candidates
 from .sandbox import Limits, StudentCode
-from .text import clip, code_block, md
+from .text import code_block, md
 
 #: Largest results.json (bytes); test outputs are shortened (with a note) to fit.
 MAX_RESULTS_BYTES = 1 << 20

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from explorer.sandbox import (Sandbox, SandboxCrashed, SandboxError, SandboxLimits,
-                              SandboxTimeout, UserCodeError)
+from explorer.sandbox import (Sandbox, SandboxError, SandboxLimits, SandboxTimeout,
+                              UserCodeError)
 
 
 @dataclass
@@ -160,7 +160,7 @@ class StudentCode:
     def render(self, test, scene_camera, extra=None, seconds=None) -> TestRun:
         """Render ``test`` with the student's stages (``extra``: {stage: wrapper(fn) -> fn}
         applied to them, for the grader's hypotheses). Never raises for the student's sake."""
-        from pipeline import StageError, render
+        from pipeline import render
 
         run = TestRun(test.number, "ok")
         if self.box is None:

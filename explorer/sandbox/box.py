@@ -26,7 +26,6 @@ After a timeout or a crash the next ``call`` starts a fresh child (re-importing 
 """
 from __future__ import annotations
 
-import errno
 import fcntl
 import json
 import mmap

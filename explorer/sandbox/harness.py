@@ -70,7 +70,7 @@ _SHM_FD, _SHM_SIZE = _cfg.get("shm_fd"), int(_cfg.get("shm_size") or 0)
 
 # 2. Everything the child will ever import, while the installation is still readable.
 sys.path[:] = list(_cfg["import_paths"])
-import numpy as np  # noqa: E402
+import numpy  # noqa: E402,F401 — first of the preloaded modules
 
 for _name in _cfg["preload"]:
     try:
