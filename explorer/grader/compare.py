@@ -209,7 +209,7 @@ def _term_symptom(name, exp, got, wrong, relevant, where=None) -> str:
     if not parts:
         parts.append(f"differs by up to {float(np.abs(got - exp).max()):.4f} at {n} pixel(s)")
     text = "; ".join(parts)
-    return text[0].upper() + text[1:] + "."
+    return text[0].upper() + text[1:] + ("" if text.endswith(("?", ".")) else ".")
 
 
 # ---------------------------------------------------------------------------------------------
