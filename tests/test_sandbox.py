@@ -537,3 +537,34 @@ def test_closing_the_refusal_log_is_seen():
         assert box.call("close_others", ()) == 1
         assert box.call("later", ()) == 2
         assert box.log_closed
+
+
+def test_a_box_started_in_a_thread_that_ends_keeps_working():
+    import threading
+
+    boxes = []
+    t = threading.Thread(target=lambda: boxes.append(Sandbox("def f():\n    return 7\n",
+                                                             limits=FAST)))
+    t.start()
+    t.join()
+    time.sleep(0.2)
+    with boxes[0] as box:
+        assert box.call("f", ()) == 7 and box.restarts == 0
+
+
+def test_children_end_with_their_parent():
+    import subprocess
+    import sys
+
+    code = ("import os, sys\n"
+            "from explorer.sandbox import Sandbox\n"
+            "box = Sandbox('import time\\ndef f():\\n    return 1\\n')\n"
+            "print(box._child.pid, flush=True)\n"
+            "os._exit(0)\n")  # no close(): the grader (or the server) died
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    pid = int(out.stdout.split()[0])
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and pid in _live(lambda u, sid, pgid, ppid: True):
+        time.sleep(0.05)
+    assert pid not in _live(lambda u, sid, pgid, ppid: True)  # EOF on its request pipe

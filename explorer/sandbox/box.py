@@ -460,6 +460,10 @@ class Sandbox:
                 "denied_modules": list(DENIED_MODULES) if _guard else [],
                 "preload": list(PRELOAD), "workdir": self.workdir, "uid": self.uid,
                 "gid": self.uid, "parent_pid": os.getpid(),
+                # Linux sends the parent-death signal when the THREAD that started the child
+                # ends: only the main thread's children get it. Any child also ends at EOF of
+                # its request pipe (the parent is gone) or at its per-call CPU limit.
+                "death_signal": threading.current_thread() is threading.main_thread(),
                 "limits": {"memory_bytes": int(self.limits.memory_mb) << 20,
                            "cpu_lifetime_seconds": int(self.limits.cpu_lifetime_seconds),
                            "file_bytes": int(self.limits.file_bytes),

@@ -158,7 +158,8 @@ try:
     import ctypes as _ctypes
     _libc = _ctypes.CDLL(None, use_errno=True)
     _libc.prctl(38, 1, 0, 0, 0)   # PR_SET_NO_NEW_PRIVS: no setuid binary can give rights back
-    _libc.prctl(1, 9, 0, 0, 0)    # PR_SET_PDEATHSIG = SIGKILL (after the uid change)
+    if _cfg.get("death_signal"):  # the parent's main thread started it (see box.py)
+        _libc.prctl(1, 9, 0, 0, 0)  # PR_SET_PDEATHSIG = SIGKILL (after the uid change)
     _libc.prctl(4, 0, 0, 0, 0)    # PR_SET_DUMPABLE = 0: no ptrace, /proc/<pid> private
     del _ctypes, _libc
 except Exception:  # noqa: BLE001 — not Linux: the other layers stay
