@@ -8,7 +8,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.output import face_palette, to_rgb8
+import colorsys
+
+
+def to_rgb8(color) -> np.ndarray:
+    """float in [0, 1] -> uint8, clamped, rounded half up (as the engine's output stage)."""
+    return np.floor(np.clip(color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+def face_palette(face) -> np.ndarray:
+    """A distinct colour per id, (N,) int -> (N, 3) float: hues step by the golden ratio."""
+    ids, where = np.unique(np.asarray(face).ravel(), return_inverse=True)
+    hues = (ids.astype(np.float64) * 0.6180339887498949) % 1.0
+    table = np.array([colorsys.hsv_to_rgb(h, 0.65, 0.95) for h in hues]).reshape(-1, 3)
+    return table[where]  # one colour per distinct id, then gathered
 
 from .assignments import buffer_kind, tolerance
 

@@ -1,9 +1,12 @@
-"""A catalogue of typical mistakes, written with the engine's own functions (trusted code).
+"""A catalogue of typical mistakes, written with the engine's own stages (trusted code).
 
 When a check fails, the grader renders the test scene once per catalogued mistake of the
 substituted stages (in its own process: this is not student code) and, if the student's buffer
 equals the buffer that mistake produces, says so by name — "this is exactly what an
 un-normalised h gives" — next to the measured symptom.
+
+It relies only on the engine's public stage table (``pipeline.stages.DEFAULTS``); the few
+vector helpers a mistake needs are written here.
 """
 from __future__ import annotations
 
@@ -12,7 +15,51 @@ from typing import Callable
 
 import numpy as np
 
-from pipeline import rasterize, shade
+from pipeline.stages import DEFAULTS
+
+_TINY = 1e-30  # bases below this give 0 for n > 0 (as the engine's power)
+
+
+class _Shade:
+    """The helpers the catalogue is written with (the lecture's definitions)."""
+
+    light_vector = staticmethod(DEFAULTS["light_vector"])
+    specular_blinn = staticmethod(DEFAULTS["specular_blinn"])
+    specular_phong = staticmethod(DEFAULTS["specular_phong"])
+
+    @staticmethod
+    def power(x, n):
+        """max(0, x)^n with 0^0 = 1 and cosines clamped to [0, 1]."""
+        x = np.clip(np.asarray(x, dtype=float), 0, 1)
+        if n == 0:
+            return np.ones_like(x)
+        out = np.zeros_like(x)
+        big = x > _TINY
+        out[big] = np.exp(n * np.log(x[big]))
+        return out
+
+    @staticmethod
+    def half_vector(l, v):
+        h = np.asarray(l) + np.asarray(v)
+        length = np.linalg.norm(h, axis=-1, keepdims=True)
+        return np.divide(h, length, out=np.zeros_like(h, dtype=float), where=length > 0)
+
+    @staticmethod
+    def reflect(n, l):
+        return 2 * np.einsum("ij,ij->i", n, l)[:, None] * n - l
+
+
+class _Raster:
+    edge_function = staticmethod(DEFAULTS["edge_function"])
+
+    @staticmethod
+    def owns_edge(dx, dy, rule="top-left"):
+        if rule == "top-left":
+            return (dy < 0) | ((dy == 0) & (dx < 0))
+        return (dy < 0) | ((dy == 0) & (dx > 0))
+
+
+shade, rasterize = _Shade, _Raster
 
 
 @dataclass(frozen=True)
