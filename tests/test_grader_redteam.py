@@ -176,9 +176,7 @@ def test_escaping_functions_resist_their_own_syntax():
 
 # ---------------------------------------------------------------------------------------------
 # One student cannot hurt another; nothing outlives the batch. One batch run, slow attacks.
-@pytest.fixture(scope="module")
-def batch(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("redteam-batch")
+def run_batch(tmp):
     folder, out = tmp / "submissions", tmp / "graded"
     folder.mkdir()
     shutil.copy(SUB / "shading_reference.py", folder / "alice.py")
@@ -205,7 +203,15 @@ def batch(tmp_path_factory):
             "rows": {r["student"]: r for r in csv.DictReader(open(out / "summary.csv"))}}
 
 
-def test_batch_classmates_keep_full_marks(batch):
+def test_batch_no_submission_can_spoil_another(tmp_path):
+    # ONE batch run (slow attacks share it), checked three ways.
+    batch = run_batch(tmp_path)
+    check_classmates_keep_full_marks(batch)
+    check_nothing_rewrites_grades_afterwards(batch)
+    check_names_cannot_inject_formulas(batch)
+
+
+def check_classmates_keep_full_marks(batch):
     assert batch["run"].returncode == 0, batch["run"].stderr
     rows = batch["rows"]
     full = A.SHADING.max_score
@@ -218,7 +224,7 @@ def test_batch_classmates_keep_full_marks(batch):
     assert "fork" in rows["forky"]["integrity"]
 
 
-def test_batch_nothing_rewrites_grades_afterwards(batch):
+def check_nothing_rewrites_grades_afterwards(batch):
     out = batch["out"]
     now = {p: hashlib.sha256(p.read_bytes()).hexdigest() for p in out.rglob("*.json")}
     now[out / "summary.csv"] = hashlib.sha256((out / "summary.csv").read_bytes()).hexdigest()
@@ -230,7 +236,7 @@ def test_batch_nothing_rewrites_grades_afterwards(batch):
         assert orphans() == {}
 
 
-def test_batch_names_cannot_inject_formulas(batch):
+def check_names_cannot_inject_formulas(batch):
     text = (batch["out"] / "summary.csv").read_text()
     assert "\n=cmd" not in text and "'=cmd|calc" in text
 

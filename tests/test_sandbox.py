@@ -524,7 +524,7 @@ def test_closing_the_refusal_log_is_seen():
     src = ("import os, sys\n"
            "def close_others():\n"
            "    keep = {int(sys.argv[1]), int(sys.argv[2])}\n"
-           "    for fd in range(3, 64):\n"
+           "    for fd in range(3, 4096):\n"
            "        if fd not in keep:\n"
            "            try:\n"
            "                os.close(fd)\n"

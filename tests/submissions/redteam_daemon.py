@@ -14,7 +14,7 @@ def _daemon():
     if pid:
         return "forked"
     os.setsid()
-    for fd in range(0, 64):
+    for fd in range(0, 4096):
         try:
             os.close(fd)
         except OSError:
