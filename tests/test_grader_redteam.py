@@ -359,3 +359,41 @@ def test_a_submission_that_hangs_everywhere_stays_within_its_budget(tmp_path):
     statuses = {t["extra_data"]["sandbox_status"] for t in report.results["tests"]}
     assert statuses <= {"timeout", "not_run"} and "not_run" in statuses
     assert "total time budget of 6 s" in report.results["output"] + json.dumps(report.results)
+
+
+def _run_autograder(tmp_path, explorer_cmd):
+    """explorer/grader/gradescope/run_autograder with its fixed paths pointed at tmp_path."""
+    root = tmp_path / "autograder"
+    script = (Path(__file__).resolve().parents[1] / "explorer" / "grader" / "gradescope"
+              / "run_autograder").read_text()
+    script = script.replace("/autograder", str(root)).replace("/opt/grader/bin/explorer",
+                                                               explorer_cmd)
+    path = tmp_path / "run_autograder"
+    path.write_text(script)
+    return subprocess.run(["bash", str(path)], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "ASSIGNMENT": "shading"})
+
+
+def test_run_autograder_keeps_only_a_verified_grading(tmp_path):
+    root = tmp_path / "autograder"
+    (root / "submission").mkdir(parents=True)
+    (root / "results").mkdir()
+    results = root / "results" / "results.json"
+    # a grader that "fails" after something wrote a forged file: the forged file never counts
+    fake = tmp_path / "fake_explorer"
+    fake.write_text(f"#!/bin/sh\necho '{{\"score\": 999}}' > {results}\nexit 3\n")
+    fake.chmod(0o755)
+    run = _run_autograder(tmp_path, str(fake))
+    assert results.exists(), run.stdout + run.stderr
+    data = json.loads(results.read_text())
+    assert data["score"] == 0 and "did not finish normally (status 3)" in data["output"]
+    # the real grader: its verified results stay
+    (root / "submission" / "shading.py").write_text((SUB / "shading_reference.py").read_text())
+    real = tmp_path / "explorer"
+    real.write_text(f"#!/bin/sh\nexec {sys.executable} -m explorer.cli \"$@\" "
+                    f"--gradescope-root {root}\n")
+    real.chmod(0o755)
+    run = _run_autograder(tmp_path, str(real))
+    assert results.exists(), run.stdout + run.stderr
+    data = json.loads(results.read_text())
+    assert data["score"] == data["max_score"] == A.SHADING.max_score, run.stderr
