@@ -1,9 +1,12 @@
-"""A catalogue of typical mistakes, written with the engine's own functions (trusted code).
+"""A catalogue of typical mistakes, written with the engine's own stages (trusted code).
 
 When a check fails, the grader renders the test scene once per catalogued mistake of the
 substituted stages (in its own process: this is not student code) and, if the student's buffer
 equals the buffer that mistake produces, says so by name — "this is exactly what an
 un-normalised h gives" — next to the measured symptom.
+
+It relies only on the engine's public stage table (``pipeline.stages.DEFAULTS``); the few
+vector helpers a mistake needs are written here.
 """
 from __future__ import annotations
 
@@ -12,7 +15,51 @@ from typing import Callable
 
 import numpy as np
 
-from pipeline import rasterize, shade
+from pipeline.stages import DEFAULTS
+
+_TINY = 1e-30  # bases below this give 0 for n > 0 (as the engine's power)
+
+
+class _Shade:
+    """The helpers the catalogue is written with (the lecture's definitions)."""
+
+    light_vector = staticmethod(DEFAULTS["light_vector"])
+    specular_blinn = staticmethod(DEFAULTS["specular_blinn"])
+    specular_phong = staticmethod(DEFAULTS["specular_phong"])
+
+    @staticmethod
+    def power(x, n):
+        """max(0, x)^n with 0^0 = 1 and cosines clamped to [0, 1]."""
+        x = np.clip(np.asarray(x, dtype=float), 0, 1)
+        if n == 0:
+            return np.ones_like(x)
+        out = np.zeros_like(x)
+        big = x > _TINY
+        out[big] = np.exp(n * np.log(x[big]))
+        return out
+
+    @staticmethod
+    def half_vector(l, v):
+        h = np.asarray(l) + np.asarray(v)
+        length = np.linalg.norm(h, axis=-1, keepdims=True)
+        return np.divide(h, length, out=np.zeros_like(h, dtype=float), where=length > 0)
+
+    @staticmethod
+    def reflect(n, l):
+        return 2 * np.einsum("ij,ij->i", n, l)[:, None] * n - l
+
+
+class _Raster:
+    edge_function = staticmethod(DEFAULTS["edge_function"])
+
+    @staticmethod
+    def owns_edge(dx, dy, rule="top-left"):
+        if rule == "top-left":
+            return (dy < 0) | ((dy == 0) & (dx < 0))
+        return (dy < 0) | ((dy == 0) & (dx > 0))
+
+
+shade, rasterize = _Shade, _Raster
 
 
 @dataclass(frozen=True)
@@ -23,6 +70,12 @@ class Mistake:
     name: str
     overrides: dict
     explanation: str
+    #: {stage: wrapper(student_fn) -> fn, or the name of another of the student's stages to
+    #: use in its place} undoing the mistake on the student's OWN function.
+    #: Needed when the mistake's render is degenerate (nothing covered, a zero term), where
+    #: many different bugs give the same buffers: the diagnosis is claimed only if undoing it
+    #: on the student's function gives the expected result.
+    undo: dict | None = None
 
     @property
     def stages(self) -> set:
@@ -95,6 +148,22 @@ def _depth_greater(z_new, z_old):
     return z_new > z_old
 
 
+def _depth_not_strict(z_new, z_old):
+    return z_new <= z_old
+
+
+def _swapped_arguments(fn):
+    def test(z_new, z_old):
+        return fn(z_old, z_new)
+    return test
+
+
+def _negated(fn):
+    def edge(*args):
+        return -np.asarray(fn(*args))
+    return edge
+
+
 def _depth_always(z_new, z_old):
     return np.ones(np.shape(z_new), dtype=bool)
 
@@ -106,11 +175,13 @@ CATALOGUE: tuple[Mistake, ...] = (
     Mistake("Phong computed where Blinn-Phong is asked for",
             {"specular_blinn": shade.specular_phong},
             "`specular_blinn` computes `max(0, v·r)^n` (Phong). Blinn-Phong uses the half vector: "
-            "`max(0, n·h)^n` with `h = normalize(l + v)`. Are the two functions swapped?"),
+            "`max(0, n·h)^n` with `h = normalize(l + v)`. Are the two functions swapped?",
+            undo={"specular_blinn": "specular_phong"}),
     Mistake("Blinn-Phong computed where Phong is asked for",
             {"specular_phong": shade.specular_blinn},
             "`specular_phong` computes `max(0, n·h)^n` (Blinn-Phong). Phong reflects l: "
-            "`r = 2(n·l)n - l`, then `max(0, v·r)^n`. Are the two functions swapped?"),
+            "`r = 2(n·l)n - l`, then `max(0, v·r)^n`. Are the two functions swapped?",
+            undo={"specular_phong": "specular_blinn"}),
     Mistake("diffuse without max(0, n·l)", {"diffuse": _diffuse_unclamped},
             "Where the surface faces away from the light `n·l < 0` and your diffuse term goes "
             "negative (it darkens the ambient light). Lambert's law is `k_d I C max(0, n·l)`."),
@@ -140,7 +211,9 @@ CATALOGUE: tuple[Mistake, ...] = (
             "top-left rule: top edges are horizontal with `dx < 0`."),
     Mistake("edge function with the wrong sign", {"edge_function": _edge_flipped},
             "`E = (b.x - a.x)(p.y - a.y) - (b.y - a.y)(p.x - a.x)` is positive to the LEFT of "
-            "a -> b; with the opposite sign no pixel of a counter-clockwise triangle is inside."),
+            "a -> b; with the opposite sign no pixel of a counter-clockwise triangle is inside "
+            "(negating your edge function gives the right coverage).",
+            undo={"edge_function": _negated}),
     Mistake("no perspective correction", {"perspective_barycentrics": _no_perspective},
             "Screen-space barycentrics are not the 3-D ones under perspective. Divide by w: "
             "`q_k = lam_k / w_k` (i.e. `lam * inv_w`), then renormalise `q / sum(q)`."),
@@ -150,7 +223,12 @@ CATALOGUE: tuple[Mistake, ...] = (
     Mistake("depth test reversed (z_new > z_old)", {"depth_test": _depth_greater},
             "Window depth grows AWAY from the eye (0 = near plane) and the buffer starts at 1.0 "
             "(far). A fragment passes when it is NEARER: `z_new < z_old`. With `>` no fragment "
-            "ever beats the cleared buffer."),
+            "ever beats the cleared buffer (your test with its arguments swapped is right).",
+            undo={"depth_test": _swapped_arguments}),
+    Mistake("depth test not strict (z_new <= z_old)", {"depth_test": _depth_not_strict},
+            "Where two fragments have exactly the same depth (coplanar surfaces), `<=` lets the "
+            "LATER one overwrite the pixel; the assignment's test is strict, `z_new < z_old`, "
+            "so the first one drawn stays."),
     Mistake("depth test always passes", {"depth_test": _depth_always},
             "Every fragment overwrites the pixel, so the last one drawn wins, not the nearest: "
             "`z_new < z_old`."),
