@@ -1140,5 +1140,5 @@ def register(subparsers) -> None:
     p.add_argument("--specular", choices=("phong", "blinn"), default="phong",
                    help="specular model of engine and truth (phong = VTK's)")
     p.add_argument("--no-reference", action="store_true", help="skip PyVista")
-    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

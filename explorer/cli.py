@@ -1,26 +1,77 @@
 """``explorer``: the command line.
 
 Subcommands live next to what they drive; each module in PLUGINS exposes
-``register(subparsers)`` and sets ``func`` on its parser. ``render`` lives here.
+``register(subparsers)`` and sets ``func`` on its parser. ``render`` lives here, with the
+options every rendering command shares (``add_scene_options``, ``add_out_option``) and the
+checks that turn bad input into a one-line error before any work starts: the output folder
+must exist, ``--size`` must fit the engine's limit and the memory of this machine
+(``check_budget``), ``--tessellation`` must suit the scene (``TESSELLATION``). A new option for
+several commands goes into ``add_scene_options``; one for a single command next to its parser.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
 
-from pipeline import MODES, render
+from pipeline import MAX_IMAGE_SIDE, MODES, render
 
 #: Modules that add subcommands (compare/strip/grid, serve, homework/grade, bench).
 PLUGINS = ("explorer.pictures", "explorer.serve", "explorer.grader.cli", "explorer.bench")
 
+DESCRIPTION = ("The pipeline explorer's command line: render any buffer of the NumPy engine, "
+               "compare it with the PyVista reference, draw the lecture's pictures, serve the "
+               "lesson app, grade homework, run the benchmarks. 'explorer COMMAND --help' "
+               "lists a command's options.")
+
+#: What one output pixel costs, measured with ``/usr/bin/time -f "%e s %M KB"`` on the
+#: catalog sphere in phong mode (the costliest mode) on 2 cores, per pixel of one panel: peak
+#: resident memory (bytes) and wall time (seconds) of the whole command. A strip keeps its
+#: five frames; compare adds VTK's render and read-back; grid's figure is for its default 12
+#: panels (time grows with the panel count). See docs/deploy.md, "Image size".
+COST_PER_PIXEL = {          # command: (bytes, seconds)
+    "render": (127, 0.37e-6),
+    "strip": (425, 1.6e-6),
+    "compare": (360, 1.7e-6),
+    "grid": (235, 1.5e-6),
+}
+#: Fixed memory of the process (Python, NumPy, the scene), bytes.
+BASE_MEMORY = 150 * 2**20
+#: Renders expected to take longer than this (seconds) print progress on stderr.
+PROGRESS_AFTER = 3.0
+#: ... and then the elapsed time every this many seconds.
+PROGRESS_EVERY = 5.0
+
+#: Scenes with a tessellation parameter: (what it counts, smallest, largest). The largest keep
+#: a render of the default 512x512 under ~1 GB and ~10 s (sphere 512: ~2.1M triangles).
+TESSELLATION = {
+    "sphere": ("latitude bands (2x as many longitude segments)", 3, 512),
+    "torus": ("segments around the ring (half as many around the tube)", 3, 1024),
+    "icosphere": ("subdivisions of the icosahedron", 1, 7),
+}
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``explorer render: error: ... (see --help)``."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
 
 def parse_size(text: str) -> tuple[int, int]:
-    """'WxH' -> (W, H) pixels."""
+    """'WxH' -> (W, H) pixels, each side in 1..MAX_IMAGE_SIDE."""
     try:
         w, h = (int(p) for p in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"size must look like 640x480, got {text!r}") from None
+    if not (1 <= w <= MAX_IMAGE_SIDE and 1 <= h <= MAX_IMAGE_SIDE):
+        raise argparse.ArgumentTypeError(
+            f"size {w}x{h}: each side must be 1..{MAX_IMAGE_SIDE} pixels")
     return w, h
 
 
@@ -34,27 +85,153 @@ def parse_vec(text: str) -> tuple[float, float, float]:
     return v
 
 
-def add_scene_options(p: argparse.ArgumentParser, default_size="512x512") -> None:
-    """Options shared by every command that renders a catalog scene."""
-    p.add_argument("scene", help="catalog name (quad, cube, cube-60, sphere, icosphere, torus, "
-                                 "overlap, ant, airplane, nut) or a mesh file path")
-    p.add_argument("--size", type=parse_size, default=parse_size(default_size),
-                   help=f"image size WxH in pixels (default {default_size})")
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def size_help(default: str, command: str) -> str:
+    side = MAX_IMAGE_SIDE
+    need, seconds = estimate((side, side), command)
+    what = "each panel's size" if command in ("strip", "compare", "grid") else "image size"
+    return (f"{what} WxH in pixels (default {default}); each side at most {side}, which costs "
+            f"about {need / 1e9:.1f} GB of memory and {seconds:.0f} s for the sphere on 2 "
+            "cores (docs/deploy.md); refused up front when this machine lacks the memory")
+
+
+SCENE_HELP = ("catalog name (quad, cube, cube-60, sphere, icosphere, torus, overlap, ant, "
+              "airplane, nut) or a mesh file path")
+
+
+def add_scene_options(p: argparse.ArgumentParser, default_size="512x512",
+                      command: str = "render", default_scene: str | None = None) -> None:
+    """Options shared by every command that renders a catalog scene (``default_scene``: help
+    text of an optional SCENE's default; the command then fills it in)."""
+    if default_scene is None:
+        p.add_argument("scene", help=SCENE_HELP)
+    else:
+        p.add_argument("scene", nargs="?", default=None,
+                       help=f"{SCENE_HELP} (default: {default_scene})")
+    p.add_argument("--size", type=parse_size, default=parse_size(default_size), metavar="WxH",
+                   help=size_help(default_size, command))
     p.add_argument("--light", action="append", metavar="SPEC",
                    help="a light, repeatable: dir:dx,dy,dz[:r,g,b[:intensity]] (direction of "
                         "travel) or point:x,y,z[:r,g,b[:intensity]] (world space); "
                         "default: the scene's own")
-    p.add_argument("--eye", type=parse_vec, help="camera position x,y,z (world space); the "
-                                                 "camera looks at the origin")
-    p.add_argument("--fov", type=float, default=30.0, help="vertical field of view, degrees")
+    p.add_argument("--eye", type=parse_vec, metavar="X,Y,Z",
+                   help="camera position (world space); the camera looks at the origin")
+    p.add_argument("--fov", type=float, default=30.0, metavar="DEG",
+                   help="vertical field of view in degrees (default 30)")
     p.add_argument("--ortho", type=float, metavar="HEIGHT",
                    help="orthographic camera instead: height of the view in world units")
-    p.add_argument("--tessellation", type=int, help="sphere bands / torus segments / "
-                                                    "icosphere subdivisions")
-    p.add_argument("--ka", type=float), p.add_argument("--kd", type=float)
-    p.add_argument("--ks", type=float), p.add_argument("--n", type=float, dest="shininess")
+    p.add_argument("--tessellation", type=int, metavar="N",
+                   help="; ".join(f"{name}: {what}, {lo}..{hi}"
+                                  for name, (what, lo, hi) in TESSELLATION.items())
+                        + " (only these scenes have one)")
+    p.add_argument("--ka", type=float, metavar="K", help="ambient coefficient k_a of every mesh")
+    p.add_argument("--kd", type=float, metavar="K", help="diffuse coefficient k_d of every mesh")
+    p.add_argument("--ks", type=float, metavar="K",
+                   help="specular coefficient k_s of every mesh")
+    p.add_argument("--n", type=float, dest="shininess", metavar="N",
+                   help="shininess exponent n of every mesh")
     p.add_argument("--specular", choices=("blinn", "phong"), default="blinn",
-                   help="specular model: blinn (n·h) or phong (v·r)")
+                   help="specular model: blinn (n·h, default) or phong (v·r)")
+
+
+def add_out_option(p: argparse.ArgumentParser, default: str, what: str = "PNG") -> None:
+    p.add_argument("--out", default=default, metavar="FILE",
+                   help=f"output {what} path (default {default}); its folder must exist")
+
+
+def check_out(path) -> Path:
+    """The output file's folder exists and is writable, or a ValueError saying so."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise ValueError(f"--out {path} is a folder; give a file name")
+    if not folder.is_dir():
+        raise ValueError(f"cannot write {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"cannot write {path}: folder {folder} is not writable")
+    return path
+
+
+def available_memory() -> int | None:
+    """Bytes this process could still allocate (Linux MemAvailable), or None if unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def estimate(size, command: str = "render", panels: float = 1) -> tuple[float, float]:
+    """(bytes, seconds) that ``command`` needs at ``size`` (COST_PER_PIXEL; ``panels``: a time
+    factor, e.g. a grid's panel count / 12)."""
+    per_px, per_s = COST_PER_PIXEL[command]
+    pixels = size[0] * size[1]
+    return per_px * pixels + BASE_MEMORY, per_s * pixels * panels
+
+
+def check_budget(size, command: str = "render", panels: float = 1) -> tuple[float, float]:
+    """``estimate(...)``, or a ValueError if this machine has not the memory (instead of being
+    killed half-way, or a NumPy allocation traceback)."""
+    need, seconds = estimate(size, command, panels)
+    free = available_memory()
+    if free is not None and need > free:
+        raise ValueError(f"a {size[0]}x{size[1]} {command} needs about {need / 1e9:.1f} GB of "
+                         f"memory and this machine has {free / 1e9:.1f} GB available: choose a "
+                         "smaller --size")
+    return need, seconds
+
+
+@contextmanager
+def progress(size, command: str = "render", panels: int = 1, stream=None):
+    """Checks the memory budget; for a render expected to take longer than PROGRESS_AFTER
+    seconds, says so on stderr before it starts and prints the elapsed time every
+    PROGRESS_EVERY seconds (the engine reports its stages only once the frame is done)."""
+    stream = stream or sys.stderr
+    need, seconds = check_budget(size, command, panels)
+    if seconds < PROGRESS_AFTER:
+        yield
+        return
+    print(f"explorer: {command} {size[0]}x{size[1]}: about {seconds:.0f} s and "
+          f"{need / 1e9:.1f} GB on 2 cores ...", file=stream, flush=True)
+    t0, done = time.monotonic(), threading.Event()
+
+    def tick():
+        while not done.wait(PROGRESS_EVERY):
+            print(f"explorer: ... {time.monotonic() - t0:.0f} s", file=stream, flush=True)
+
+    ticker = threading.Thread(target=tick, daemon=True)
+    ticker.start()
+    try:
+        yield
+    finally:
+        done.set()
+        ticker.join()
+        print(f"explorer: {command} took {time.monotonic() - t0:.1f} s", file=stream,
+              flush=True)
+
+
+def check_tessellation(scene: str, tessellation: int | None) -> None:
+    if tessellation is None:
+        return
+    if scene not in TESSELLATION:
+        raise ValueError(f"--tessellation: scene {scene!r} has none (only "
+                         f"{', '.join(TESSELLATION)} have one)")
+    what, lo, hi = TESSELLATION[scene]
+    if not lo <= tessellation <= hi:
+        raise ValueError(f"--tessellation {tessellation}: the {scene}'s {what.split(' (')[0]} "
+                         f"must be {lo}..{hi}")
 
 
 def scene_from_args(args):
@@ -65,6 +242,7 @@ def scene_from_args(args):
 
     from .scenes import build_scene, parse_light
 
+    check_tessellation(args.scene, args.tessellation)
     lights = [parse_light(s) for s in args.light] if args.light else None
     scene, cam = build_scene(args.scene, lights=lights, tessellation=args.tessellation,
                              eye=args.eye)
@@ -85,9 +263,11 @@ def scene_from_args(args):
 def cmd_render(args) -> int:
     from .visualize import buffer_image, save_png
 
+    check_out(args.out)
     scene, cam = scene_from_args(args)
-    frame = render(scene, cam, mode=args.mode, size=args.size, specular=args.specular,
-                   cull_backfaces=args.cull, tie_rule=args.tie_rule, unlit=args.unlit)
+    with progress(args.size, "render"):
+        frame = render(scene, cam, mode=args.mode, size=args.size, specular=args.specular,
+                       cull_backfaces=args.cull, tie_rule=args.tie_rule, unlit=args.unlit)
     save_png(buffer_image(frame, args.buffer), args.out)
     print(f"wrote {args.out}: {args.scene}, mode {args.mode}, buffer {args.buffer}, "
           f"{args.size[0]}x{args.size[1]}")
@@ -99,17 +279,23 @@ def cmd_render(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="explorer", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("render", help="render a scene to a PNG (any buffer)")
+    parser = Parser(prog="explorer", description=DESCRIPTION)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                help="one of:")
+    p = sub.add_parser("render", help="render a scene to a PNG (any buffer)",
+                       description="Render a scene with the engine and write one buffer as a "
+                                   "PNG.")
     add_scene_options(p)
-    p.add_argument("--mode", choices=MODES, default="phong")
-    p.add_argument("--buffer", default="color",
-                   help="color, depth, coverage, normal, position, bary, face, mesh, front, "
-                        "ambient, diffuse, specular, diffuse[i], specular[i], invalid")
-    p.add_argument("--out", default="render.png", help="output PNG path")
+    p.add_argument("--mode", choices=MODES, default="phong",
+                   help="pipeline mode (default phong)")
+    p.add_argument("--buffer", default="color", metavar="NAME",
+                   help="buffer to write: color (default), depth, coverage, normal, position, "
+                        "bary, face, mesh, front, ambient, diffuse, specular, diffuse[i], "
+                        "specular[i], invalid")
+    add_out_option(p, "render.png")
     p.add_argument("--cull", action="store_true", help="cull back faces")
-    p.add_argument("--tie-rule", choices=("top-left", "bottom-left"), default=None)
+    p.add_argument("--tie-rule", choices=("top-left", "bottom-left"), default=None,
+                   help="which triangle owns a pixel centre on a shared edge (default top-left)")
     p.add_argument("--unlit", choices=("material", "face"), default="material",
                    help="colour of minimal/zbuffer: material colour or one colour per face")
     p.add_argument("--timings", action="store_true", help="print the stage records")
@@ -125,16 +311,42 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue
         module.register(sub)
+    _describe(parser)
     return parser
+
+
+def _describe(parser: argparse.ArgumentParser) -> None:
+    """A subcommand registered without a description gets its help line as one, so that
+    ``explorer COMMAND --help`` always says what COMMAND does."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            helps = {a.dest: a.help for a in action._choices_actions}
+            for name, sub in action.choices.items():
+                if not sub.description and helps.get(name):
+                    line = helps[name]
+                    sub.description = line[0].upper() + line[1:] + "."
+                _describe(sub)
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    prog = f"explorer {args.command}"
     try:
         return int(args.func(args) or 0)
     except ValueError as exc:  # bad input: a clear message, not a traceback
-        print(f"explorer: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print(f"{prog}: error: out of memory: choose a smaller --size or --tessellation",
+              file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file that cannot be read or written
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"{prog}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -347,7 +347,7 @@ def _caption(c: Comparison) -> str:
             ("depth", d.compared > 0 and not (d.max_abs <= DEPTH_MAX
                                               and d.median_abs <= DEPTH_MEDIAN))) if bad]
         text = ("The engine follows VTK's conventions here, so what should remain is rounding: "
-                "issue 3's bounds are colour ≤ 1 level, coverage mismatches ≤ 0.01 %, depth max "
+                "the agreement bounds (docs/reference.md) are colour ≤ 1 level, coverage mismatches ≤ 0.01 %, depth max "
                 "≤ 1e-4 and median ≤ 1e-6.")
         if broken:
             text += (f" This frame is outside the {' and '.join(broken)} bound: see "
@@ -581,10 +581,14 @@ def _scene(args):
 
 
 def cmd_compare(args) -> int:
+    from .cli import check_out, progress
+
+    check_out(args.out)
     scene, cam = _scene(args)
     specular = None if args.conventions == "vtk" else args.specular
-    img = compare_picture(scene, cam, args.mode, args.size, args.conventions, specular,
-                          args.amplify, args.scale, cull_backfaces=args.cull)
+    with progress(args.size, "compare"):
+        img = compare_picture(scene, cam, args.mode, args.size, args.conventions, specular,
+                              args.amplify, args.scale, cull_backfaces=args.cull)
     save_picture(img, args.out)
     c = img.info["comparison"]
     print(f"wrote {args.out} ({img.width}x{img.height}): {args.scene}, mode {args.mode}, "
@@ -594,10 +598,24 @@ def cmd_compare(args) -> int:
     return 0
 
 
+#: ``explorer strip`` without a scene: a coarse torus. It is not convex, so the minimal
+#: pipeline's draw order shows the far side through the near one, and its 256 triangles are
+#: coarse enough that Gouraud misses the highlight Phong draws.
+STRIP_SCENE, STRIP_TESSELLATION = "torus", 16
+
+
 def cmd_strip(args) -> int:
+    from .cli import check_out, progress
+
+    check_out(args.out)
+    if args.scene is None:
+        args.scene = STRIP_SCENE
+        if args.tessellation is None:
+            args.tessellation = STRIP_TESSELLATION
     scene, cam = _scene(args)
-    img = strip_picture(scene, cam, args.size, args.conventions, args.specular, args.unlit,
-                        args.scale)
+    with progress(args.size, "strip"):
+        img = strip_picture(scene, cam, args.size, args.conventions, args.specular, args.unlit,
+                            args.scale)
     save_picture(img, args.out)
     print(f"wrote {args.out} ({img.width}x{img.height}): {args.scene}, "
           f"{' | '.join(STRIP_MODES)}")
@@ -605,11 +623,15 @@ def cmd_strip(args) -> int:
 
 
 def cmd_grid(args) -> int:
+    from .cli import check_out, progress
+
+    check_out(args.out)
     scene, cam = _scene(args)
     ks = _values(args.ks_values) if args.ks_values else DEFAULT_KS
     n = _values(args.n_values) if args.n_values else DEFAULT_N
-    img = grid_picture(scene, cam, args.size, ks, n, args.mode, args.conventions, args.specular,
-                       args.scale)
+    with progress(args.size, "grid", panels=len(ks) * len(n) / 12):
+        img = grid_picture(scene, cam, args.size, ks, n, args.mode, args.conventions,
+                           args.specular, args.scale)
     save_picture(img, args.out)
     print(f"wrote {args.out} ({img.width}x{img.height}): {args.scene}, rows k_s "
           f"{', '.join(f'{k:g}' for k in ks)}, columns n {', '.join(f'{e:g}' for e in n)}")
@@ -621,6 +643,10 @@ def cmd_agreement(args) -> int:
     import sys
 
     from . import agreement as ag
+    from .cli import check_out
+
+    if args.out:
+        check_out(args.out)
 
     def pick(given, allowed, what, default=None):
         if not given:
@@ -654,54 +680,76 @@ def cmd_agreement(args) -> int:
 
 def register(subparsers) -> None:
     """Add ``compare``, ``strip``, ``grid`` and ``agreement`` to the ``explorer`` CLI."""
-    from .cli import add_scene_options, parse_size
+    from .cli import add_out_option, add_scene_options, parse_size, positive_int
+
+    scale_help = "enlarge every panel by this whole factor (default 1: the engine's pixels)"
 
     p = subparsers.add_parser("compare", help="engine | PyVista reference | difference heatmap, "
-                                              "with metrics, as one PNG")
-    add_scene_options(p, default_size="384x384")
-    p.add_argument("--mode", choices=MODES, default="phong")
+                                              "with metrics, as one PNG",
+                              description="Render a scene with the engine and with the PyVista "
+                                          "(VTK) reference; write engine | reference | "
+                                          "amplified difference, with the metrics, as one PNG.")
+    add_scene_options(p, default_size="384x384", command="compare")
+    p.add_argument("--mode", choices=MODES, default="phong", help="pipeline mode (default phong)")
     p.add_argument("--conventions", choices=("vtk", "textbook"), default="vtk",
                    help="the engine's conventions: vtk (like-for-like; the engine then uses VTK's "
                         "Phong r·v specular whatever --specular says) or textbook (differences "
                         "are real model differences)")
-    p.add_argument("--amplify", type=float, help="heatmap gain (default 32 vtk, 4 textbook)")
-    p.add_argument("--scale", type=int, default=1, help="enlarge panels by this integer factor")
+    p.add_argument("--amplify", type=float, metavar="GAIN",
+                   help="heatmap gain (default 32 with vtk conventions, 4 with textbook)")
+    p.add_argument("--scale", type=positive_int, default=1, metavar="K", help=scale_help)
     p.add_argument("--cull", action="store_true", help="cull back faces on both sides")
-    p.add_argument("--out", default="compare.png", help="output PNG path")
+    add_out_option(p, "compare.png")
     p.set_defaults(func=cmd_compare)
 
     p = subparsers.add_parser("strip", help="minimal | z-buffer | flat | Gouraud | Phong as one "
-                                            "PNG")
-    add_scene_options(p, default_size="320x320")
-    p.add_argument("--conventions", choices=("textbook", "vtk"), default="textbook")
+                                            "PNG",
+                              description="The lecture's progression minimal | z-buffer | flat "
+                                          "| Gouraud | Phong of one scene, from the engine, as "
+                                          "one PNG.")
+    add_scene_options(p, default_size="320x320", command="strip",
+                      default_scene=f"{STRIP_SCENE} with tessellation {STRIP_TESSELLATION}, "
+                                    "coarse enough that every step shows")
+    p.add_argument("--conventions", choices=("textbook", "vtk"), default="textbook",
+                   help="the engine's conventions (default textbook)")
     p.add_argument("--unlit", choices=("face", "material"), default="face",
                    help="colour of the unlit minimal and z-buffer panels (default: one per face)")
-    p.add_argument("--scale", type=int, default=1)
-    p.add_argument("--out", default="strip.png")
+    p.add_argument("--scale", type=positive_int, default=1, metavar="K", help=scale_help)
+    add_out_option(p, "strip.png")
     p.set_defaults(func=cmd_strip)
 
     # --ks and --n are lists here: they replace the single values of the shared options.
     p = subparsers.add_parser("grid", help="material matrix: rows k_s, columns n",
-                              conflict_handler="resolve")
-    add_scene_options(p, default_size="200x200")
+                              conflict_handler="resolve",
+                              description="A material matrix from the engine: one row per k_s, "
+                                          "one column per shininess n, as one PNG.")
+    add_scene_options(p, default_size="200x200", command="grid")
     p.add_argument("--ks", nargs="+", dest="ks_values", metavar="KS",
                    help="row values of k_s, e.g. --ks 0.1 0.4 0.8 (default) or --ks 0.1,0.4")
     p.add_argument("--n", nargs="+", dest="n_values", metavar="N",
                    help="column values of n, e.g. --n 4 16 64 256 (default)")
-    p.add_argument("--mode", choices=("phong", "gouraud", "flat"), default="phong")
-    p.add_argument("--conventions", choices=("textbook", "vtk"), default="textbook")
-    p.add_argument("--scale", type=int, default=1)
-    p.add_argument("--out", default="grid.png")
+    p.add_argument("--mode", choices=("phong", "gouraud", "flat"), default="phong",
+                   help="shading mode (default phong)")
+    p.add_argument("--conventions", choices=("textbook", "vtk"), default="textbook",
+                   help="the engine's conventions (default textbook)")
+    p.add_argument("--scale", type=positive_int, default=1, metavar="K", help=scale_help)
+    add_out_option(p, "grid.png")
     p.set_defaults(func=cmd_grid, ks=None, shininess=None)
 
     p = subparsers.add_parser("agreement", help="engine (vtk conventions) vs reference over the "
-                                                "catalog: coverage, colour, depth, timings")
-    p.add_argument("--size", type=parse_size, default=parse_size("256x256"))
+                                                "catalog: coverage, colour, depth, timings",
+                              description="Engine (vtk conventions) against the PyVista "
+                                          "reference over the catalog: coverage, colour and "
+                                          "depth errors and timings, one row per case.")
+    p.add_argument("--size", type=parse_size, default=parse_size("256x256"), metavar="WxH",
+                   help="image size of every case (default 256x256)")
     p.add_argument("--scenes", nargs="+", help="default: sphere cube cube-60 torus overlap ant "
                                                "airplane nut")
     p.add_argument("--cameras", nargs="+", help="default: default oblique ortho near-clip")
     p.add_argument("--lights", nargs="+", help="default: directional point mixed")
     p.add_argument("--modes", nargs="+", help="default: phong flat gouraud")
-    p.add_argument("--repeats", type=int, default=3, help="timed runs per case (median)")
-    p.add_argument("--out", help="also write the Markdown table to this file")
+    p.add_argument("--repeats", type=positive_int, default=3,
+                   help="timed runs per case (median; default 3)")
+    p.add_argument("--out", metavar="FILE",
+                   help="also write the Markdown table to this file (its folder must exist)")
     p.set_defaults(func=cmd_agreement)

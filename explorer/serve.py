@@ -10,7 +10,9 @@ file is not there (a non-editable install), serves ``explorer.app.create_app`` w
 """
 from __future__ import annotations
 
+import errno
 import os
+import socket
 import sys
 from pathlib import Path
 
@@ -33,6 +35,34 @@ def command(port: int, address: str, num_procs: int = 1, show: bool = False) -> 
     return cmd
 
 
+def check_port(address: str, port: int) -> None:
+    """A ValueError if another program listens on ``port`` at ``address`` (checked before
+    anything is printed, so a busy port gives one clear line instead of an address to open)."""
+    if not 0 <= port <= 65535:
+        raise ValueError(f"--port {port}: must be 0..65535")
+    try:
+        infos = socket.getaddrinfo(address or None, port, type=socket.SOCK_STREAM,
+                                   flags=socket.AI_PASSIVE)
+    except socket.gaierror as exc:
+        raise ValueError(f"--address {address}: {exc.strerror}") from None
+    for family, kind, proto, _, sockaddr in infos:
+        with socket.socket(family, kind, proto) as s:
+            # SO_REUSEADDR like Tornado: a port left in TIME_WAIT is free, a listening one not.
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind(sockaddr)
+            except OSError as exc:
+                if exc.errno == errno.EADDRINUSE:
+                    raise ValueError(f"port {port} is already in use on {address} (another "
+                                     f"server?): stop it or choose another --port") from None
+                if exc.errno == errno.EACCES:
+                    raise ValueError(f"port {port} needs more privileges: choose a port "
+                                     "above 1023") from None
+                if exc.errno in (errno.EADDRNOTAVAIL, errno.EAFNOSUPPORT):
+                    continue  # e.g. ::1 on a machine without IPv6
+                raise
+
+
 def cmd_serve(args) -> int:
     from explorer.app.lessons import LessonError, lesson_names, safe_name
 
@@ -45,6 +75,9 @@ def cmd_serve(args) -> int:
         if args.lesson not in lesson_names():
             raise ValueError(f"no lesson {args.lesson!r}; lessons: {', '.join(lesson_names())}")
         env["EXPLORER_LESSON"] = args.lesson
+    if args.num_procs < 0:
+        raise ValueError(f"--num-procs {args.num_procs}: must be 0 (one per core) or more")
+    check_port(args.address, args.port)
     host = "localhost" if args.address in ("0.0.0.0", "::", "127.0.0.1") else args.address
     print(f"Lesson app: open http://{host}:{args.port}/app  (Ctrl+C stops it)", flush=True)
     if APP_FILE.is_file():
@@ -66,12 +99,16 @@ def cmd_serve(args) -> int:
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("serve", help="serve the lesson app in the browser (offline)")
+    p = subparsers.add_parser("serve", help="serve the lesson app in the browser (offline)",
+                              description="Serve the lesson app (Panel): open the address it "
+                                          "prints. Every file comes from this machine. For a "
+                                          "class, see docs/deploy.md.")
     p.add_argument("--port", type=int, default=5006, help="port (default 5006)")
     p.add_argument("--address", default="localhost",
                    help="address to listen on (default localhost; 0.0.0.0 for every interface)")
     p.add_argument("--lesson", help="lesson to open by default (file name in lessons/, no .md)")
     p.add_argument("--num-procs", type=int, default=1,
-                   help="server processes (Panel's --num-procs; 0 = one per core)")
+                   help="server processes (Panel's --num-procs, default 1; 0 = one per core): "
+                        "sessions are shared out among them, each renders on its own core")
     p.add_argument("--show", action="store_true", help="open a browser")
     p.set_defaults(func=cmd_serve)

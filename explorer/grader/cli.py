@@ -36,8 +36,9 @@ def cmd_init(args) -> int:
     print("Self-check against the visible tests (hidden ones are graded after the due date):")
     print(f"    explorer grade {path} --assignment {a.name} --visible-only "
           f"--out {target / 'results.json'}")
-    print(f"then read {target / 'results.md'} and the pictures in {target / 'artifacts'}/ "
-          f"({len(visible)} visible tests, {sum(t.max_score for t in visible):g} points).")
+    print(f"then read {target / 'results.md'} ({len(visible)} visible tests, "
+          f"{sum(t.max_score for t in visible):g} points); a test whose picture differs from "
+          f"the expected one also leaves images in {target / 'artifacts'}/.")
     return 0
 
 
@@ -66,8 +67,9 @@ def cmd_grade(args) -> int:
             _write_json(out, failed_results(
                 args.assignment, f"No submission found at `{source}`: upload `"
                 f"{args.assignment}.py` (or exactly one .py file)."))
-            print(f"no submission found at {source}; wrote {out}", file=sys.stderr)
-            return 0
+            print(f"explorer grade: error: no submission found at {source} (wrote {out})",
+                  file=sys.stderr)
+            return 0 if args.gradescope else 1  # Gradescope reads results.json, not the code
         report = grade(sub, args.assignment, limits=_limits(args),
                        visible_only=args.visible_only,
                        only=args.only.split(",") if args.only else None)
@@ -100,7 +102,8 @@ def cmd_batch(args) -> int:
 def _common(p):
     from .assignments import ASSIGNMENTS
 
-    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS))
+    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS),
+                   help="the assignment graded")
     p.add_argument("--visible-only", action="store_true",
                    help="run only the visible tests (a student's self-check)")
     p.add_argument("--test-seconds", type=float, default=10.0,
@@ -113,11 +116,12 @@ def _common(p):
 
 def register(subparsers) -> None:
     hw = subparsers.add_parser("homework", help="homework assignments (starter files)")
-    hsub = hw.add_subparsers(dest="homework_command", required=True)
+    hsub = hw.add_subparsers(dest="homework_command", required=True, help="one of:")
     p = hsub.add_parser("init", help="write an assignment's starter file into DIR")
-    p.add_argument("dir")
+    p.add_argument("dir", help="folder for the starter file (created if missing)")
     from .assignments import ASSIGNMENTS
-    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS))
+    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS),
+                   help="the assignment whose starter file to write")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
     p.set_defaults(func=cmd_init)
 
