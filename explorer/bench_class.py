@@ -1,0 +1,617 @@
+"""A class at once: K sessions against one ``explorer serve``, each pressing k_s every 400 ms.
+
+    python -m explorer.bench_class --sessions 6 --seconds 30            # light clients
+    python -m explorer.bench_class --sessions 6 --browser               # + one real Chromium
+    python -m explorer.bench_class --sessions 6 --num-procs 2 --repeats 3 --out report.md
+
+Starts the server as a user does (``explorer serve --address 127.0.0.1 --port P
+[--num-procs N]``, a separate process) unless ``--url`` names a running one, then drives it:
+
+- **Light clients** (``LightSession``): each is one Bokeh session opened over the websocket
+  the browser uses, speaking Bokeh's protocol (ACK, PULL-DOC-REQ, PATCH-DOC; JSON frames), so a
+  session costs the server exactly what a browser's does, but almost nothing on the client side
+  (on 2 cores, K real browsers would take the CPU the server needs). A "key press" is the
+  PATCH-DOCs a browser sends for one ArrowRight on the slider: ``value`` and ``value_throttled``
+  of the k_s slider's model, in two messages, as Chromium sends them (``--browser`` records
+  the frames the page sends for one press). The session then waits for the image's new ``src``.
+- **One real browser** (``--browser``): Debian's Chromium through Playwright, pressing
+  ArrowRight/ArrowLeft on the same slider at the same pace; the page measures ``keydown`` to the
+  animation frame after the new image's ``load``. Run beside the light clients, it shows whether
+  their figure is what a student sees.
+
+What is found in the served page (from the app's own CSS classes): the k_s slider
+(``pe-ks``), the final image (``pe-final``: a ReactiveHTML whose data model has ``src``) and the
+status line (``pe-status``: its ``data-params`` JSON carries the ``ks`` the image was rendered
+with, which tells which press an image answers).
+
+Per press: latency = send (or keydown) to the arrival of the first image rendered with that
+press's value or a later press's value of the same session (a later value means Panel merged
+queued changes: "coalesced", which a user does not see as a loss). A press is **lost** if no
+image with its value or a later one ever arrives (within ``TIMEOUT``): the page would be stuck
+on a stale picture. Memory per session: the server's resident memory (all its processes) after
+the run minus before the sessions opened, divided by K. CPU: the server's user+system seconds
+over the run's wall time.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import datetime
+import html
+import json
+import os
+import platform
+import re
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+LESSON = "05-phong-shading"
+PERIOD = 0.4          # seconds between two presses of one session
+TIMEOUT = 5.0         # a press not answered (by its value or a later one) within this is lost
+STEP = 0.01           # one ArrowRight on the k_s slider (its step)
+LOW, HIGH = 0.30, 0.70  # the pressed values go up and down between these
+CHROMIUM = "/usr/bin/chromium"
+LAUNCH_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+               "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def pressed_value(i: int, start: float) -> float:
+    """The slider's value after press i (0-based) of a session starting at ``start``: a
+    triangle wave of STEP steps between LOW and HIGH, so consecutive values always differ."""
+    span = round((HIGH - LOW) / STEP)
+    k = round((start - LOW) / STEP) + i + 1
+    k %= 2 * span
+    return round(LOW + STEP * (k if k <= span else 2 * span - k), 4)
+
+
+# -- the server ------------------------------------------------------------------------------
+def _children(pid: int) -> list[int]:
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as f:
+            return [int(c) for c in f.read().split()]
+    except OSError:
+        return []
+
+
+def process_tree(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += _children(p)
+    return out
+
+
+def rss_bytes(pids) -> int:
+    """Resident memory of these processes (Linux /proc), bytes."""
+    total = 0
+    for p in pids:
+        try:
+            with open(f"/proc/{p}/status") as f:
+                for line in f:
+                    if line.startswith("VmRSS:"):
+                        total += int(line.split()[1]) * 1024
+        except OSError:
+            pass
+    return total
+
+
+def cpu_seconds(pids) -> float:
+    """User + system CPU seconds these processes used so far."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for p in pids:
+        try:
+            with open(f"/proc/{p}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
+
+
+class Server:
+    """``explorer serve`` in a child process (its own process group), ready when /app answers
+    (that first request also imports and warms up the app, as a first visitor would)."""
+
+    def __init__(self, num_procs: int = 1, port: int | None = None):
+        self.port = port or free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.num_procs = num_procs
+        self.proc = None
+
+    def __enter__(self) -> "Server":
+        root = Path(__file__).resolve().parents[1]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH")) if p)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "explorer.cli", "serve", "--address", "127.0.0.1",
+             "--port", str(self.port), "--num-procs", str(self.num_procs)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        deadline = time.time() + 90
+        while time.time() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError("the server exited: " + self.proc.stdout.read().decode(
+                    errors="replace")[-2000:])
+            try:
+                # one request per server process: each imports the app on its first session
+                for _ in range(max(1, self.num_procs)):
+                    with urllib.request.urlopen(f"{self.url}/app?lesson={LESSON}",
+                                                timeout=30) as r:
+                        r.read()
+                return self
+            except OSError:
+                time.sleep(0.3)
+        self.__exit__()
+        raise RuntimeError("the server did not answer at /app within 90 s")
+
+    @property
+    def pids(self) -> list[int]:
+        return process_tree(self.proc.pid)
+
+    def __exit__(self, *exc):
+        if self.proc and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+
+
+# -- a light client: one Bokeh session over the websocket ------------------------------------
+class ProtocolError(RuntimeError):
+    pass
+
+
+@dataclass
+class SessionLog:
+    presses: list = field(default_factory=list)   # (t_send, value)
+    images: list = field(default_factory=list)    # (t_arrive, ks, render_ms)
+    errors: list = field(default_factory=list)
+
+
+def _find_models(doc) -> dict:
+    """{"slider", "image_data", "status"}: model ids in a PULL-DOC-REPLY's document."""
+    ids = {}
+
+    def walk(o):
+        if isinstance(o, dict):
+            if o.get("type") == "object":
+                attrs = o.get("attributes", {})
+                classes = attrs.get("css_classes") or []
+                if "pe-ks" in classes and "start" in attrs:
+                    ids["slider"] = o["id"]
+                if "pe-final" in classes and isinstance(attrs.get("data"), dict):
+                    ids["image_data"] = attrs["data"]["id"]
+                if "pe-status" in classes:
+                    ids["status"] = o["id"]
+                    ids["status_text"] = attrs.get("text", "")
+                if "pe-ks" in classes and "value" in attrs:
+                    ids["ks"] = attrs["value"]
+            for v in o.values():
+                walk(v)
+        elif isinstance(o, list):
+            for v in o:
+                walk(v)
+
+    walk(doc)
+    missing = {"slider", "image_data", "status"} - set(ids)
+    if missing:
+        raise ProtocolError(f"the served page has no {', '.join(sorted(missing))} (looked for "
+                            "the CSS classes pe-ks, pe-final, pe-status)")
+    return ids
+
+
+_PARAMS = re.compile(r"data-params='([^']*)'")
+_RENDER_MS = re.compile(r"render ([0-9.]+) ms")
+
+
+def status_params(text: str) -> tuple[dict, float | None]:
+    """(params, render ms) from the status line's HTML (as the server sends it: escaped)."""
+    text = html.unescape(text)
+    m = _PARAMS.search(text)
+    if not m:
+        raise ProtocolError("the status line has no data-params")
+    ms = _RENDER_MS.search(text)
+    return json.loads(html.unescape(m.group(1))), (float(ms.group(1)) if ms else None)
+
+
+class LightSession:
+    """One session of the app, driven over Bokeh's websocket protocol (no browser)."""
+
+    def __init__(self, url: str, lesson: str = LESSON):
+        self.ws_url = url.replace("http://", "ws://").rstrip("/") + f"/app/ws?lesson={lesson}"
+        self.log = SessionLog()
+        self.ws = None
+
+    async def _recv(self):
+        frames = []
+        header = json.loads(await self._frame())
+        frames.append(header)
+        await self._frame()                       # metadata
+        content = json.loads(await self._frame())
+        for _ in range(header.get("num_buffers", 0)):
+            await self._frame()                   # buffer header
+            await self._frame()                   # buffer payload
+        return header["msgtype"], content
+
+    async def _frame(self):
+        msg = await self.ws.read_message()
+        if msg is None:
+            raise ProtocolError("the server closed the websocket")
+        return msg
+
+    async def _send(self, msgtype: str, content: dict) -> None:
+        header = {"msgid": uuid.uuid4().hex, "msgtype": msgtype}
+        await self.ws.write_message(json.dumps(header))
+        await self.ws.write_message("{}")
+        await self.ws.write_message(json.dumps(content))
+
+    async def open(self) -> None:
+        from bokeh.util.token import generate_jwt_token, generate_session_id
+        from tornado.httpclient import HTTPRequest
+        from tornado.websocket import websocket_connect
+
+        token = generate_jwt_token(generate_session_id())
+        self.ws = await websocket_connect(HTTPRequest(self.ws_url), subprotocols=["bokeh", token],
+                                          max_message_size=2**28)
+        kind, _ = await self._recv()
+        if kind != "ACK":
+            raise ProtocolError(f"expected ACK, got {kind}")
+        await self._send("PULL-DOC-REQ", {})
+        while True:
+            kind, content = await self._recv()
+            if kind == "PULL-DOC-REPLY":
+                break
+        self.ids = _find_models(content["doc"])
+        params, _ = status_params(self.ids["status_text"])
+        self.start_value = float(params["ks"])
+
+    async def press(self, value: float) -> None:
+        """What one ArrowRight/ArrowLeft on the slider sends (as Chromium does: two PATCH-DOC
+        messages, ``value`` then ``value_throttled``)."""
+        sid = self.ids["slider"]
+        self.log.presses.append((time.perf_counter(), value))
+        for attr in ("value", "value_throttled"):
+            await self._send("PATCH-DOC", {"events": [
+                {"kind": "ModelChanged", "model": {"id": sid}, "attr": attr, "new": value}]})
+
+    async def listen(self) -> None:
+        """Record every new image: its arrival time and (from the status line sent with it)
+        the k_s it was rendered with."""
+        last_src = None
+        while True:
+            try:
+                kind, content = await self._recv()
+            except (ProtocolError, asyncio.CancelledError):
+                return
+            if kind == "ERROR":
+                self.log.errors.append(content.get("text", "error"))
+                continue
+            if kind != "PATCH-DOC":
+                continue
+            for ev in content.get("events", []):
+                model = (ev.get("model") or {}).get("id")
+                if model == self.ids["image_data"] and ev.get("attr") == "src":
+                    last_src = time.perf_counter()
+                elif model == self.ids["status"] and ev.get("attr") == "text":
+                    params, ms = status_params(ev["new"])
+                    t = last_src if last_src is not None else time.perf_counter()
+                    self.log.images.append((t, float(params["ks"]), ms))
+                    last_src = None
+
+    async def close(self) -> None:
+        if self.ws is not None:
+            self.ws.close()
+
+
+async def _drive(session: LightSession, t_start: float, seconds: float, period: float):
+    listener = asyncio.ensure_future(session.listen())
+    i = 0
+    while True:
+        t = t_start + i * period
+        if t - t_start >= seconds:
+            break
+        await asyncio.sleep(max(0.0, t - time.perf_counter()))
+        await session.press(pressed_value(i, session.start_value))
+        i += 1
+    # let the last press be answered (then every earlier one is answered or coalesced)
+    deadline = time.perf_counter() + TIMEOUT
+    last_t, last_v = session.log.presses[-1] if session.log.presses else (0.0, None)
+    while time.perf_counter() < deadline and not any(
+            t >= last_t and round(ks, 4) == round(last_v, 4) for t, ks, _ in session.log.images):
+        await asyncio.sleep(0.02)
+    listener.cancel()
+    await session.close()
+
+
+async def run_light(url: str, sessions: int, seconds: float, period: float = PERIOD,
+                    lesson: str = LESSON, on_open=None) -> list[SessionLog]:
+    """Open ``sessions`` light sessions, then each presses every ``period`` s for ``seconds``
+    (starts staggered evenly over one period, like students who do not press in step)."""
+    clients = [LightSession(url, lesson) for _ in range(sessions)]
+    for c in clients:              # one after the other, as a class arrives
+        await c.open()
+    if on_open is not None:
+        on_open()
+    t0 = time.perf_counter() + 0.5
+    await asyncio.gather(*(_drive(c, t0 + k * period / max(sessions, 1), seconds, period)
+                           for k, c in enumerate(clients)))
+    return [c.log for c in clients]
+
+
+def analyse(log: SessionLog) -> dict:
+    """Latency of each press (ms) and the presses lost / coalesced (see the module doc)."""
+    lat, lost, coalesced = [], 0, 0
+    images = sorted(log.images)
+    for i, (t_send, _) in enumerate(log.presses):
+        later = {round(v, 4) for _, v in log.presses[i:i + 12]}
+        answer = next(((t, ks) for t, ks, _ in images
+                       if t >= t_send and round(ks, 4) in later), None)
+        if answer is None or answer[0] - t_send > TIMEOUT:
+            lost += 1
+            continue
+        if round(answer[1], 4) != round(log.presses[i][1], 4):
+            coalesced += 1
+        lat.append((answer[0] - t_send) * 1e3)
+    render_ms = [ms for _, _, ms in images if ms is not None]
+    return {"latency": lat, "lost": lost, "coalesced": coalesced, "presses": len(log.presses),
+            "render_ms": render_ms, "errors": list(log.errors)}
+
+
+# -- one real browser ----------------------------------------------------------------------
+_JS_ARM = """(img) => {
+  window.__pe = {times: [], pending: []};
+  document.addEventListener('keydown', () => { window.__pe.pending.push(performance.now()); },
+                            true);
+  img.addEventListener('load', () => {
+    requestAnimationFrame(() => {
+      const now = performance.now();
+      for (const t0 of window.__pe.pending) window.__pe.times.push(now - t0);
+      window.__pe.pending = [];
+    });
+  });
+}"""
+
+
+def browser_session(url: str, seconds: float, period: float = PERIOD, lesson: str = LESSON,
+                    ready: threading.Event | None = None, go: threading.Event | None = None):
+    """One Chromium session pressing ArrowRight/ArrowLeft on k_s every ``period`` s. Returns
+    {"latency": [ms...], "final_ok": bool, "sent": [frames the page sent for one press]}.
+    Latency: keydown to the frame after the next image load (a load answers every press
+    pending before it). final_ok: the status line's k_s equals the slider's after the run."""
+    from playwright.sync_api import sync_playwright
+
+    sent = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.route("**/*", lambda r: r.continue_() if r.request.url.startswith(
+                ("http://127.0.0.1", "data:", "blob:")) else r.abort())
+            page.on("websocket", lambda ws: ws.on(
+                "framesent", lambda payload: sent.append(payload)))
+            page.goto(f"{url}/app?lesson={lesson}")
+            img = page.locator(".pe-final img")
+            img.wait_for(timeout=60000)
+            deadline = time.time() + 60     # (the image sits in a shadow root: poll it)
+            while not img.evaluate("e => e.complete && e.naturalWidth > 0"):
+                if time.time() > deadline:
+                    raise RuntimeError("the page never showed its first image")
+                page.wait_for_timeout(50)
+            img.evaluate(_JS_ARM)
+            handle = page.locator(".pe-ks .noUi-handle")
+            handle.focus()
+            if ready is not None:
+                ready.set()
+            if go is not None:
+                go.wait(120)
+            n_sent = len(sent)
+            start = _status_ks(page)
+            value, t0, i = start, time.perf_counter(), 0
+            one_press = None
+            up = True
+            while time.perf_counter() - t0 < seconds:
+                wait = t0 + i * period - time.perf_counter()
+                if wait > 0:
+                    time.sleep(wait)
+                if up and value + STEP > HIGH + 1e-9 or not up and value - STEP < LOW - 1e-9:
+                    up = not up
+                handle.press("ArrowRight" if up else "ArrowLeft")
+                value = round(value + (STEP if up else -STEP), 4)
+                if one_press is None:
+                    time.sleep(0.05)
+                    one_press = [s for s in sent[n_sent:] if "ModelChanged" in str(s)]
+                i += 1
+            page.wait_for_timeout(TIMEOUT * 1000 / 2)
+            times = page.evaluate("window.__pe.times")
+            final = _status_ks(page)
+        finally:
+            browser.close()
+    return {"latency": times, "final_ok": abs(final - value) < 1e-6, "presses": i,
+            "sent": one_press or []}
+
+
+def _status_ks(page) -> float:
+    raw = page.locator(".pe-status-line").get_attribute("data-params")
+    return float(json.loads(raw)["ks"])
+
+
+# -- a run, and the report ---------------------------------------------------------------------
+def pct(values, q):
+    if not values:
+        return float("nan")
+    s = sorted(values)
+    return s[min(len(s) - 1, max(0, int(round(q / 100 * (len(s) - 1)))))]
+
+
+def one_run(sessions: int, seconds: float, num_procs: int = 1, url: str | None = None,
+            browser: bool = False, lesson: str = LESSON) -> dict:
+    """One run: a fresh server (unless ``url``), ``sessions`` light sessions (one of them a real
+    browser with ``browser``); returns the figures."""
+    from contextlib import nullcontext
+
+    server = Server(num_procs) if url is None else None
+    with (server or nullcontext()):
+        base = url or server.url
+        pids = server.pids if server else []
+        before = rss_bytes(pids)
+        result = {}
+        ready, go = threading.Event(), threading.Event()
+        thread = None
+        if browser:
+            def run_browser():
+                try:
+                    result["browser"] = browser_session(base, seconds, lesson=lesson,
+                                                        ready=ready, go=go)
+                except Exception as exc:  # report, do not hang the light clients
+                    result["browser_error"] = f"{type(exc).__name__}: {exc}"
+                    ready.set()
+
+            thread = threading.Thread(target=run_browser, daemon=True)
+            thread.start()
+            ready.wait(120)
+        light = sessions - (1 if browser else 0)
+        cpu0, wall0 = cpu_seconds(pids), time.perf_counter()
+        opened = {}
+
+        def on_open():
+            opened["rss"] = rss_bytes(pids)
+            go.set()
+
+        logs = asyncio.run(run_light(base, light, seconds, lesson=lesson, on_open=on_open)) \
+            if light else []
+        if not light:
+            go.set()
+        if thread is not None:
+            thread.join(seconds + 120)
+        wall = time.perf_counter() - wall0
+        cpu = cpu_seconds(pids) - cpu0
+        after = rss_bytes(pids)
+        pids_n = len(pids)
+    per = [analyse(log) for log in logs]
+    lat = [x for a in per for x in a["latency"]]
+    out = {
+        "sessions": sessions, "light": light, "seconds": seconds, "num_procs": num_procs,
+        "processes": pids_n,
+        "presses": sum(a["presses"] for a in per), "lost": sum(a["lost"] for a in per),
+        "coalesced": sum(a["coalesced"] for a in per), "errors": [e for a in per
+                                                                   for e in a["errors"]],
+        "p50": pct(lat, 50), "p95": pct(lat, 95), "max": max(lat) if lat else float("nan"),
+        "render_ms": statistics.median([m for a in per for m in a["render_ms"]] or [0]),
+        "rss_before": before, "rss_after": after, "rss_opened": opened.get("rss", after),
+        "mem_per_session": (after - before) / sessions if pids and sessions else float("nan"),
+        "server_cpu": cpu / wall if pids else float("nan"),
+        "load": os.getloadavg()[0],
+    }
+    if "browser" in result:
+        b = result["browser"]
+        out["browser"] = {"p50": pct(b["latency"], 50), "p95": pct(b["latency"], 95),
+                          "n": len(b["latency"]), "presses": b["presses"],
+                          "final_ok": b["final_ok"], "sent": b["sent"][:4]}
+    if "browser_error" in result:
+        out["browser_error"] = result["browser_error"]
+    return out
+
+
+def _fmt(runs: list[dict], key: str, scale=1.0, digits=0) -> str:
+    vals = [r[key] * scale for r in runs]
+    med = statistics.median(vals)
+    return f"{med:.{digits}f}" + (f" ({', '.join(f'{v:.{digits}f}' for v in vals)})"
+                                  if len(vals) > 1 else "")
+
+
+def report(groups: list[tuple[str, list[dict]]], command: str) -> str:
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    lines = [f"Command: `{command}`", "",
+             f"- date: {now}; machine: {os.cpu_count()} cores, {platform.machine()}, Python "
+             f"{platform.python_version()}; 1-min load average before/after each run in the "
+             "table (the machine is shared)",
+             f"- lesson `{LESSON}`, its default image size; each session presses k_s every "
+             f"{PERIOD * 1000:.0f} ms (starts staggered over one period)",
+             "- medians over the runs, each run's value in brackets", "",
+             "| sessions | server processes | presses | lost | coalesced | p50 ms | p95 ms | "
+             "engine render ms | server CPU (cores) | MB per session | load |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for label, runs in groups:
+        lines.append(
+            f"| {label} | {runs[0]['num_procs'] or 'one per core'} | "
+            f"{_fmt(runs, 'presses')} | {_fmt(runs, 'lost')} | {_fmt(runs, 'coalesced')} | "
+            f"{_fmt(runs, 'p50')} | {_fmt(runs, 'p95')} | {_fmt(runs, 'render_ms', 1, 1)} | "
+            f"{_fmt(runs, 'server_cpu', 1, 2)} | {_fmt(runs, 'mem_per_session', 1e-6)} | "
+            f"{_fmt(runs, 'load', 1, 2)} |")
+    browsers = [(label, r["browser"]) for label, runs in groups for r in runs if "browser" in r]
+    if browsers:
+        lines += ["", "Real browser (Chromium) in the same runs, keydown to image shown:", "",
+                  "| run | browser p50 ms | browser p95 ms | light p50 ms | light p95 ms | "
+                  "presses | final state right |", "|---|---|---|---|---|---|---|"]
+        for label, runs in groups:
+            for r in runs:
+                if "browser" in r:
+                    b = r["browser"]
+                    lines.append(f"| {label} | {b['p50']:.0f} | {b['p95']:.0f} | "
+                                 f"{r['p50']:.0f} | {r['p95']:.0f} | {b['presses']} | "
+                                 f"{'yes' if b['final_ok'] else 'NO'} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m explorer.bench_class",
+                                 description="K sessions against one lesson-app server, each "
+                                             "pressing k_s every 400 ms: key-press-to-image "
+                                             "latency, lost updates, server memory per session.")
+    ap.add_argument("--sessions", type=int, nargs="+", default=[1, 6],
+                    help="session counts to run, e.g. --sessions 1 6 (default)")
+    ap.add_argument("--seconds", type=float, default=20.0,
+                    help="how long each session presses (default 20)")
+    ap.add_argument("--repeats", type=int, default=1, help="runs per session count (median)")
+    ap.add_argument("--num-procs", type=int, default=1,
+                    help="server processes (explorer serve --num-procs; default 1)")
+    ap.add_argument("--browser", action="store_true",
+                    help="make one of the sessions a real Chromium (Playwright)")
+    ap.add_argument("--url", help="drive a running server instead of starting one "
+                                  "(memory and CPU are then not measured)")
+    ap.add_argument("--out", help="also write the Markdown report to this file")
+    args = ap.parse_args(argv)
+    if min(args.sessions) < 1 or args.seconds <= 0 or args.repeats < 1:
+        ap.error("--sessions, --seconds and --repeats must be positive")
+    groups = []
+    for k in args.sessions:
+        runs = []
+        for _ in range(args.repeats):
+            load0 = os.getloadavg()[0]
+            r = one_run(k, args.seconds, args.num_procs, args.url, args.browser)
+            r["load"] = (load0 + r["load"]) / 2
+            runs.append(r)
+            print(json.dumps({key: v for key, v in r.items() if key != "errors"}, default=str),
+                  flush=True)
+            if r["errors"]:
+                print(f"server errors: {r['errors'][:3]}", file=sys.stderr)
+        groups.append((str(k), runs))
+    command = "python -m explorer.bench_class " + " ".join(argv if argv is not None
+                                                            else sys.argv[1:])
+    text = report(groups, command)
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text, encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
