@@ -271,6 +271,9 @@ class LightSession:
         token = generate_jwt_token(generate_session_id())
         self.ws = await websocket_connect(HTTPRequest(self.ws_url), subprotocols=["bokeh", token],
                                           max_message_size=2**28)
+        # Like a browser (Chromium sets TCP_NODELAY on its sockets): without it, each press's
+        # three small frames wait for the server's delayed ACK (Nagle), +20-40 ms per press.
+        self.ws.protocol.set_nodelay(True)
         kind, _ = await self._recv()
         if kind != "ACK":
             raise ProtocolError(f"expected ACK, got {kind}")
@@ -587,6 +590,9 @@ def main(argv=None) -> int:
                     help="make one of the sessions a real Chromium (Playwright)")
     ap.add_argument("--url", help="drive a running server instead of starting one "
                                   "(memory and CPU are then not measured)")
+    ap.add_argument("--wait-load", type=float, metavar="LOAD",
+                    help="before each run, wait (up to 2 min) until the 1-min load average is "
+                         "below LOAD (a shared machine: measure when it is quiet)")
     ap.add_argument("--out", help="also write the Markdown report to this file")
     args = ap.parse_args(argv)
     if min(args.sessions) < 1 or args.seconds <= 0 or args.repeats < 1:
@@ -595,6 +601,10 @@ def main(argv=None) -> int:
     for k in args.sessions:
         runs = []
         for _ in range(args.repeats):
+            if args.wait_load is not None:
+                deadline = time.time() + 120
+                while os.getloadavg()[0] >= args.wait_load and time.time() < deadline:
+                    time.sleep(5)
             load0 = os.getloadavg()[0]
             r = one_run(k, args.seconds, args.num_procs, args.url, args.browser)
             r["load"] = (load0 + r["load"]) / 2
