@@ -5,8 +5,9 @@
     explorer serve --port 8000 --address 0.0.0.0 --lesson 06-lambert-cosine-law
 
 Runs ``panel serve app.py`` (the project's thin ``app.py``) in this process's Python, replacing
-this process (so signals reach the server); if that
-file is not there (a non-editable install), serves ``explorer.app.create_app`` with ``pn.serve``.
+this process (so signals reach the server); with ``--num-procs`` other than 1, as a child process
+group that signals are passed on to (``supervise``). If app.py is not there (a non-editable
+install), serves ``explorer.app.create_app`` with ``pn.serve``.
 """
 from __future__ import annotations
 
@@ -63,6 +64,30 @@ def check_port(address: str, port: int) -> None:
                 raise
 
 
+def supervise(cmd: list[str], env: dict) -> int:
+    """Run a multi-process server (``--num-procs``) in a process group of its own and pass
+    SIGTERM, SIGINT and SIGHUP on to the whole group. (Tornado's forking parent, once replaced
+    by exec, would die alone on a SIGTERM and leave its server processes holding the port.)"""
+    import signal
+    import subprocess
+
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True)
+
+    def forward(signum, frame):
+        try:
+            os.killpg(proc.pid, signum)
+        except ProcessLookupError:
+            pass
+
+    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+        signal.signal(sig, forward)
+    while True:
+        try:
+            return proc.wait()
+        except KeyboardInterrupt:  # (a second Ctrl+C while the group shuts down)
+            forward(signal.SIGINT, None)
+
+
 def cmd_serve(args) -> int:
     from explorer.app.lessons import LessonError, lesson_names, safe_name
 
@@ -81,20 +106,22 @@ def cmd_serve(args) -> int:
     host = "localhost" if args.address in ("0.0.0.0", "::", "127.0.0.1") else args.address
     print(f"Lesson app: open http://{host}:{args.port}/app  (Ctrl+C stops it)", flush=True)
     if APP_FILE.is_file():
-        # Become the server (exec, not a child process): a SIGTERM or Ctrl+C sent to
-        # ``explorer serve`` then stops the server itself, instead of leaving it orphaned and
-        # holding the port.
         cmd = command(args.port, args.address, args.num_procs, args.show)
         sys.stdout.flush()
         sys.stderr.flush()
-        os.execve(cmd[0], cmd, env)
+        if args.num_procs == 1:
+            # Become the server (exec, not a child process): a SIGTERM or Ctrl+C sent to
+            # ``explorer serve`` then stops the server itself, instead of leaving it orphaned
+            # and holding the port.
+            os.execve(cmd[0], cmd, env)
+        return supervise(cmd, env)
     import panel as pn
 
     from explorer.app import create_app
 
     os.environ.update(env)
     pn.serve({"app": create_app}, port=args.port, address=args.address, show=args.show,
-             websocket_origin=[f"{host}:{args.port}", f"{args.address}:{args.port}"])
+             num_procs=args.num_procs, websocket_origin=[f"{host}:{args.port}", f"{args.address}:{args.port}"])
     return 0
 
 

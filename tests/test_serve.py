@@ -1,7 +1,9 @@
-"""``explorer serve`` as a user runs it: it answers at /app, and stopping it stops the server.
+"""``explorer serve`` as a user runs it: it answers at /app, and stopping it stops the server,
+with one server process or several (``--num-procs``).
 
 (The server used to run as a child of ``explorer serve``; a SIGTERM to ``explorer serve`` then
-left the child running and holding the port.)"""
+left the child running and holding the port. With ``--num-procs 2``, Tornado's forking parent
+died alone and left its two server processes serving.)"""
 import os
 import signal
 import socket
@@ -24,13 +26,36 @@ def _listening(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
-@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
-def test_serve_answers_and_sigterm_stops_the_server():
+def _tree(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        try:
+            with open(f"/proc/{p}/task/{p}/children") as f:
+                todo += [int(c) for c in f.read().split()]
+        except OSError:
+            pass
+    return out
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="POSIX signals, /proc")
+@pytest.mark.parametrize("num_procs", [1, 2])
+def test_serve_answers_and_sigterm_stops_the_server(num_procs):
     port = _free_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     # The console script's entry point, in this interpreter.
     main = "import sys; from explorer.cli import main; sys.exit(main())"
-    proc = subprocess.Popen([sys.executable, "-c", main, "serve", "--port", str(port)],
+    proc = subprocess.Popen([sys.executable, "-c", main, "serve", "--port", str(port),
+                             "--num-procs", str(num_procs)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
     try:
         deadline, status = time.time() + 60, None
@@ -42,12 +67,19 @@ def test_serve_answers_and_sigterm_stops_the_server():
             except OSError:
                 time.sleep(0.5)
         assert status == 200, "the app did not answer at /app within 60 s"
+        tree = _tree(proc.pid)
+        assert len(tree) >= 1 + num_procs           # (--num-procs 2: a parent and two servers)
         proc.send_signal(signal.SIGTERM)            # what a process manager sends
         proc.wait(timeout=20)
         deadline = time.time() + 10
         while _listening(port) and time.time() < deadline:
             time.sleep(0.2)
         assert not _listening(port), "a server still holds the port after SIGTERM"
+        # (the engine's worker process and multiprocessing's tracker follow within seconds)
+        deadline = time.time() + 15
+        while [p for p in tree if _running(p)] and time.time() < deadline:
+            time.sleep(0.2)
+        assert not [p for p in tree if _running(p)], "server processes left after SIGTERM"
     finally:
         if proc.poll() is None:
             proc.kill()
