@@ -505,8 +505,10 @@ def one_run(sessions: int, seconds: float, num_procs: int = 1, url: str | None =
         if thread is not None:
             thread.join(seconds + 120)
         wall = time.perf_counter() - wall0
-        cpu = cpu_seconds(pids) - cpu0
-        after = rss_bytes(pids)
+        # processes the server started meanwhile (the engine's worker) count from their start
+        end_pids = server.pids if server else []
+        cpu = cpu_seconds(end_pids) - cpu0
+        after = rss_bytes(end_pids)
         pids_n = len(pids)
     per = [analyse(log) for log in logs]
     lat = [x for a in per for x in a["latency"]]

@@ -133,8 +133,9 @@ def register(subparsers) -> None:
     p.add_argument("--port", type=int, default=5006, help="port (default 5006)")
     p.add_argument("--address", default="localhost",
                    help="address to listen on (default localhost; 0.0.0.0 for every interface)")
-    p.add_argument("--lesson", help="lesson to open by default (file name in lessons/, no .md)")
-    p.add_argument("--num-procs", type=int, default=1,
+    p.add_argument("--lesson", metavar="NAME",
+                   help="lesson to open by default (file name in lessons/, no .md)")
+    p.add_argument("--num-procs", type=int, default=1, metavar="N",
                    help="server processes (Panel's --num-procs, default 1; 0 = one per core): "
                         "sessions are shared out among them, each renders on its own core")
     p.add_argument("--show", action="store_true", help="open a browser")
