@@ -456,6 +456,44 @@ def _status_ks(page) -> float:
     return float(json.loads(raw)["ks"])
 
 
+# -- where one press's server time goes ---------------------------------------------------------
+def profile_press(presses: int = 40, lesson: str = LESSON) -> dict:
+    """ms per press inside the server's handler of ``value`` (in this process, no network):
+    the whole handler, the engine's render, the PNG encode, and the rest (Panel's and param's
+    model updates, the status line). cProfile's cumulative times, per press."""
+    import cProfile
+    import pstats
+
+    from bokeh.document import Document
+
+    from explorer.app.views import LessonApp
+
+    app = LessonApp(lesson)
+    app.layout.server_doc(Document())
+    start = app.ks.value
+    for i in range(5):                                   # warm caches
+        app.ks.value = pressed_value(i, start)
+    prof, wall = cProfile.Profile(), []
+    for i in range(presses):
+        t0 = time.perf_counter()
+        prof.enable()
+        app.ks.value = pressed_value(i + 5, start)
+        prof.disable()
+        wall.append((time.perf_counter() - t0) * 1e3)
+    stats = pstats.Stats(prof).stats
+
+    def cum(name, file_part):
+        return sum(v[3] for (f, _, n), v in stats.items() if n == name and file_part in f) \
+            * 1e3 / presses
+
+    out = {"handler (profiled)": statistics.median(wall),
+           "engine render": cum("render", "pipeline"),
+           "PNG encode (+ base64)": cum("data_url", "widgets")}
+    out["the rest (Panel, status)"] = (out["handler (profiled)"] - out["engine render"]
+                                       - out["PNG encode (+ base64)"])
+    return out
+
+
 # -- a run, and the report ---------------------------------------------------------------------
 def pct(values, q):
     if not values:
@@ -595,8 +633,17 @@ def main(argv=None) -> int:
     ap.add_argument("--wait-load", type=float, metavar="LOAD",
                     help="before each run, wait (up to 2 min) until the 1-min load average is "
                          "below LOAD (a shared machine: measure when it is quiet)")
+    ap.add_argument("--profile", action="store_true",
+                    help="only profile one press's handler in this process (no server)")
     ap.add_argument("--out", help="also write the Markdown report to this file")
     args = ap.parse_args(argv)
+    if args.profile:
+        prof = profile_press()
+        print(f"one k_s press, lesson {LESSON}, handler of 'value' (ms per press, median of 40; "
+              f"load {os.getloadavg()[0]:.2f}):")
+        for k, v in prof.items():
+            print(f"  {k:<24} {v:6.1f}")
+        return 0
     if min(args.sessions) < 1 or args.seconds <= 0 or args.repeats < 1:
         ap.error("--sessions, --seconds and --repeats must be positive")
     groups = []
