@@ -27,8 +27,9 @@ with, which tells which press an image answers).
 Per press: latency = send (or keydown) to the arrival of the first image rendered with that
 press's value or a later press's value of the same session (a later value means Panel merged
 queued changes: "coalesced", which a user does not see as a loss). A press is **lost** if no
-image with its value or a later one ever arrives (within ``TIMEOUT``): the page would be stuck
-on a stale picture. Memory per session: the server's resident memory (all its processes) after
+image with its value or a later one arrives within ``TIMEOUT`` (5 s): the page shows a stale
+picture. "Ended stale": sessions whose last image is not the last value pressed, ``TIMEOUT``
+after the last press. Memory per session: the server's resident memory (all its processes) after
 the run minus before the sessions opened, divided by K. CPU: the server's user+system seconds
 over the run's wall time.
 """
@@ -374,8 +375,10 @@ def analyse(log: SessionLog) -> dict:
             coalesced += 1
         lat.append((answer[0] - t_send) * 1e3)
     render_ms = [ms for _, _, ms in images if ms is not None]
+    final_ok = bool(images and log.presses
+                    and round(images[-1][1], 4) == round(log.presses[-1][1], 4))
     return {"latency": lat, "lost": lost, "coalesced": coalesced, "presses": len(log.presses),
-            "render_ms": render_ms, "errors": list(log.errors)}
+            "render_ms": render_ms, "errors": list(log.errors), "final_ok": final_ok}
 
 
 # -- one real browser ----------------------------------------------------------------------
@@ -554,7 +557,8 @@ def one_run(sessions: int, seconds: float, num_procs: int = 1, url: str | None =
         "sessions": sessions, "light": light, "seconds": seconds, "num_procs": num_procs,
         "processes": pids_n,
         "presses": sum(a["presses"] for a in per), "lost": sum(a["lost"] for a in per),
-        "coalesced": sum(a["coalesced"] for a in per), "errors": [e for a in per
+        "coalesced": sum(a["coalesced"] for a in per),
+        "final_wrong": sum(not a["final_ok"] for a in per), "errors": [e for a in per
                                                                    for e in a["errors"]],
         "p50": pct(lat, 50), "p95": pct(lat, 95), "max": max(lat) if lat else float("nan"),
         "render_ms": statistics.median([m for a in per for m in a["render_ms"]] or [0]),
@@ -589,13 +593,14 @@ def report(groups: list[tuple[str, list[dict]]], command: str) -> str:
              f"- lesson `{LESSON}`, its default image size; each session presses k_s every "
              f"{PERIOD * 1000:.0f} ms (starts staggered over one period)",
              "- medians over the runs, each run's value in brackets", "",
-             "| sessions | server processes | presses | lost | coalesced | p50 ms | p95 ms | "
-             "engine render ms | server CPU (cores) | MB per session | load |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| sessions | server processes | presses | lost | coalesced | ended stale | p50 ms | "
+             "p95 ms | engine render ms | server CPU (cores) | MB per session | load |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for label, runs in groups:
         lines.append(
             f"| {label} | {runs[0]['num_procs'] or 'one per core'} | "
             f"{_fmt(runs, 'presses')} | {_fmt(runs, 'lost')} | {_fmt(runs, 'coalesced')} | "
+            f"{_fmt(runs, 'final_wrong')} | "
             f"{_fmt(runs, 'p50')} | {_fmt(runs, 'p95')} | {_fmt(runs, 'render_ms', 1, 1)} | "
             f"{_fmt(runs, 'server_cpu', 1, 2)} | {_fmt(runs, 'mem_per_session', 1e-6)} | "
             f"{_fmt(runs, 'load', 1, 2)} |")

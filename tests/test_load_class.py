@@ -29,6 +29,10 @@ def test_analyse_counts_latency_coalesced_and_lost_presses():
     assert a["presses"] == 4 and a["coalesced"] == 1
     assert [round(x) for x in a["latency"]] == [50, 500, 100]
     assert a["lost"] == 1                                   # 0.54 never shown: stuck picture
+    assert not a["final_ok"]
+    log.images.append((1.5, 0.54, 2.0))                     # ... until it comes, 300 ms late
+    a = B.analyse(log)
+    assert a["lost"] == 0 and a["final_ok"] and round(a["latency"][-1]) == 300
 
 
 def _check(logs, presses_each):
