@@ -15,8 +15,9 @@ Starts the server as a user does (``explorer serve --address 127.0.0.1 --port P
   of the k_s slider's model, in two messages, as Chromium sends them (``--browser`` records
   the frames the page sends for one press). The session then waits for the image's new ``src``.
 - **One real browser** (``--browser``): Debian's Chromium through Playwright, pressing
-  ArrowRight/ArrowLeft on the same slider at the same pace; the page measures ``keydown`` to the
-  animation frame after the new image's ``load``. Run beside the light clients, it shows whether
+  ArrowRight/ArrowLeft on the same slider at the same pace; the page records each ``keydown``
+  and, for each image, the animation frame after its ``load`` and the k_s of the status line
+  sent with it; presses are matched with images as for the light clients. Run beside the light clients, it shows whether
   their figure is what a student sees.
 
 What is found in the served page (from the app's own CSS classes): the k_s slider
@@ -383,14 +384,26 @@ def analyse(log: SessionLog) -> dict:
 
 # -- one real browser ----------------------------------------------------------------------
 _JS_ARM = """(img) => {
-  window.__pe = {times: [], pending: []};
-  document.addEventListener('keydown', () => { window.__pe.pending.push(performance.now()); },
+  // keydown times, and for every image shown (the frame after its load) the k_s it was
+  // rendered with, from the status line (in a shadow root; sent with the image)
+  const deep = (root) => {
+    if (root.querySelector('.pe-status-line')) return root;
+    for (const n of root.querySelectorAll('*')) {
+      if (n.shadowRoot) { const f = deep(n.shadowRoot); if (f) return f; }
+    }
+    return null;
+  };
+  window.__pe = {keys: [], images: [], root: null};
+  document.addEventListener('keydown', () => { window.__pe.keys.push(performance.now()); },
                             true);
   img.addEventListener('load', () => {
     requestAnimationFrame(() => {
       const now = performance.now();
-      for (const t0 of window.__pe.pending) window.__pe.times.push(now - t0);
-      window.__pe.pending = [];
+      let el = window.__pe.root && window.__pe.root.querySelector('.pe-status-line');
+      if (!el) { window.__pe.root = deep(document); el = window.__pe.root &&
+                 window.__pe.root.querySelector('.pe-status-line'); }
+      const ks = el ? JSON.parse(el.dataset.params).ks : null;
+      window.__pe.images.push([now, ks]);
     });
   });
 }"""
@@ -399,9 +412,10 @@ _JS_ARM = """(img) => {
 def browser_session(url: str, seconds: float, period: float = PERIOD, lesson: str = LESSON,
                     ready: threading.Event | None = None, go: threading.Event | None = None):
     """One Chromium session pressing ArrowRight/ArrowLeft on k_s every ``period`` s. Returns
-    {"latency": [ms...], "final_ok": bool, "sent": [frames the page sent for one press]}.
-    Latency: keydown to the frame after the next image load (a load answers every press
-    pending before it). final_ok: the status line's k_s equals the slider's after the run."""
+    {"log": SessionLog (page clock, seconds), "presses", "sent": the frames the page sent for
+    one press}. Each keydown is matched like a light client's press (``analyse``): with the
+    first image shown, at the animation frame after its ``load``, whose status line carries the
+    press's value or a later one."""
     from playwright.sync_api import sync_playwright
 
     sent = []
@@ -429,10 +443,8 @@ def browser_session(url: str, seconds: float, period: float = PERIOD, lesson: st
             if go is not None:
                 go.wait(120)
             n_sent = len(sent)
-            start = _status_ks(page)
-            value, t0, i = start, time.perf_counter(), 0
-            one_press = None
-            up = True
+            value = _status_ks(page)
+            values, t0, i, up, one_press = [], time.perf_counter(), 0, True, None
             while time.perf_counter() - t0 < seconds:
                 wait = t0 + i * period - time.perf_counter()
                 if wait > 0:
@@ -441,17 +453,23 @@ def browser_session(url: str, seconds: float, period: float = PERIOD, lesson: st
                     up = not up
                 handle.press("ArrowRight" if up else "ArrowLeft")
                 value = round(value + (STEP if up else -STEP), 4)
+                values.append(value)
                 if one_press is None:
                     time.sleep(0.05)
                     one_press = [s for s in sent[n_sent:] if "ModelChanged" in str(s)]
                 i += 1
-            page.wait_for_timeout(TIMEOUT * 1000 / 2)
-            times = page.evaluate("window.__pe.times")
-            final = _status_ks(page)
+            deadline = time.time() + TIMEOUT     # until the last value is shown
+            while time.time() < deadline and abs(_status_ks(page) - value) > 1e-6:
+                page.wait_for_timeout(50)
+            page.wait_for_timeout(300)
+            got = page.evaluate("window.__pe")
         finally:
             browser.close()
-    return {"latency": times, "final_ok": abs(final - value) < 1e-6, "presses": i,
-            "sent": one_press or []}
+    keys = got["keys"][:len(values)]
+    log = SessionLog(presses=[(t / 1e3, v) for t, v in zip(keys, values)],
+                     images=[(t / 1e3, float(ks), None) for t, ks in got["images"]
+                             if ks is not None])
+    return {"log": log, "presses": i, "sent": one_press or []}
 
 
 def _status_ks(page) -> float:
@@ -569,9 +587,10 @@ def one_run(sessions: int, seconds: float, num_procs: int = 1, url: str | None =
     }
     if "browser" in result:
         b = result["browser"]
-        out["browser"] = {"p50": pct(b["latency"], 50), "p95": pct(b["latency"], 95),
-                          "n": len(b["latency"]), "presses": b["presses"],
-                          "final_ok": b["final_ok"], "sent": b["sent"][:4]}
+        a = analyse(b["log"])
+        out["browser"] = {"p50": pct(a["latency"], 50), "p95": pct(a["latency"], 95),
+                          "n": len(a["latency"]), "presses": b["presses"], "lost": a["lost"],
+                          "final_ok": a["final_ok"], "sent": b["sent"][:4]}
     if "browser_error" in result:
         out["browser_error"] = result["browser_error"]
     return out
@@ -608,14 +627,15 @@ def report(groups: list[tuple[str, list[dict]]], command: str) -> str:
     if browsers:
         lines += ["", "Real browser (Chromium) in the same runs, keydown to image shown:", "",
                   "| run | browser p50 ms | browser p95 ms | light p50 ms | light p95 ms | "
-                  "presses | final state right |", "|---|---|---|---|---|---|---|"]
+                  "browser presses | lost | final state right |",
+                  "|---|---|---|---|---|---|---|---|"]
         for label, runs in groups:
             for r in runs:
                 if "browser" in r:
                     b = r["browser"]
                     lines.append(f"| {label} | {b['p50']:.0f} | {b['p95']:.0f} | "
                                  f"{r['p50']:.0f} | {r['p95']:.0f} | {b['presses']} | "
-                                 f"{'yes' if b['final_ok'] else 'NO'} |")
+                                 f"{b['lost']} | {'yes' if b['final_ok'] else 'NO'} |")
     return "\n".join(lines) + "\n"
 
 
