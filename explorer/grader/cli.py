@@ -36,8 +36,9 @@ def cmd_init(args) -> int:
     print("Self-check against the visible tests (hidden ones are graded after the due date):")
     print(f"    explorer grade {path} --assignment {a.name} --visible-only "
           f"--out {target / 'results.json'}")
-    print(f"then read {target / 'results.md'} and the pictures in {target / 'artifacts'}/ "
-          f"({len(visible)} visible tests, {sum(t.max_score for t in visible):g} points).")
+    print(f"then read {target / 'results.md'} ({len(visible)} visible tests, "
+          f"{sum(t.max_score for t in visible):g} points); a test whose picture differs from "
+          f"the expected one also leaves images in {target / 'artifacts'}/.")
     return 0
 
 
@@ -84,8 +85,11 @@ def cmd_grade(args) -> int:
                 args.assignment, f"No submission found at `{source.name}`: upload `"
                 f"{args.assignment}.py` (or exactly one .py file).")
             _write_json(out, results)
-            print(f"no submission found at {source}; wrote {out}", file=sys.stderr)
-            return 0 if _verified(out, results) else 1
+            print(f"explorer grade: error: no submission found at {source} (wrote {out})",
+                  file=sys.stderr)
+            if not _verified(out, results):
+                return 1
+            return 0 if args.gradescope else 1  # Gradescope reads results.json, not the code
         # grade() returns only when the submission's sandbox and all its processes are gone:
         # from here on nothing of the student's runs, and the files are written last.
         report = grade(sub, args.assignment, limits=_limits(args),
@@ -158,7 +162,8 @@ def cmd_batch(args) -> int:
 def _common(p):
     from .assignments import ASSIGNMENTS
 
-    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS))
+    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS),
+                   help="the assignment graded")
     p.add_argument("--visible-only", action="store_true",
                    help="run only the visible tests (a student's self-check)")
     p.add_argument("--test-seconds", type=float, default=10.0,
@@ -174,17 +179,19 @@ def _common(p):
 
 def register(subparsers) -> None:
     hw = subparsers.add_parser("homework", help="homework assignments (starter files)")
-    hsub = hw.add_subparsers(dest="homework_command", required=True)
+    hsub = hw.add_subparsers(dest="homework_command", required=True, help="one of:")
     p = hsub.add_parser("init", help="write an assignment's starter file into DIR")
-    p.add_argument("dir")
+    p.add_argument("dir", help="folder for the starter file (created if missing)")
     from .assignments import ASSIGNMENTS
-    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS))
+    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS),
+                   help="the assignment whose starter file to write")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
     p.set_defaults(func=cmd_init)
     p = hsub.add_parser("gradescope-zip", help="write the Gradescope autograder zip (the "
                                                 "project without its tests)")
     p.add_argument("out", help="the .zip file to write")
-    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS))
+    p.add_argument("--assignment", required=True, choices=sorted(ASSIGNMENTS),
+                   help="the assignment the autograder grades")
     p.set_defaults(func=cmd_zip)
 
     p = subparsers.add_parser("grade", help="grade one submission (Gradescope results.json)")
