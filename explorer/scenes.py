@@ -144,8 +144,9 @@ def build_scene(name: str, lights=None, tessellation: int | None = None, eye=Non
                 material: Material | None = None):
     """(Scene, Camera) for a catalog name or a mesh file path.
 
-    ``lights``: list of lights (default: one directional key light); ``tessellation``: for
-    sphere (latitude bands), torus (segments), icosphere (subdivisions); ``eye``: camera position
+    ``lights``: list of lights (default: one directional key light from the upper left front);
+    ``tessellation``: for sphere (latitude bands; the poles on the y axis), torus (segments),
+    icosphere (subdivisions); ``eye``: camera position
     (default per scene, looking at the origin); ``material``: applied to every mesh.
     """
     if name == "quad":
@@ -161,7 +162,11 @@ def build_scene(name: str, lights=None, tessellation: int | None = None, eye=Non
         if lights is None:
             lights = [DirectionalLight(direction=(0, 0, -1))]
     elif name == "sphere":
-        meshes, e = [uv_sphere(tessellation=tessellation or 32)], (0, 0, 4.0)
+        # As on the slides: seen from the side, its poles up and down (y), not pole-on (the
+        # UV sphere is built around z, which from the default eye on +z is a bull's-eye).
+        m = uv_sphere(tessellation=tessellation or 32)
+        m.transform = rotation("x", -90)
+        meshes, e = [m], (0, 0, 4.0)
     elif name == "icosphere":
         meshes, e = [icosphere(subdivisions=tessellation or 3)], (0, 0, 4.0)
     elif name == "torus":

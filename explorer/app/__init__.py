@@ -18,19 +18,23 @@ _LOCK = threading.Lock()
 def create_app(lesson: str | None = None):
     """The servable page of one session. ``lesson``: lesson name (file stem); default: the
     ``?lesson=`` URL argument, else $EXPLORER_LESSON (``explorer serve --lesson``), else the
-    first lesson."""
+    first lesson. The address's other parameters (``&ks=0.8&n=64``, see ``urlstate``) set the
+    controls, and the address follows every change, so it can be shared as a link."""
     import os
 
     import panel as pn
 
     from .views import LessonApp
 
+    args = pn.state.session_args or {}
+    query = {}
+    for key, values in args.items():  # the address's other keys: the controls (urlstate)
+        raw = values[-1] if values else b""
+        query[key] = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
     if lesson is None:
-        args = pn.state.session_args or {}
-        raw = args.get("lesson", [b""])[0]
-        lesson = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
-        lesson = lesson or os.environ.get("EXPLORER_LESSON") or None
-    app = LessonApp(lesson)
+        lesson = query.get("lesson") or os.environ.get("EXPLORER_LESSON") or None
+    query.pop("lesson", None)
+    app = LessonApp(lesson, query=query or None)
     if pn.state.curdoc is not None:
         with _LOCK:
             _SESSIONS["count"] += 1

@@ -22,13 +22,20 @@ def lobe_values(alpha_deg: np.ndarray, n: float) -> np.ndarray:
     return np.asarray(shade.power(c, float(n)), dtype=np.float64)
 
 
-def lobe_png(n: float, model: str = "blinn", width_px: int = 520, height_px: int = 230) -> bytes:
+#: Smallest font size of the plot in points; at ``DPI`` that is MIN_FONT_PT * DPI / 72 pixels
+#: (10 pt at 100 dpi = 13.9 px: readable on a projector; the page shows the PNG at natural size).
+DPI = 100
+MIN_FONT_PT = 10
+
+
+def lobe_figure(n: float, model: str = "blinn", width_px: int = 760, height_px: int = 320):
+    """The matplotlib Figure of the lobe plot (``lobe_png`` saves it)."""
     import matplotlib
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
-    dpi = 100
-    fig = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi)
+    small, label = MIN_FONT_PT, MIN_FONT_PT + 1
+    fig = Figure(figsize=(width_px / DPI, height_px / DPI), dpi=DPI)
     ax = fig.add_subplot(1, 2, 1)
     alpha = np.linspace(-90, 90, 361)
     for k in REFERENCE_N:
@@ -39,11 +46,12 @@ def lobe_png(n: float, model: str = "blinn", width_px: int = 520, height_px: int
     ax.set_xlim(-90, 90)
     ax.set_ylim(0, 1.05)
     what = "angle between n and h (deg)" if model == "blinn" else "angle between v and r (deg)"
-    ax.set_xlabel(what, fontsize=7)
-    ax.set_ylabel("cos^n", fontsize=7)
-    ax.tick_params(labelsize=6)
-    ax.legend(fontsize=7, loc="upper right", frameon=False)
-    ax.set_title(f"half width at half max: {half:.1f}°  (grey: n = 1, 8, 32, 128)", fontsize=7)
+    ax.set_xlabel(what, fontsize=label)
+    ax.set_ylabel("cos^n", fontsize=label)
+    ax.tick_params(labelsize=small)
+    ax.legend(fontsize=label, loc="upper right", frameon=False)
+    ax.set_title(f"half width at half max: {half:.1f}°\n(grey: n = 1, 8, 32, 128)",
+                 fontsize=label)
     pax = fig.add_subplot(1, 2, 2, projection="polar")
     th = np.radians(alpha)
     for k in REFERENCE_N:
@@ -53,9 +61,15 @@ def lobe_png(n: float, model: str = "blinn", width_px: int = 520, height_px: int
     pax.set_thetamax(90)
     pax.set_theta_zero_location("N")
     pax.set_rticks([0.5, 1.0])
-    pax.tick_params(labelsize=6)
-    pax.set_title("polar lobe around " + ("n" if model == "blinn" else "r"), fontsize=7)
+    pax.tick_params(labelsize=small)
+    pax.set_title("polar lobe around " + ("n" if model == "blinn" else "r"), fontsize=label)
     fig.tight_layout()
+    return fig
+
+
+def lobe_png(n: float, model: str = "blinn", width_px: int = 760, height_px: int = 320) -> bytes:
+    """PNG bytes of ``lobe_figure`` (width_px x height_px pixels)."""
+    fig = lobe_figure(n, model, width_px, height_px)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    fig.savefig(buf, format="png", dpi=DPI)
     return buf.getvalue()
