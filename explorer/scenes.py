@@ -164,9 +164,11 @@ def build_scene(name: str, lights=None, tessellation: int | None = None, eye=Non
     elif name == "sphere":
         # As on the slides: seen from the side, its poles up and down (y), not pole-on (the
         # UV sphere is built around z, which from the default eye on +z is a bull's-eye).
+        # (The vertices themselves are turned, so the mesh keeps an identity transform.)
         m = uv_sphere(tessellation=tessellation or 32)
-        m.transform = rotation("x", -90)
-        meshes, e = [m], (0, 0, 4.0)
+        turn = rotation("x", -90)[:3, :3]  # +z -> +y
+        meshes, e = [Mesh(m.vertices @ turn.T, m.faces, normals=m.normals @ turn.T,
+                          name=m.name)], (0, 0, 4.0)
     elif name == "icosphere":
         meshes, e = [icosphere(subdivisions=tessellation or 3)], (0, 0, 4.0)
     elif name == "torus":

@@ -110,6 +110,17 @@ CSS = """
 SCROLL_X = ":host { overflow-x: auto; max-width: 100%; }"
 
 
+def _set_slider(w, value):
+    """Set a slider's ``value`` and ``value_throttled`` (Panel only fires ``value_throttled``
+    watchers on a change: a stale one would swallow the user's first release at that value)."""
+    import param
+
+    w.value = value
+    if "value_throttled" in w.param:
+        with param.edit_constant(w):
+            w.value_throttled = value
+
+
 class LightCard:
     """The widgets of one light (type, direction/position, colour, intensity, on/off, remove)."""
 
@@ -468,14 +479,14 @@ class LessonApp:
             self.scene_select.value = st.scene_name
             self._sync_tessellation()
             self.mode.value, self.specular.value, self.unlit.value = st.mode, st.specular, st.unlit
-            self.ka.value, self.kd.value, self.ks.value = m.ka, m.kd, m.ks
+            for w, v in ((self.ka, m.ka), (self.kd, m.kd), (self.ks, m.ks),
+                         (self.ambient, float(np.mean(st.ambient))),
+                         (self.azimuth, round(st.azimuth, 1)),
+                         (self.elevation, round(st.elevation, 1)),
+                         (self.distance, round(st.distance, 2)), (self.fov, st.fov)):
+                _set_slider(w, v)
             self._set_n(float(m.n))
             self.color.value = _hex(m.color)
-            self.ambient.value = float(np.mean(st.ambient))
-            self.azimuth.value = round(st.azimuth, 1)
-            self.elevation.value = round(st.elevation, 1)
-            self.distance.value = round(st.distance, 2)
-            self.fov.value = st.fov
             if st.size not in self.size.options:
                 self.size.options = sorted(set(SIZES) | {st.size})
             self.size.value = st.size
@@ -498,8 +509,7 @@ class LessonApp:
         if n not in self.n.options:
             self.n.param.update(options=sorted(set(self.n.options) | {n}), value=n)
             self._fast_sliders()
-        else:
-            self.n.value = n
+        _set_slider(self.n, n)
 
     def _sync_tessellation(self):
         st = self.state
@@ -510,7 +520,8 @@ class LessonApp:
             return
         lo, hi, default, what = spec
         value = int(st.tessellation) if st.tessellation is not None else default
-        self.tessellation.param.update(start=lo, end=max(hi, value), value=value)
+        self.tessellation.param.update(start=lo, end=max(hi, value))
+        _set_slider(self.tessellation, value)
         self._explain(self.tessellation, f"{st.scene_name}: {what}", False)
 
     def _explain(self, w, text, disabled=None):
@@ -720,7 +731,7 @@ class LessonApp:
         self._update_enabled()
         self.settled()
 
-    def _on_upload(self, event):
+    def _on_upload(self, *events):
         if self.syncing or self.upload.value is None:
             return
         try:
