@@ -212,3 +212,114 @@ def test_reference_does_not_evict_the_main_cache():
     st.material = replace(st.material, ks=0.8)
     ran = [r.name for r in st.render().stages if r.skipped is None]
     assert ran == ["shade", "output"], ran
+
+
+# -- every number a lesson states is the engine's --------------------------------------------
+#: A decimal number in a lesson's prose (text, prompts, questions, hints): 0.5, 6.7, 2.5e5.
+DECIMAL = re.compile(r"(?<![\w.])\d+\.\d+(?:e[+-]?\d+)?(?!\w|\.\d)|(?<![\w.])\d+e[+-]?\d+(?!\w|\.\d)")
+DIGITS = {"three decimals": 3, "four decimals": 4, "two decimals": 2}
+
+
+def prose(lesson):
+    yield "text", lesson.text
+    for i, p in enumerate(lesson.prompts):
+        yield f"prompt {i}", p
+    for i, c in enumerate(lesson.checks):
+        yield f"check {i}", c.question
+        yield f"hint {i}", c.hint
+
+
+def answer(name, i):
+    lesson = L.load_lesson(name)
+    return compute_answer(lesson, lesson.checks[i])
+
+
+def setting(name, what):
+    st = LessonState.from_lesson(L.load_lesson(name))
+    return {"ka": st.material.ka, "kd": st.material.kd, "ks": st.material.ks,
+            "red": st.material.color[0], "I_a": float(np.mean(st.ambient))}[what]
+
+
+def pixel_x_world(name, x, y):
+    """World x of the visible surface at pixel (x, y), as the engine's position buffer has it."""
+    frame = LessonState.from_lesson(L.load_lesson(name)).render()
+    return float(frame.position[y, x, 0])
+
+
+def half_width_deg(n):
+    """The angle where the engine's cos^n falls to one half (bisection on shade.power)."""
+    from pipeline import shade
+    lo, hi = 0.0, 90.0
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        v = float(shade.power(np.array([np.cos(np.radians(mid))]), float(n))[0])
+        lo, hi = (mid, hi) if v > 0.5 else (lo, mid)
+    return lo
+
+
+#: lesson -> {number as written: where it comes from}. A callable is an engine computation whose
+#: value, rounded to the decimals written, must equal the number; a string is a number that is
+#: not a claim about the engine (a value the student is asked to type, a figure number).
+CLAIMS = {
+    "02-z-buffer": {"0.9": "a depth range the student types", "1.0": "a depth range the student types"},
+    "06-lambert-cosine-law": {"0.5": lambda: answer("06-lambert-cosine-law", 0),
+                              "0.866": lambda: answer("06-lambert-cosine-law", 1)},
+    "07-local-vs-directional": {"0.5": "a light position the student types",
+                                "0.70": lambda: -pixel_x_world("07-local-vs-directional", 80, 192)},
+    "08-phong-specular": {"0.6": lambda: setting("08-phong-specular", "ks")},
+    "09-blinn-phong": {"0.572": lambda: answer("08-phong-specular", 0),
+                       "2.5e5": "the format of an answer"},
+    "10-shininess-lobe": {"6.7": lambda: half_width_deg(100), "16.9": "the lecture's figure number"},
+    "12-ambient": {"0.2": lambda: setting("12-ambient", "ka"),
+                   "0.5": lambda: setting("12-ambient", "I_a"),
+                   "0.85": lambda: setting("12-ambient", "red")},
+}
+
+
+def decimals(literal: str) -> int:
+    mantissa = literal.split("e")[0]
+    return len(mantissa.split(".")[1]) if "." in mantissa else 0
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_number_a_lesson_states_is_the_engines(name):
+    lesson = L.load_lesson(name)
+    claims = CLAIMS.get(name, {})
+    found = {m.group(0) for _, t in prose(lesson) for m in DECIMAL.finditer(t)}
+    unexplained = found - set(claims)
+    assert not unexplained, (f"{name} states {sorted(unexplained)}: add each to CLAIMS with the "
+                             f"engine computation it comes from")
+    assert not set(claims) - found, f"CLAIMS lists numbers {name} no longer states"
+    for literal, source in claims.items():
+        if callable(source):
+            value = source()
+            assert round(value, decimals(literal)) == pytest.approx(float(literal), abs=1e-12), \
+                f"{name} says {literal}, the engine gives {value:.6g}"
+        elif name == "02-z-buffer":  # a depth range: inside window depth [0, 1]
+            assert 0.0 <= float(literal) <= 1.0
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if L.load_lesson(n).checks])
+def test_expected_answers_are_the_engines_to_the_digits_asked(name):
+    """A question asking for three decimals expects the engine's answer rounded to three (0.572,
+    not 0.573 for v·r = 0.5717)."""
+    lesson = L.load_lesson(name)
+    for check in lesson.checks:
+        k = next((d for words, d in DIGITS.items() if words in check.question), None)
+        if k is None:
+            continue
+        value = compute_answer(lesson, check)
+        assert check.expected == pytest.approx(round(value, k), abs=1e-12), \
+            (check.question, value)
+
+
+def test_no_check_question_gives_away_another_checks_answer():
+    for name in NAMES:
+        lesson = L.load_lesson(name)
+        answers = {f"{check.expected:g}" for check in lesson.checks
+                   if check.expected is not None and check.expected % 1}
+        for i, check in enumerate(lesson.checks):
+            own = f"{check.expected:g}" if check.expected is not None else None
+            stated = {m.group(0) for m in DECIMAL.finditer(check.question + " " + check.hint)}
+            given = (stated & answers) - {own}
+            assert not given, f"{name} check {i + 1} states {given}, another check's answer"
