@@ -67,9 +67,10 @@ def chromium():
 class Page:
     """A page in its own browser context, with offline guards and error collection."""
 
-    def __init__(self, browser, url):
+    def __init__(self, browser, url, width=1600, height=1300):
         self.url = url
-        self.context = browser.new_context(viewport={"width": 1600, "height": 1300})
+        self.context = browser.new_context(viewport={"width": width, "height": height},
+                                           accept_downloads=True)
         self.errors, self.external = [], []
         self.page = self.context.new_page()
         self.page.route("**/*", self._route)
@@ -89,8 +90,8 @@ class Page:
             self.external.append(u)
             route.abort()
 
-    def open(self, lesson):
-        self.page.goto(f"{self.url}?lesson={lesson}")
+    def open(self, lesson, query=""):
+        self.page.goto(f"{self.url}?lesson={lesson}{query}")
         self.page.locator(".pe-final img").wait_for(timeout=30000)
         self.wait(lambda: self.params() is not None)
 
@@ -154,9 +155,35 @@ def engine_image(lesson_name, params):
     return st, st.render()
 
 
+# -- a class's view: layout, honest controls, links, downloads ---------------------------------
+CLASS_SIZES = [(1280, 800), (1440, 900)]
+
+
+def box(page, css):
+    b = page.page.locator(css).first.bounding_box()
+    assert b is not None, f"{css} is not shown"
+    return b
+
+
+def assert_on_screen(page, css, vw, vh):
+    b = box(page, css)
+    assert b["x"] >= 0 and b["y"] >= 0 and b["x"] + b["width"] <= vw + 0.5 \
+        and b["y"] + b["height"] <= vh + 0.5, f"{css} at {b} is not on the {vw}x{vh} screen"
+
+
 # ---------------------------------------------------------------------------------------------
-def test_every_lesson_loads_offline(app_page):
-    page = app_page
+def test_every_lesson_loads_offline(chromium, app_server):
+    """Every lesson opens offline, without an error, with its real first-frame stage times, and
+    with the picture on the first screen of a 1280x800 laptop (``check_first_screen``)."""
+    vw, vh = CLASS_SIZES[0]
+    page = Page(chromium, app_server, vw, vh)
+    try:
+        _every_lesson(page, vw, vh)
+    finally:
+        page.close()
+
+
+def _every_lesson(page, vw, vh):
     from explorer.app.lessons import lesson_names, load_lesson
 
     names = lesson_names()
@@ -164,8 +191,12 @@ def test_every_lesson_loads_offline(app_page):
     for name in names:
         page.open(name)
         title = load_lesson(name).title
-        page.wait(lambda: title in page.page.locator(".pe-lesson-text h1").inner_text())
+        page.wait(lambda: title in page.page.locator(".pe-title h2").inner_text())
+        # the first view shows the real work: every stage ran for this lesson's first frame
+        assert "stages run: vertex, clip, project, rasterize, depth" in \
+            page.page.locator(".pe-status-line").inner_text(), name
         assert not page.page.locator(".pe-alert").is_visible(), name
+        check_first_screen(page, name, vw, vh)
         page.page.wait_for_load_state("networkidle")
         page.check_clean()
 
@@ -259,7 +290,7 @@ def test_bad_lesson_name_gives_a_message(app_page):
     alert = page.page.locator(".pe-alert")
     page.wait(lambda: alert.is_visible()
               and "no lesson" in alert.locator("p").first.inner_text())
-    assert "passwd" not in page.page.locator(".pe-lesson-text h1").inner_text()
+    assert "passwd" not in page.page.locator(".pe-title h2").inner_text()
     page.check_clean()
 
 
@@ -280,7 +311,7 @@ def test_check_question_is_verified_by_the_engine(app_page):
 def test_every_slider_moves_without_error(app_page):
     page = app_page
     page.open("11-multiple-lights")
-    handles = page.page.locator(".noUi-handle")
+    handles = page.page.locator(".noUi-target:not([disabled]) .noUi-handle")
     count = handles.count()
     assert count >= 10  # k_a, k_d, k_s, n, I_a, 3 light intensities, 4 camera sliders
     for i in range(count):
@@ -292,4 +323,213 @@ def test_every_slider_moves_without_error(app_page):
     # the pixel story follows the latest image
     page.click_pixel(".pe-final img", 192, 192)
     page.page.locator(".pe-story[data-x='192']").wait_for(timeout=20000)
+    page.check_clean()
+
+
+def check_first_screen(page, name, vw, vh):
+    """The final image and the buffer on the first screen, the controls that change them in
+    view, nothing wider than the window; from 1440 px the lesson text stands beside them."""
+    page.wait(lambda: page.page.locator(".pe-buffer img").get_attribute("src"))
+    for css in (".pe-final img", ".pe-buffer img", ".pe-mode select", ".pe-ks .noUi-handle",
+                ".pe-n .noUi-handle", ".pe-buffer-select select", ".pe-reset button"):
+        assert_on_screen(page, css, vw, vh)
+    width = page.page.evaluate("() => document.documentElement.scrollWidth")
+    assert width <= vw, f"{name}: the page is {width} px wide in a {vw} px window"
+    for css in (".pe-lesson", ".pe-tabs", ".pe-downloads", ".pe-status-line"):
+        b = box(page, css)
+        assert b["x"] + b["width"] <= vw + 0.5, f"{name}: {css} is cut off at the right"
+    if vw >= 1440:
+        text, buf = box(page, ".pe-lesson"), box(page, ".pe-buffer img")
+        assert text["x"] >= buf["x"] + buf["width"] and text["y"] < vh / 3, \
+            f"{name}: the lesson text is not beside the images"
+
+
+def test_the_picture_comes_first_on_a_wide_screen(chromium, app_server):
+    """1440x900 (every lesson is checked at 1280x800 by test_every_lesson_loads_offline)."""
+    vw, vh = CLASS_SIZES[1]
+    page = Page(chromium, app_server, vw, vh)
+    try:
+        for name in ("01-minimal-pipeline", "08-phong-specular", "11-multiple-lights",
+                     "13-putting-it-together"):
+            page.open(name)
+            check_first_screen(page, name, vw, vh)
+        page.check_clean()
+    finally:
+        page.close()
+
+
+def test_wide_content_scrolls_inside_its_pane(chromium, app_server):
+    """The inspector's per-light table and the Reference tab's three images fit the window by
+    scrolling inside their pane; the lobe plot is shown at its natural size (text >= 12 px)."""
+    vw, vh = CLASS_SIZES[0]
+    page = Page(chromium, app_server, vw, vh)
+    try:
+        page.open("11-multiple-lights")
+        page.click_pixel(".pe-final img", 192, 192)
+        page.page.locator(".pe-story[data-x='192']").wait_for(timeout=20000)
+        host = page.page.locator(".pe-inspector").first
+        b = host.bounding_box()
+        assert b["x"] + b["width"] <= vw
+        assert host.evaluate("e => getComputedStyle(e).overflowX") in ("auto", "scroll")
+        assert host.evaluate("e => e.scrollWidth > e.clientWidth"), "the table fits: no test"
+        assert host.evaluate("e => { e.scrollLeft = 1e5; return e.scrollLeft > 0 }")
+        last = page.page.locator(".pe-lights th", has_text="specular").first.bounding_box()
+        assert last["x"] + last["width"] <= vw, "after scrolling, the last column is in view"
+
+        page.page.locator(".bk-tab", has_text="Reference").click()
+        page.page.locator(".pe-show-ref input").check()
+        page.page.locator(".pe-metrics").wait_for(timeout=30000)
+        row = page.page.locator(".pe-ref-row").first
+        b = row.bounding_box()
+        assert b["x"] + b["width"] <= vw
+        assert row.evaluate("e => getComputedStyle(e).overflowX") in ("auto", "scroll")
+        assert row.evaluate("e => e.scrollWidth") >= 3 * 384
+        metrics = page.page.locator(".pe-ref-metrics").first.bounding_box()
+        assert metrics["x"] + metrics["width"] <= vw, "the reference text is cut off"
+
+        page.open("10-shininess-lobe")
+        img = page.page.locator(".pe-lobe img")
+        img.wait_for(timeout=20000)
+        natural, shown = img.evaluate("e => [e.naturalWidth, e.getBoundingClientRect().width]")
+        assert natural == shown, "the lobe plot is scaled (its text would shrink below 12 px)"
+        b = page.page.locator(".pe-tabs").first.bounding_box()
+        assert b["x"] + b["width"] <= vw
+        page.check_clean()
+    finally:
+        page.close()
+
+
+def slider_value(page, css) -> float:
+    """The value a slider's label shows ("k_s (specular): 0.60" -> 0.6)."""
+    text = page.page.locator(f"{css} .bk-slider-title").first.inner_text()
+    return float(text.rsplit(":", 1)[1])
+
+
+def test_labels_show_the_values_in_use_after_a_lesson_switch(app_page):
+    page = app_page
+    page.open("11-multiple-lights")
+    assert page.params()["n"] == 48
+    page.page.locator(".pe-lesson-select select").select_option("12-ambient")
+    page.wait(lambda: page.params()["scene"] == "torus")
+    page.page.wait_for_timeout(300)
+    p = page.params()
+    assert p["n"] == 32
+    n_label = page.page.locator(".pe-n").get_by_text("shininess").first.inner_text()
+    assert n_label.endswith(": 32"), n_label
+    for css, key in ((".pe-ka", "ka"), (".pe-kd", "kd"), (".pe-ks", "ks")):
+        assert slider_value(page, css) == pytest.approx(p[key], abs=0.005), css
+    # idle controls: disabled in the unlit modes, with the reason beside them
+    page.page.locator(".pe-mode select").select_option("zbuffer")
+    page.wait(lambda: page.params()["mode"] == "zbuffer")
+    page.wait(lambda: page.page.locator(".pe-ks .noUi-target").get_attribute("disabled")
+              is not None)
+    assert "no effect in zbuffer mode" in page.page.locator(".pe-idle-note i").inner_text()
+    assert page.page.locator(".pe-hint").first.is_visible()
+    page.check_clean()
+
+
+def test_one_style_whichever_way_a_lesson_is_opened(chromium, app_server):
+    """Lesson 8 opened by its address and through the menu (after an unlit lesson, whose
+    material sliders were disabled) looks the same: heading and text sizes, boxes, colours."""
+    probes = {".pe-title h2": "fontSize", ".pe-lesson-text p": "fontSize",
+              ".pe-prompts li": "fontSize", ".pe-ka .noUi-connect": "backgroundColor",
+              ".pe-light-card": "backgroundColor", ".pe-check-input-0 input": "width"}
+
+    def look(page):
+        out = {}
+        for css, prop in probes.items():
+            out[css] = page.page.locator(css).first.evaluate(f"e => getComputedStyle(e).{prop}")
+        for css in (".pe-final img", ".pe-buffer img", ".pe-lesson"):
+            b = box(page, css)
+            out[css] = (round(b["x"]), round(b["y"]), round(b["width"]))
+        return out
+
+    vw, vh = CLASS_SIZES[1]
+    a, b = Page(chromium, app_server, vw, vh), Page(chromium, app_server, vw, vh)
+    try:
+        a.open("08-phong-specular")
+        a.page.wait_for_timeout(300)
+        b.open("01-minimal-pipeline")
+        b.page.locator(".pe-lesson-select select").select_option("08-phong-specular")
+        b.wait(lambda: b.params()["mode"] == "phong" and b.params()["scene"] == "sphere")
+        b.page.wait_for_timeout(500)
+        assert look(a) == look(b)
+        a.check_clean()
+        b.check_clean()
+    finally:
+        a.close()
+        b.close()
+
+
+def test_the_address_is_a_link_to_the_state(chromium, app_server):
+    lesson = "08-phong-specular"
+    a = Page(chromium, app_server)
+    b = Page(chromium, app_server)
+    try:
+        a.open(lesson, "&ks=0.8&n=64&buffer=normal")
+        p = a.params()
+        assert p["ks"] == 0.8 and p["n"] == 64
+        assert slider_value(a, ".pe-ks") == 0.8
+        assert a.page.locator(".pe-buffer-select select").input_value() == "normal"
+        v0 = a.status()[0]
+        a.press_slider(".pe-ks", "ArrowRight", 1)
+        a.wait(lambda: a.status()[0] > v0 and "ks=0.81" in a.page.url)
+        assert f"lesson={lesson}" in a.page.url and "n=64" in a.page.url
+        link = a.page.url
+        b.page.goto(link)
+        b.page.locator(".pe-final img").wait_for(timeout=30000)
+        b.wait(lambda: b.params() is not None and b.params()["ks"] == 0.81)
+        assert b.params() == a.params()
+        assert np.array_equal(b.image(), a.image())
+        a.check_clean()
+        b.check_clean()
+    finally:
+        a.close()
+        b.close()
+
+
+def test_downloads_are_the_pixels_shown(app_page):
+    from PIL import Image
+
+    page = app_page
+    page.open("05-phong-shading")
+
+    def download(css):
+        with page.page.expect_download() as info:
+            page.page.locator(f"{css} button").click()
+        d = info.value
+        return d.suggested_filename, open(d.path(), "rb").read()
+
+    name, data = download(".pe-dl-final")
+    assert name == "05-phong-shading-phong-final.png"
+    shown = np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+    assert np.array_equal(shown, page.image())
+    _, frame = engine_image("05-phong-shading", page.params())
+    assert np.array_equal(shown, frame.rgb8())
+    name, data = download(".pe-dl-buffer")
+    assert np.array_equal(np.asarray(Image.open(io.BytesIO(data)).convert("RGB")),
+                          page.image(".pe-buffer img"))
+    page.click_pixel(".pe-final img", 150, 140)
+    page.page.locator(".pe-story[data-x='150']").wait_for(timeout=20000)
+    page.wait(lambda: page.page.locator(".pe-dl-story button").is_enabled())
+    name, data = download(".pe-dl-story")
+    assert name.endswith("pixel-150-140.txt")
+    assert str(frame.explain(150, 140)) in data.decode("utf-8")
+    page.check_clean()
+
+
+def test_an_empty_obj_upload_says_so(app_page):
+    page = app_page
+    page.open("05-phong-shading")
+    upload = page.page.locator(".pe-upload input[type=file]")
+    upload.set_input_files([{"name": "bad.ply", "mimeType": "application/octet-stream",
+                             "buffer": b"ply\nnonsense\n"}])
+    alert = page.page.locator(".pe-alert")
+    message = alert.locator("p").first
+    page.wait(lambda: alert.is_visible() and "bad.ply" in message.inner_text())
+    upload.set_input_files([{"name": "empty.obj", "mimeType": "text/plain", "buffer": b""}])
+    page.wait(lambda: "empty.obj" in message.inner_text())
+    text = message.inner_text()
+    assert "empty" in text and "bad.ply" not in text
+    assert page.params()["scene"] == "sphere"
     page.check_clean()

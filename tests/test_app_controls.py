@@ -261,6 +261,9 @@ def test_empty_upload_gives_a_clear_error_and_replaces_the_previous_one():
     a.upload.param.update(filename="empty.obj", value=b"")
     assert a.alert.visible and "empty.obj" in a.alert.object and "empty" in a.alert.object
     assert "bad.ply" not in a.alert.object
+    a.upload.param.update(filename="bad.ply", value=b"ply\nnonsense\n")
+    a.upload.param.update(filename="empty2.obj", value=None)  # how the browser sends it
+    assert "empty2.obj" in a.alert.object and "empty" in a.alert.object
     a.upload.param.update(filename="points.obj", value=b"v 0 0 0\nv 1 0 0\n")
     assert "points.obj" in a.alert.object and "not a triangle mesh" in a.alert.object
     assert a.state.scene_name == "sphere"

@@ -263,7 +263,8 @@ class LessonState:
     def params(self) -> dict:
         """The settings as JSON-able data (shown in the page; the browser tests read it)."""
         m = self.material
-        return {"scene": self.scene_name, "mode": self.mode, "specular": self.specular,
+        return {"scene": self.scene_name, "tessellation": self.tessellation,
+                "mode": self.mode, "specular": self.specular,
                 "unlit": self.unlit, "ka": m.ka, "kd": m.kd, "ks": m.ks, "n": m.n,
                 "color": list(m.color), "ambient": list(self.ambient),
                 "lights": [dict(type=li.type, vector=list(li.vector), color=list(li.color),
@@ -277,6 +278,7 @@ class LessonState:
         st = cls.from_lesson(lesson)
         st.scene_name, st.mode, st.specular, st.unlit = p["scene"], p["mode"], p["specular"], \
             p["unlit"]
+        st.tessellation = p.get("tessellation", st.tessellation)
         st.material = replace(st.material, ka=p["ka"], kd=p["kd"], ks=p["ks"], n=p["n"],
                               color=tuple(p["color"]))
         st.ambient = tuple(p["ambient"])

@@ -110,6 +110,26 @@ CSS = """
 SCROLL_X = ":host { overflow-x: auto; max-width: 100%; }"
 
 
+#: Headings and text sizes of the page's Markdown, stated here so that the page looks the same
+#: whichever design the components are rendered with.
+MARKDOWN_CSS = """
+h1, h2 { font-size: 1.35rem; font-weight: 600; margin: 0.3em 0; }
+h3 { font-size: 1.1rem; font-weight: 600; margin: 0.6em 0 0.2em; }
+h4 { font-size: 1rem; font-weight: 600; margin: 0.8em 0 0.2em; }
+p, li { font-size: 0.9rem; line-height: 1.4; }
+"""
+
+
+#: Sliders: the bar keeps its colour when a slider is enabled again (Bokeh's slider falls back to
+#: its own teal after a disabled spell, so a lesson opened after an unlit one looked different).
+SLIDER_CSS = ".noUi-target:not([disabled]) .noUi-connect { background-color: #e6e6e6; }"
+
+
+def _md(text: str = "", **kw):
+    """A Markdown pane with the page's own heading sizes (MARKDOWN_CSS)."""
+    return pn.pane.Markdown(text, stylesheets=[MARKDOWN_CSS], **kw)
+
+
 def _set_slider(w, value):
     """Set a slider's ``value`` and ``value_throttled`` (Panel only fires ``value_throttled``
     watchers on a change: a stale one would swallow the user's first release at that value)."""
@@ -134,7 +154,8 @@ class LightCard:
         self.color = pn.widgets.ColorPicker(label="colour", value=_hex(spec.color), width=60)
         self.intensity = pn.widgets.FloatSlider(label="intensity", start=0, end=3, step=0.05,
                                                 value=spec.intensity, width=250,
-                                                css_classes=["pe-light-intensity"])
+                                                css_classes=["pe-light-intensity"],
+                                                stylesheets=[SLIDER_CSS])
         self.on = pn.widgets.Checkbox(label="on", value=spec.on, css_classes=["pe-light-on"])
         self.remove = pn.widgets.Button(label="remove", color="light", width=70,
                                         css_classes=["pe-light-remove"])
@@ -178,6 +199,11 @@ class LessonApp:
     on top of the lesson's own settings when the page opens."""
 
     def __init__(self, lesson_name: str | None = None, query: dict | None = None):
+        # One design for every component, those built later included (a lesson switch rebuilds
+        # the light cards and the check rows, and re-renders others): without it they fall back
+        # to Panel's default design and the page changes style after the first lesson.
+        if pn.state.curdoc is not None:
+            pn.config.design = pn.theme.Bootstrap
         self.syncing = False
         self.version = 0
         self.lesson = None
@@ -254,7 +280,7 @@ class LessonApp:
                                  width=260)
         self.size = W.Select(label="image size (px)", options=SIZES, width=100,
                              css_classes=["pe-size"])
-        self._fast_sliders()
+        self._fast_sliders()  # (after the camera sliders exist: it styles them too)
         for w in (self.ka, self.kd, self.ks, self.n, self.ambient):
             w.param.watch(self._on_shading, "value")
             w.param.watch(lambda e: self.settled(), "value_throttled")
@@ -285,12 +311,10 @@ class LessonApp:
                                    styles={"font-size": "13px", "color": "#444"})
         self.alert = pn.pane.Alert("", alert_type="danger", visible=False,
                                    css_classes=["pe-alert"], sizing_mode="stretch_width")
-        self.title = pn.pane.Markdown("", css_classes=["pe-title"], margin=(0, 10),
-                                      sizing_mode="stretch_width")
-        self.text = pn.pane.Markdown("", css_classes=["pe-lesson-text"],
-                                     sizing_mode="stretch_width")
-        self.prompts = pn.pane.Markdown("", css_classes=["pe-prompts"],
-                                        sizing_mode="stretch_width")
+        self.title = _md("", css_classes=["pe-title"], margin=(0, 10),
+                         sizing_mode="stretch_width")
+        self.text = _md("", css_classes=["pe-lesson-text"], sizing_mode="stretch_width")
+        self.prompts = _md("", css_classes=["pe-prompts"], sizing_mode="stretch_width")
         self.checks_box = pn.Column(css_classes=["pe-checks"], sizing_mode="stretch_width")
         self.inspector = pn.pane.HTML("<i>Click a pixel of either image to see its story.</i>",
                                       css_classes=["pe-inspector"], sizing_mode="stretch_width",
@@ -329,6 +353,10 @@ class LessonApp:
         for w in (self.ka, self.kd, self.ks, self.ambient, getattr(self.n, "_slider", None)):
             if w is not None:
                 w._priority_changes = ["value", "value_throttled"]
+        for w in (self.ka, self.kd, self.ks, self.ambient, self.tessellation, self.azimuth,
+                  self.elevation, self.distance, self.fov, getattr(self.n, "_slider", None)):
+            if w is not None and SLIDER_CSS not in w.stylesheets:
+                w.stylesheets = [*w.stylesheets, SLIDER_CSS]
 
     def _download(self, label, key, css):
         def data(key=key):
@@ -353,16 +381,16 @@ class LessonApp:
             pn.Row(self.scene_select, self.mode),
             self._hinted(self.tessellation),
             pn.Row(self.specular, self.unlit),
-            "### Material", self.idle_note, self._hinted(self.ka), self._hinted(self.kd),
+            _md("### Material"), self.idle_note, self._hinted(self.ka), self._hinted(self.kd),
             self._hinted(self.ks), self._hinted(self.n), self.color,
-            "### Light", self._hinted(self.ambient), self.add_light, self.lights_box,
-            "### Camera", self.azimuth, self.elevation, self.distance, self.fov, self.size,
-            "### Your own mesh",
-            pn.pane.Markdown("PLY, OBJ, STL or OFF, shown with the lesson's material and "
-                             "lights:", margin=(0, 10)),
+            _md("### Light"), self._hinted(self.ambient), self.add_light, self.lights_box,
+            _md("### Camera"), self.azimuth, self.elevation, self.distance, self.fov, self.size,
+            _md("### Your own mesh"),
+            _md("PLY, OBJ, STL or OFF, shown with the lesson's material and lights:",
+                margin=(0, 10)),
             self.upload,
         ]
-        final = pn.Column(pn.pane.Markdown("**Final image** (click a pixel)", margin=(22, 10, 8, 10)),
+        final = pn.Column(_md("**Final image** (click a pixel)", margin=(22, 10, 8, 10)),
                           self.image, css_classes=["pe-final-col"])
         buffer = pn.Column(pn.Row(self.buffer_select, self.auto_range, self.range_lo,
                                   self.range_hi),
@@ -377,8 +405,8 @@ class LessonApp:
         self.downloads = downloads
         self.images = pn.Column(pn.FlexBox(final, buffer, flex_wrap="wrap"), self.status,
                                 downloads, css_classes=["pe-images"])
-        self.lesson_card = pn.Card(self.text, "#### Try this", self.prompts,
-                                   "#### Check yourself", self.checks_box,
+        self.lesson_card = pn.Card(self.text, _md("#### Try this"), self.prompts,
+                                   _md("#### Check yourself"), self.checks_box,
                                    title="Lesson text", collapsible=True,
                                    css_classes=["pe-lesson"], min_width=250,
                                    sizing_mode="stretch_width",
@@ -611,12 +639,12 @@ class LessonApp:
             def on_check(event, i=i, answer=answer, result=result):
                 self.check(i, answer.value, result)
             button.on_click(on_check)
-            rows.append(pn.Column(pn.pane.Markdown(f"**{i + 1}.** {check.question}"
+            rows.append(pn.Column(_md(f"**{i + 1}.** {check.question}"
                                                    + (f" ({check.unit.strip()})" if check.unit
                                                       else ""), sizing_mode="stretch_width"),
                                   pn.Row(answer, button), result,
                                   sizing_mode="stretch_width"))
-        self.checks_box.objects = rows or [pn.pane.Markdown("(no check questions)")]
+        self.checks_box.objects = rows or [_md("(no check questions)")]
 
     def check(self, i: int, text: str, result_pane):
         check = self.lesson.checks[i]
@@ -732,7 +760,11 @@ class LessonApp:
         self.settled()
 
     def _on_upload(self, *events):
-        if self.syncing or self.upload.value is None:
+        if self.syncing:
+            return
+        if self.upload.value is None:  # Panel's FileInput sends an empty file as None
+            if self.upload.filename:
+                self.message(f"upload {self.upload.filename!r}: the file is empty")
             return
         try:
             mesh = mesh_from_upload(self.upload.filename or "", self.upload.value)
