@@ -117,7 +117,8 @@ def test_range_boxes_show_the_range_in_use():
     covered = frame.face >= 0
     amb = frame.terms["ambient"]
     assert a.range_lo.value == 0.0
-    assert a.range_hi.value == pytest.approx(float(amb[covered].max()), rel=1e-5)
+    assert a.range_hi.value == float(f"{amb[covered].max():.4g}")  # as many digits as fit
+    assert f"range 0 .. {amb[covered].max():.4g}" in a.buffer_note.object
     assert a.range_lo.disabled and a.range_hi.disabled
     shown = url_pixels(a.buffer_image.src)
     assert shown[covered].max() == 255, "the ambient buffer looks black although it has signal"
@@ -134,7 +135,8 @@ def test_range_boxes_show_the_range_in_use():
     a.auto_range.value = True
     a.buffer_select.value = "depth"
     d = frame.depth[covered]
-    assert (a.range_lo.value, a.range_hi.value) == pytest.approx((d.min(), d.max()), rel=1e-5)
+    assert (a.range_lo.value, a.range_hi.value) == (float(f"{d.min():.4g}"),
+                                                    float(f"{d.max():.4g}"))
     # buffers without a range: the boxes are idle and say so
     a.buffer_select.value = "normal"
     assert a.range_lo.disabled and "fixed colour mapping" in a.range_lo.description

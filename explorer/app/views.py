@@ -12,6 +12,17 @@ Update policy (what each change costs):
 - geometry (camera orbit, fov, image size, scene, mode): on release (``value_throttled``).
 - the PyVista reference, the lobe plot and the pixel story: on release / on demand (they cost
   30–150 ms each).
+- after every release the page's address is rewritten (``urlstate``): it is a link to the state.
+
+Page layout (``_build_layout``): the sidebar holds the controls; the main column holds the title
+and "reset lesson", then the image block (final image, buffer view, status, downloads) with the
+lesson card beside it (or under it on a narrow window), then ``self.extra`` — a lesson's own
+panel — then the tabs (pixel inspector, reference, stage timings, lobe).
+
+A lesson's own panel: a lesson file says ``panel = "<name>"`` and a module registers
+``EXTRA_PANELS["<name>"] = factory``; ``factory(app)`` gets this session's ``LessonApp`` (its
+``state``, ``update()``, ``message()``) and returns a Panel object, shown in ``self.extra``
+below the images for that lesson only (rebuilt on every opening of it).
 """
 from __future__ import annotations
 
@@ -293,13 +304,13 @@ class LessonApp:
         # views
         self.image = ClickImage(css_classes=["pe-final"], margin=(0, 5))
         self.image.param.watch(self._on_click, "clicked")
-        self.buffer_select = W.Select(label="buffer", options=["color"], width=115,
+        self.buffer_select = W.Select(label="buffer", options=["color"], width=110,
                                       css_classes=["pe-buffer-select"])
-        self.auto_range = W.Checkbox(label="auto range", value=True, css_classes=["pe-auto"],
-                                     margin=(30, 5, 5, 5), width=95)
-        self.range_lo = W.FloatInput(label="range min", value=0.0, step=0.01, width=72,
+        self.auto_range = W.Checkbox(label="auto", value=True, css_classes=["pe-auto"],
+                                     margin=(30, 5, 5, 5), width=55)
+        self.range_lo = W.FloatInput(label="range min", value=0.0, step=0.01, width=82,
                                      css_classes=["pe-range-lo"])
-        self.range_hi = W.FloatInput(label="range max", value=1.0, step=0.01, width=72,
+        self.range_hi = W.FloatInput(label="range max", value=1.0, step=0.01, width=82,
                                      css_classes=["pe-range-hi"])
         for w in (self.buffer_select, self.auto_range, self.range_lo, self.range_hi):
             w.param.watch(self._on_buffer_control, "value")
@@ -390,7 +401,7 @@ class LessonApp:
                 margin=(0, 10)),
             self.upload,
         ]
-        final = pn.Column(_md("**Final image** (click a pixel)", margin=(22, 10, 8, 10)),
+        final = pn.Column(_md("**Final image** (click a pixel)", margin=(22, 10, 11, 10)),
                           self.image, css_classes=["pe-final-col"])
         buffer = pn.Column(pn.Row(self.buffer_select, self.auto_range, self.range_lo,
                                   self.range_hi),
@@ -542,13 +553,14 @@ class LessonApp:
     def _sync_tessellation(self):
         st = self.state
         spec = TESSELLATION.get(st.scene_name)
-        if spec is None:
+        if spec is None:  # no value shown: there is none in use
+            self.tessellation.show_value = False
             self._explain(self.tessellation, "only the catalog's parametric meshes (sphere, "
                           "icosphere, torus) have a tessellation", True)
             return
         lo, hi, default, what = spec
         value = int(st.tessellation) if st.tessellation is not None else default
-        self.tessellation.param.update(start=lo, end=max(hi, value))
+        self.tessellation.param.update(start=lo, end=max(hi, value), show_value=True)
         _set_slider(self.tessellation, value)
         self._explain(self.tessellation, f"{st.scene_name}: {what}", False)
 
@@ -891,8 +903,10 @@ class LessonApp:
             ranged = used is not None or (self.state.frame is not None and has_range(
                 self.state.frame, self.buffer_select.value))
             if used is not None and self.auto_range.value:
-                self.range_lo.value, self.range_hi.value = (float(f"{used[0]:.6g}"),
-                                                            float(f"{used[1]:.6g}"))
+                # 4 significant digits: what fits the box (the note under the picture says
+                # the same); unticking "auto" then uses exactly the numbers shown
+                self.range_lo.value, self.range_hi.value = (float(f"{used[0]:.4g}"),
+                                                            float(f"{used[1]:.4g}"))
             idle = not ranged or self.auto_range.value
             for w in (self.range_lo, self.range_hi):
                 self._explain(w, ("this buffer has a fixed colour mapping" if not ranged else
