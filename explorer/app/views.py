@@ -488,7 +488,8 @@ class LessonApp:
             self.prompts.object = "\n".join(f"- {p}" for p in lesson.prompts) or "-"
             self._build_checks()
             self.inspector.object = "<i>Click a pixel of either image to see its story.</i>"
-            self.dl_story.disabled = True
+            for w in (self.dl_story, self.dl_reference, self.dl_difference):
+                w.disabled = True  # nothing of this lesson's to download yet
             self.show_ref.value = lesson.reference
             self.ref_stale = True
             self._show_extra()
