@@ -394,7 +394,9 @@ def _buffers(frame):
 
 @pytest.mark.parametrize("scene_name,kw,conventions,size,share", [
     ("sphere", {}, "textbook", (120, 90), 0.35),
-    ("sphere", {"tessellation": 10}, "textbook", (400, 300), 0.15),  # big: coarse tiles reject
+    # big: coarse tiles reject. The UV sphere seen along its axis (its bands drawn front to back,
+    # so the back faces come last); the catalog's sphere is seen from the side.
+    ("sphere-pole-on", {"tessellation": 10}, "textbook", (400, 300), 0.15),
     ("overlap", {}, "vtk", (120, 90), 0.2),
     ("torus", {}, "textbook", (120, 90), 0.1)])
 def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, kw, conventions, size, share):
@@ -402,7 +404,11 @@ def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, kw, conventio
     and the overdraw still counts the rejected triangles' fragments."""
     import sys
     R = sys.modules["pipeline.render"]
-    scene, cam = build_scene(scene_name, **kw)
+    if scene_name == "sphere-pole-on":
+        from explorer.scenes import lit_scene, uv_sphere
+        scene, cam = lit_scene([uv_sphere(tessellation=kw["tessellation"])])
+    else:
+        scene, cam = build_scene(scene_name, **kw)
     monkeypatch.setattr(R, "HZ_MIN_BACK_AREA", 0)         # small test scenes: use it anyway
     on = render(scene, cam, "phong", size, conventions=conventions, cache=False)
     monkeypatch.setattr(R, "HIERARCHICAL_Z", False)
