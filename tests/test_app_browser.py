@@ -365,6 +365,12 @@ def test_wide_content_scrolls_inside_its_pane(chromium, app_server):
     page = Page(chromium, app_server, vw, vh)
     try:
         page.open("11-multiple-lights")
+        # the sidebar scrolls on its own: the last light's controls and the image at once
+        vector = page.page.locator(".pe-light-vector input").last
+        vector.scroll_into_view_if_needed()
+        assert_on_screen(page, ".pe-final img", vw, vh)
+        b = vector.bounding_box()
+        assert 0 <= b["y"] and b["y"] + b["height"] <= vh
         page.click_pixel(".pe-final img", 192, 192)
         page.page.locator(".pe-story[data-x='192']").wait_for(timeout=20000)
         host = page.page.locator(".pe-inspector").first
