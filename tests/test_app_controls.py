@@ -140,6 +140,11 @@ def test_range_boxes_show_the_range_in_use():
     # buffers without a range: the boxes are idle and say so
     a.buffer_select.value = "normal"
     assert a.range_lo.disabled and "fixed colour mapping" in a.range_lo.description
+    assert a.range_lo.value is None and a.range_hi.value is None  # no stale 0 .. 1
+    a.auto_range.value = False
+    a.buffer_select.value = "depth"  # boxes empty: the auto range, shown in them
+    assert (a.range_lo.value, a.range_hi.value) == (float(f"{d.min():.4g}"),
+                                                    float(f"{d.max():.4g}"))
 
 
 def test_reset_lesson_restores_the_lessons_settings():

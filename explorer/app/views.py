@@ -903,7 +903,10 @@ class LessonApp:
         try:
             ranged = used is not None or (self.state.frame is not None and has_range(
                 self.state.frame, self.buffer_select.value))
-            if used is not None and self.auto_range.value:
+            if not ranged:  # no range in use: the boxes show none
+                self.range_lo.value = self.range_hi.value = None
+            elif used is not None and (self.auto_range.value or self.range_lo.value is None
+                                       or self.range_hi.value is None):
                 # 4 significant digits: what fits the box (the note under the picture says
                 # the same); unticking "auto" then uses exactly the numbers shown
                 self.range_lo.value, self.range_hi.value = (float(f"{used[0]:.4g}"),
@@ -925,7 +928,9 @@ class LessonApp:
         if frame is None or self.syncing:
             return
         name = self.buffer_select.value
-        vrange = None if self.auto_range.value else (self.range_lo.value, self.range_hi.value)
+        vrange = (self.range_lo.value, self.range_hi.value)
+        if self.auto_range.value or None in vrange:  # (boxes left empty by a range-less buffer)
+            vrange = None
         try:
             img, used = buffer_view(frame, name, vrange)
         except Exception as exc:
