@@ -461,7 +461,9 @@ class LessonApp:
         try:
             lesson = load_lesson(name)
             state = LessonState.from_lesson(lesson)
-            default = LessonState.from_lesson(lesson)
+            # the lesson's own settings, for the address's diff (never rendered: no new Scene;
+            # its own list of lights, because the page replaces the state's entries in place)
+            default = replace(state, lights=list(state.lights))
         except (LessonError, ValueError) as exc:
             self.message(f"This lesson cannot be opened: {exc}")
             self.text.object = (f"### Lesson {html.escape(str(name))} could not be loaded\n\n"
@@ -473,8 +475,8 @@ class LessonApp:
             frame = state.render()
         except Exception as exc:  # a bad address parameter: fall back to the lesson's own
             problems.append(f"these settings cannot be rendered ({exc})")
-            state, buffer = default, None
-            default = LessonState.from_lesson(lesson)
+            state, buffer = LessonState.from_lesson(lesson), None
+            default = replace(state, lights=list(state.lights))
             frame = state.render()
         self.lesson, self.state, self.default_state = lesson, state, default
         self._answers = {}
