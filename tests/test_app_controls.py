@@ -98,7 +98,11 @@ def test_colours_keep_their_exact_values():
     a = views.LessonApp("11-multiple-lights")
     colour = a.state.material.color
     lights = [li.color for li in a.state.lights]
-    assert colour == (0.9, 0.9, 0.9) or all(isinstance(c, float) for c in colour)
+    setup = L.load_lesson("11-multiple-lights").setup
+    assert colour == tuple(setup["material"]["color"])
+    assert lights == [tuple(li["color"]) for li in setup["lights"]]
+    # these colours are not 8-bit values: a re-read from the picker would change them
+    assert any(round(c * 255) / 255 != c for c in colour + lights[1])
     a.ks.value = 0.25
     a.kd.value = 0.5
     a.light_cards[1].intensity.value = 0.7
