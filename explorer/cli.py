@@ -12,7 +12,8 @@ import sys
 from pipeline import MODES, render
 
 #: Modules that add subcommands (compare/strip/grid, serve, homework/grade, bench).
-PLUGINS = ("explorer.pictures", "explorer.serve", "explorer.grader.cli", "explorer.bench")
+PLUGINS = ("explorer.pictures", "explorer.serve", "explorer.grader.cli", "explorer.bench",
+           "explorer.shaders.cli")
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -83,11 +84,14 @@ def scene_from_args(args):
 
 
 def cmd_render(args) -> int:
+    from .shaders.cli import shader_from_args
     from .visualize import buffer_image, save_png
 
+    shader = shader_from_args(args)  # --shader FILE.py: its fragment(s), or None
     scene, cam = scene_from_args(args)
     frame = render(scene, cam, mode=args.mode, size=args.size, specular=args.specular,
-                   cull_backfaces=args.cull, tie_rule=args.tie_rule, unlit=args.unlit)
+                   cull_backfaces=args.cull, tie_rule=args.tie_rule, unlit=args.unlit,
+                   **({"shader": shader} if shader else {}))
     save_png(buffer_image(frame, args.buffer), args.out)
     print(f"wrote {args.out}: {args.scene}, mode {args.mode}, buffer {args.buffer}, "
           f"{args.size[0]}x{args.size[1]}")
@@ -112,6 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tie-rule", choices=("top-left", "bottom-left"), default=None)
     p.add_argument("--unlit", choices=("material", "face"), default="material",
                    help="colour of minimal/zbuffer: material colour or one colour per face")
+    p.add_argument("--shader", metavar="FILE.py", help="a Python file defining fragment(s), run "
+                   "at the mode's shading sites instead of the built-in model (docs/shaders.md)")
     p.add_argument("--timings", action="store_true", help="print the stage records")
     p.add_argument("--explain", type=int, nargs=2, metavar=("X", "Y"),
                    help="print the story of pixel (X, Y) (column, row from the top)")
