@@ -45,6 +45,8 @@ def cmd_serve(args) -> int:
         if args.lesson not in lesson_names():
             raise ValueError(f"no lesson {args.lesson!r}; lessons: {', '.join(lesson_names())}")
         env["EXPLORER_LESSON"] = args.lesson
+    if args.no_user_code:  # lesson 14's editor off: no visitor code runs (shader_lesson.py)
+        env["EXPLORER_NO_USER_CODE"] = "1"
     host = "localhost" if args.address in ("0.0.0.0", "::", "127.0.0.1") else args.address
     print(f"Lesson app: open http://{host}:{args.port}/app  (Ctrl+C stops it)", flush=True)
     if APP_FILE.is_file():
@@ -74,4 +76,7 @@ def register(subparsers) -> None:
     p.add_argument("--num-procs", type=int, default=1,
                    help="server processes (Panel's --num-procs; 0 = one per core)")
     p.add_argument("--show", action="store_true", help="open a browser")
+    p.add_argument("--no-user-code", action="store_true",
+                   help="turn off the shader editor (lesson 14): visitors cannot run code, only "
+                        "the preset shaders")
     p.set_defaults(func=cmd_serve)

@@ -15,6 +15,7 @@ A lesson is DATA (no Python): ``lessons/NN-name.md``::
     unlit = "material"           # material | face: colour of the unlit modes
     lobe = true                  # show the cos^n lobe plot
     reference = false            # open the PyVista reference pane
+    shader_editor = true         # add the shader editor (explorer/app/shader_lesson.py)
     prompts = ["Try this ..."]
 
     [material]                   # any of color, ka, kd, ks, n, specular_color
@@ -77,7 +78,8 @@ _SETUP_KEYS = ("scene", "mode", "specular", "eye", "fov", "size", "material", "l
                "ambient", "unlit", "tessellation")
 _MATERIAL_KEYS = ("color", "ka", "kd", "ks", "n", "specular_color")
 _LIGHT_KEYS = ("type", "direction", "position", "color", "intensity", "on")
-_TOP_KEYS = _SETUP_KEYS + ("title", "buffers", "lobe", "reference", "prompts", "checks", "order")
+_TOP_KEYS = _SETUP_KEYS + ("title", "buffers", "lobe", "reference", "prompts", "checks", "order",
+                           "shader_editor")
 
 
 class LessonError(ValueError):
@@ -112,6 +114,7 @@ class Lesson:
     lobe: bool = False
     reference: bool = False
     order: int = 0
+    shader_editor: bool = False
 
 
 def safe_name(name: str, what: str) -> str:
@@ -357,4 +360,5 @@ def _validate(meta: dict, text: str, name: str, where: str) -> Lesson:
     return Lesson(name=name, title=title.strip(), text=text, setup=setup, buffers=buffers,
                   prompts=prompts, checks=checks, lobe=bool(meta.get("lobe", False)),
                   reference=bool(meta.get("reference", False)),
-                  order=int(meta.get("order", 0)))
+                  order=int(meta.get("order", 0)),
+                  shader_editor=bool(meta.get("shader_editor", False)))

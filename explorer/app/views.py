@@ -257,8 +257,11 @@ class LessonApp:
             pn.Column(self.lobe, name="Specular lobe"),
             dynamic=False, css_classes=["pe-tabs"], sizing_mode="stretch_width")
         self.tabs.param.watch(lambda e: self._on_tab(), "active")
-        main = pn.Column(self.alert, pn.FlexBox(lesson_col, images, flex_wrap="wrap"), self.tabs,
-                         sizing_mode="stretch_width")
+        # lessons with ``shader_editor = true`` fill this (explorer/app/shader_lesson.py)
+        self.shader_box = pn.Column(visible=False, sizing_mode="stretch_width")
+        self.shader_editor = None
+        main = pn.Column(self.alert, pn.FlexBox(lesson_col, images, flex_wrap="wrap"),
+                         self.shader_box, self.tabs, sizing_mode="stretch_width")
         self.layout = pn.template.BootstrapTemplate(
             title="Pipeline explorer — lessons", sidebar=controls, main=[main],
             sidebar_width=330)
@@ -284,6 +287,7 @@ class LessonApp:
                                 f"Choose another lesson in the menu.")
             return
         self.lesson, self.state = lesson, state
+        self._open_shader_editor(lesson)
         self._answers = {}
         self.story_xy = None
         self.message(None)
@@ -298,6 +302,20 @@ class LessonApp:
             self.settled()
             if lesson.lobe:
                 self.tabs.active = 3
+
+    def _open_shader_editor(self, lesson):
+        """The shader editor of lesson 14 (``shader_editor = true``): a component of its own,
+        told about every update (``update`` calls its ``refresh``)."""
+        if self.shader_editor is not None:
+            self.shader_editor.close()
+            self.shader_editor = None
+        if lesson.shader_editor:
+            from .shader_lesson import ShaderEditor
+
+            self.shader_editor = ShaderEditor(
+                self.state, set_mode=lambda mode: setattr(self.mode, "value", mode))
+        self.shader_box.objects = [self.shader_editor.panel] if self.shader_editor else []
+        self.shader_box.visible = self.shader_editor is not None
 
     def sync_widgets(self):
         """Set every control from ``self.state`` without triggering renders."""
@@ -505,6 +523,8 @@ class LessonApp:
             self.status.object = self._status_html(frame, live)
             if not live:
                 self.timings.object = timings_html(frame)
+        if self.shader_editor is not None:
+            self.shader_editor.refresh(live)
         if self.alert.visible and self.alert.object.startswith("render failed"):
             self.message(None)
 
@@ -604,6 +624,8 @@ class LessonApp:
         """Session destroyed: drop the frame and scene (VTK windows are shared, see
         ``create_app``)."""
         self.state.frame = None
+        if self.shader_editor is not None:
+            self.shader_editor.close()
 
 
 def buffer_names_for(state: LessonState) -> list[str]:

@@ -1,0 +1,525 @@
+"""Lesson 14's shader editor: write a fragment shader in the page and see it run.
+
+``ShaderEditor(state)`` is a self-contained component for one browser session: a code editor
+(Panel's ``CodeEditor``, Ace, served from the app's own ``/static``) with the current shader, the
+presets (``explorer.shaders``), Run (button, or Ctrl+Enter in the editor), where the shader runs
+(per face / per vertex / per pixel = the flat / gouraud / phong modes), and three images: the
+shader's result, the built-in model and their difference. An error is shown with its line (and
+marked in the editor) while the last good image stays.
+
+Safety: a visitor's shader is untrusted code. It never runs in the server's process: each session
+keeps one warm ``explorer.sandbox.Sandbox`` (its own process, time and memory limits, no project
+imports, no writes outside its temporary folder), and ``render(..., shader=proxy)`` calls
+``SandboxShader.__call__``, which sends the site arrays there and checks what comes back. A new
+Run starts a new sandbox with the new source (the old one is closed); a slider move reuses the
+warm one. The sandbox is closed when the session is destroyed (``close``).
+
+Responsiveness: the shader's render runs in a worker thread (``run_in_executor``) on a twin of
+the session's Scene (its own stage cache; the meshes share their arrays), so a shader that loops
+for its whole 2 s costs its own session that time and no other session anything. Requests that
+arrive while one is running are merged: the next render uses the newest settings.
+
+``explorer serve --no-user-code`` (environment ``EXPLORER_NO_USER_CODE=1``) turns the editor
+off: it shows the presets read-only and runs them in the server (they are the project's own
+files), and no visitor code is accepted.
+"""
+from __future__ import annotations
+
+import html
+import logging
+import os
+import threading
+import time
+
+import numpy as np
+
+from explorer.shaders import DEFAULT_PRESET, PRESETS, load_preset, preset_source
+from explorer.shaders.compare import LIT_MODES
+
+log = logging.getLogger("explorer.app.shader")
+
+#: Environment variable that turns visitor code off (``explorer serve --no-user-code``).
+NO_USER_CODE_ENV = "EXPLORER_NO_USER_CODE"
+#: Wall-clock seconds one call of the visitor's ``fragment`` may take in the sandbox.
+CALL_SECONDS = 2.0
+#: Seconds the sandbox may take to start and load the visitor's file.
+LOAD_SECONDS = 10.0
+#: The heatmap's gain: 255 / 4 levels or more show white.
+AMPLIFY = 4.0
+SITES = {"per face (flat)": "flat", "per vertex (Gouraud)": "gouraud",
+         "per pixel (Phong)": "phong"}
+FILENAME = "shader.py"
+
+
+def user_code_enabled() -> bool:
+    """False when the server was started with ``--no-user-code``."""
+    return os.environ.get(NO_USER_CODE_ENV, "").strip().lower() not in ("1", "true", "yes")
+
+
+class ShaderRunError(Exception):
+    """The visitor's shader failed; ``message`` is for the page, ``lineno`` its line (or None)."""
+
+    def __init__(self, message: str, lineno: int | None = None):
+        super().__init__(message)
+        self.message, self.lineno = message, lineno
+
+
+def pack_sites(s) -> dict:
+    """The shading sites ``s`` (``pipeline.ShadingSites``) as plain data for the sandbox: arrays,
+    numbers and strings only (no engine object crosses into the untrusted process). The child
+    sees the same names: ``s.kind``, ``s.P``, ``s.n``, ``s.v``, ``s.lights[i].l/.h/.r/.I``,
+    ``s.material.ka ...``, ``s.ambient``."""
+    m = s.material
+    return {
+        "kind": str(s.kind),
+        "P": np.asarray(s.P), "n": np.asarray(s.n), "v": np.asarray(s.v),
+        "lights": [{"l": np.asarray(li.l), "h": np.asarray(li.h), "r": np.asarray(li.r),
+                    "I": np.asarray(li.I)} for li in s.lights],
+        "material": {"ka": float(m.ka), "kd": float(m.kd), "ks": float(m.ks), "n": float(m.n),
+                     "color": np.asarray(m.color, dtype=np.float64),
+                     "specular_color": np.asarray(m.specular_color, dtype=np.float64)},
+        "ambient": np.asarray(s.ambient, dtype=np.float64),
+    }
+
+
+class SandboxShader:
+    """A visitor's shader source, running in its own warm sandbox; callable as ``fragment(s)``.
+
+    ``start()`` starts the sandbox and loads the source (ShaderRunError for a syntax error, an
+    import of anything but NumPy, top-level code that fails, or no ``fragment``). Each call sends
+    the site arrays, waits at most ``CALL_SECONDS`` and returns the result as a float64 array;
+    the engine checks its shape and finiteness. After a timeout or a crash the sandbox is gone:
+    the next call starts a fresh one. ``error`` is the last ShaderRunError (the page shows it)."""
+
+    def __init__(self, source: str, filename: str = FILENAME, timeout: float = CALL_SECONDS):
+        self.source, self.filename, self.timeout = source, filename, timeout
+        self.error: ShaderRunError | None = None
+        self._box = None
+        self._lock = threading.Lock()
+
+    # -- the sandbox -----------------------------------------------------------------------------
+    def start(self) -> "SandboxShader":
+        with self._lock:
+            self._ensure()
+        return self
+
+    def _ensure(self):
+        if self._box is not None:
+            return self._box
+        from explorer.sandbox import Sandbox, SandboxCrashed, SandboxTimeout, UserCodeError
+
+        try:
+            box = Sandbox(self.source, filename=self.filename)
+            box.__enter__()
+        except UserCodeError as exc:
+            raise self._fail(_user_message(exc, self.filename), _lineno(exc)) from None
+        except SandboxTimeout:
+            raise self._fail(f"loading {self.filename} took longer than the limit and was "
+                             f"stopped") from None
+        except SandboxCrashed as exc:
+            raise self._fail(f"the shader's process died while loading {self.filename} "
+                             f"({_one_line(exc)})") from None
+        self._box = box
+        return box
+
+    def close(self):
+        with self._lock:
+            box, self._box = self._box, None
+        if box is not None:
+            try:
+                box.__exit__(None, None, None)
+            except Exception:  # closing must never break the page
+                log.exception("closing a sandbox failed")
+
+    def _fail(self, message: str, lineno: int | None = None) -> ShaderRunError:
+        self.error = ShaderRunError(message, lineno)
+        return self.error
+
+    # -- the engine's side -----------------------------------------------------------------------
+    def __call__(self, s):
+        from explorer.sandbox import SandboxCrashed, SandboxTimeout, UserCodeError
+
+        sites = pack_sites(s)
+        with self._lock:
+            box = self._ensure()
+            try:
+                out = box.call("fragment", [sites], timeout=self.timeout)
+            except UserCodeError as exc:
+                raise self._fail(_user_message(exc, self.filename), _lineno(exc)) from None
+            except SandboxTimeout:
+                self._drop(box)
+                raise self._fail(f"fragment(s) ran longer than {self.timeout:g} s for "
+                                 f"{len(sites['P'])} sites and was stopped (an endless loop? a "
+                                 f"Python loop over the sites?)") from None
+            except SandboxCrashed as exc:
+                self._drop(box)
+                raise self._fail(f"the shader's process died while running fragment(s): "
+                                 f"{_one_line(exc)} (it was restarted; sys.exit, a memory or "
+                                 f"process limit?)") from None
+        try:
+            rgb = np.asarray(out, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise self._fail(f"fragment(s) must return a (K, 3) array of RGB floats, got "
+                             f"{type(out).__name__}") from None
+        self.error = None
+        return rgb
+
+    def _drop(self, box):
+        self._box = None
+        try:
+            box.__exit__(None, None, None)
+        except Exception:
+            log.exception("closing a dead sandbox failed")
+
+
+def _lineno(exc) -> int | None:
+    n = getattr(exc, "lineno", None)
+    return int(n) if isinstance(n, int) and n > 0 else None
+
+
+def _one_line(exc) -> str:
+    text = " ".join(str(getattr(exc, "message", None) or exc).split())
+    return text or type(exc).__name__
+
+
+def _user_message(exc, filename: str) -> str:
+    line = _lineno(exc)
+    where = f"{filename}, line {line}" if line else filename
+    return f"{where}: {_one_line(exc)}"
+
+
+class TrustedShader:
+    """A preset run in the server's process (only with ``--no-user-code``: the project's own
+    files, never a visitor's text). Same interface as ``SandboxShader``."""
+
+    def __init__(self, name: str):
+        self.name, self.error = name, None
+        self.source = preset_source(name)
+        self._fragment = load_preset(name)
+
+    def start(self):
+        return self
+
+    def __call__(self, s):
+        return self._fragment(s)
+
+    def close(self):
+        pass
+
+
+def engine_message(exc: BaseException, shader) -> ShaderRunError:
+    """What to show for a failed render: the shader's own error if it recorded one (with its
+    line), else the engine's (a wrong shape or a NaN: ``StageError`` naming the shader)."""
+    if getattr(shader, "error", None) is not None:
+        return shader.error
+    if isinstance(exc, ShaderRunError):
+        return exc
+    return ShaderRunError(" ".join(str(exc).split()) or type(exc).__name__)
+
+
+class _Twin:
+    """A Scene of the session's meshes for the shader's renders (worker thread): its own stage
+    cache, and a snapshot of the materials, lights and I_a taken on the session's thread, so that
+    the session changing its Scene meanwhile cannot reach a render in progress."""
+
+    def __init__(self):
+        from pipeline import Scene
+
+        self.scene = Scene()
+        self._meshes = {}
+
+    def snapshot(self, scene):
+        from pipeline import Mesh
+
+        meshes = []
+        for m in scene.meshes:
+            key = id(m)
+            have = self._meshes.get(key)
+            if have is None or have[0] is not m or have[1] != m.version:
+                twin = Mesh(m.vertices, m.faces, m.normals, m.material, m.transform, m.name)
+                have = self._meshes[key] = (m, m.version, twin)
+            twin = have[2]
+            if twin.material != m.material:
+                twin.material = m.material
+            meshes.append(twin)
+        keep = {id(m) for m in scene.meshes}
+        for k in [k for k in self._meshes if k not in keep]:
+            del self._meshes[k]
+        s = self.scene
+        if s.meshes != meshes:
+            s.meshes[:] = meshes
+        if s.lights != scene.lights:
+            s.lights[:] = list(scene.lights)
+        s.ambient, s.background = scene.ambient, scene.background
+        return s
+
+
+def render_with_shader(scene, camera, mode, size, specular, shader):
+    """The engine's frame with ``shader`` at the mode's sites (ValueError for an unlit mode)."""
+    from pipeline import render
+
+    if mode not in LIT_MODES:
+        raise ShaderRunError(f"a shader runs in the lit modes ({', '.join(LIT_MODES)}); "
+                             f"{mode!r} is unlit")
+    return render(scene, camera, mode=mode, size=(size, size), specular=specular, shader=shader)
+
+
+class ShaderEditor:
+    """The shader editor of one session (see the module docstring). ``panel`` is the servable
+    object; ``refresh()`` is called by the lesson app after each update of ``state``;
+    ``set_mode(mode)`` (optional) lets the site selector drive the app's own mode control."""
+
+    def __init__(self, state, set_mode=None, user_code: bool | None = None):
+        import panel as pn
+
+        from .widgets import ClickImage
+
+        self.state = state
+        self.set_mode = set_mode
+        self.user_code = user_code_enabled() if user_code is None else bool(user_code)
+        self.shader = None          # the last shader that ran well (SandboxShader/TrustedShader)
+        self.good_source = None     # its source
+        self.version = 0            # bumped with every new shader image (tests wait on it)
+        self.runs = 0               # Run presses / Ctrl+Enter that were handled
+        self.render_ms = 0.0
+        self._syncing = False
+        self._busy = False          # a render is running in its thread
+        self._queued = False        # another request arrived meanwhile
+        self._queued_source = None  # ... with this new source (None: the current shader)
+        self._closed = False
+        self._twin = _Twin()
+
+        W = pn.widgets
+        self.preset = W.Select(label="Preset", options={t: n for n, t in PRESETS.items()},
+                               value=DEFAULT_PRESET, width=260, css_classes=["pe-shader-preset"])
+        self.editor = W.CodeEditor(value=preset_source(DEFAULT_PRESET), language="python",
+                                   theme="github_light_default", on_keyup=False, height=430,
+                                   sizing_mode="stretch_width", readonly=not self.user_code,
+                                   css_classes=["pe-shader-editor"])
+        self.run_button = W.Button(label="Run (Ctrl+Enter)", button_type="primary", width=150,
+                                   css_classes=["pe-shader-run"], disabled=not self.user_code)
+        self.sites = W.RadioButtonGroup(options=SITES, value=_site_value(state.mode),
+                                        button_type="default", css_classes=["pe-shader-sites"])
+        self.shader_image = ClickImage(css_classes=["pe-shader-image"], margin=(0, 5))
+        self.builtin_image = ClickImage(css_classes=["pe-shader-builtin"], margin=(0, 5))
+        self.diff_image = ClickImage(css_classes=["pe-shader-diff"], margin=(0, 5))
+        self.message = pn.pane.HTML("", css_classes=["pe-shader-message"],
+                                    sizing_mode="stretch_width")
+        self.status = pn.pane.HTML("", css_classes=["pe-shader-status"],
+                                   sizing_mode="stretch_width")
+        self.preset.param.watch(self._on_preset, "value")
+        self.editor.param.watch(self._on_commit, "value")     # Ctrl+Enter (and leaving it)
+        self.run_button.on_click(lambda e: self.request(self.editor.value_input
+                                                        or self.editor.value, force=True))
+        self.sites.param.watch(self._on_sites, "value")
+        note = ("" if self.user_code else
+                "<p class='pe-shader-off'><b>User code is turned off on this server</b> "
+                "(<code>explorer serve --no-user-code</code>): pick a preset to see it run.</p>")
+        self.panel = pn.Column(
+            "## Your shader",
+            pn.pane.HTML(note, margin=0) if note else pn.Spacer(height=0),
+            pn.Row(self.preset, self.run_button, align="end"),
+            self.editor, self.message,
+            pn.pane.Markdown("**Where it runs:**", margin=(0, 10)), self.sites,
+            pn.FlexBox(pn.Column("**Your shader**", self.shader_image),
+                       pn.Column("**Built-in model**", self.builtin_image),
+                       pn.Column(f"**Difference ×{AMPLIFY:g}** (black = equal)",
+                                 self.diff_image),
+                       flex_wrap="wrap"),
+            self.status, sizing_mode="stretch_width", css_classes=["pe-shader-lesson"])
+
+    # -- requests ----------------------------------------------------------------------------
+    def _on_preset(self, event):
+        if self._syncing:
+            return
+        source = preset_source(event.new)
+        self._syncing = True
+        try:
+            self.editor.value = source
+        finally:
+            self._syncing = False
+        self.request(source, force=True)
+
+    def _on_commit(self, event):
+        if self._syncing or not self.user_code:
+            return
+        self.request(event.new)
+
+    def _on_sites(self, event):
+        if self._syncing:
+            return
+        if self.set_mode is not None:
+            self.set_mode(event.new)      # the app renders and then calls refresh()
+        else:
+            self.state.mode = event.new
+            self.refresh()
+
+    def refresh(self, live: bool = False):
+        """The session's settings changed: render the current shader again."""
+        self._sync_sites()
+        self.request(None)
+
+    def request(self, source: str | None, force: bool = False):
+        """Run ``source`` (a new shader), or with None the current one on the current settings.
+        In a server session the render runs in a thread of its own and the page is updated on
+        the session's thread when it is done; outside a server (tests, scripts) right away."""
+        if self._closed:
+            return
+        if source is not None and not force and source == self.good_source and \
+                self.shader is not None:
+            return    # committed again unchanged (e.g. the editor lost focus)
+        if source is not None:
+            self.runs += 1
+        import panel as pn
+
+        doc = pn.state.curdoc
+        if doc is None or doc.session_context is None:
+            self.apply(*self.compute(*self._prepare(source)))
+            return
+        if self._busy:        # merged: the next render takes the newest settings (and source)
+            self._queued = True
+            if source is not None:
+                self._queued_source = source
+            return
+        self._start(doc, source)
+
+    def _start(self, doc, source):
+        self._busy = True
+        job = self._prepare(source)
+
+        def work():
+            try:
+                result = self.compute(*job)
+            except Exception as exc:   # compute catches everything it expects
+                log.exception("shader render failed")
+                result = (None, None, job[-1], ShaderRunError(f"internal error: {exc}"), 0.0)
+            doc.add_next_tick_callback(lambda: self._finish(doc, result))
+
+        threading.Thread(target=work, name="shader-render", daemon=True).start()
+
+    def _finish(self, doc, result):
+        from panel.io.state import set_curdoc
+
+        with set_curdoc(doc):
+            self._busy = False
+            if self._closed:
+                if result[0] is not None:
+                    result[0].close()
+                return
+            self.apply(*result)
+            if self._queued:
+                source, self._queued, self._queued_source = self._queued_source, False, None
+                self._start(doc, source)
+
+    # -- the work ----------------------------------------------------------------------------
+    def _prepare(self, source):
+        """Snapshot of everything a render needs, taken on the session's thread."""
+        st = self.state
+        builtin = st.frame if st.frame is not None and st.frame.mode == st.mode else None
+        if builtin is None and st.mode in LIT_MODES:
+            builtin = st.render()
+        scene = self._twin.snapshot(st.scene)
+        return (source, scene, st.camera, st.mode, int(st.size), st.specular, builtin)
+
+    def compute(self, source, scene, camera, mode, size, specular, builtin):
+        """(worker thread) Load ``source`` if given and render: returns the outcome for
+        ``apply``: (new shader or None, frame or None, builtin, error or None, ms)."""
+        new = None
+        shader = self.shader
+        try:
+            if source is not None:
+                new = self._make_shader(source).start()
+                shader = new
+            if shader is None:
+                return new, None, builtin, None, 0.0
+            t0 = time.perf_counter()
+            frame = render_with_shader(scene, camera, mode, size, specular, shader)
+            return new, frame, builtin, None, (time.perf_counter() - t0) * 1e3
+        except ShaderRunError as exc:
+            err = exc
+        except Exception as exc:   # the engine's checks (StageError) and anything else
+            err = engine_message(exc, shader)
+        if new is not None:
+            new.close()
+        return None, None, builtin, err, 0.0
+
+    def _make_shader(self, source):
+        if self.user_code:
+            return SandboxShader(source, FILENAME)
+        name = next((n for n in PRESETS if preset_source(n) == source), None)
+        if name is None:
+            raise ShaderRunError("user code is turned off on this server: only the presets run")
+        return TrustedShader(name)
+
+    def apply(self, new, frame, builtin, error, ms):
+        """(session thread) Show the outcome: new images, or the error beside the last ones."""
+        import panel as pn
+
+        from explorer.metrics import compare_images, error_heatmap
+
+        from .widgets import data_url
+
+        with pn.io.hold():
+            if error is not None:
+                self._show_error(error)
+                return
+            if new is not None:
+                old, self.shader, self.good_source = self.shader, new, new.source
+                if old is not None and old is not new:
+                    old.close()
+            if frame is None:
+                if self.state.mode not in LIT_MODES:
+                    self.message.object = (
+                        "<div class='pe-shader-note'>The shader runs where the mode shades: "
+                        "choose per face, per vertex or per pixel above (the "
+                        f"{html.escape(self.state.mode)} mode is unlit).</div>")
+                return
+            a, b = frame.rgb8(), builtin.rgb8()
+            mask = builtin.face >= 0
+            m = compare_images(a, b, mask)
+            self.version += 1
+            self.render_ms = ms
+            for img, pic in ((self.shader_image, a), (self.builtin_image, b),
+                             (self.diff_image, error_heatmap(a, b, AMPLIFY, mask))):
+                img.src = data_url(pic)
+                img.version = self.version
+            self.message.object = ""
+            self.editor.annotations = []
+            self.status.object = (
+                f"<div class='pe-shader-status-line' data-version='{self.version}' "
+                f"data-runs='{self.runs}' data-mode='{frame.mode}' "
+                f"data-max-levels='{int(m.max_abs)}'>shader render {ms:.0f} ms, "
+                f"{frame.mode} ({SITE_WORDS[frame.mode]}); {html.escape(m.summary())}</div>")
+
+    def _show_error(self, err: ShaderRunError):
+        where = f" (line {err.lineno})" if err.lineno else ""
+        self.message.object = (
+            f"<div class='pe-shader-error' role='alert' data-line='{err.lineno or ''}' "
+            f"style='color:#b42318;white-space:pre-wrap'><b>Shader error{where}:</b> "
+            f"{html.escape(err.message)}<br><i>The images below are from the last shader that "
+            f"ran.</i></div>")
+        self.editor.annotations = ([{"row": err.lineno - 1, "column": 0, "text": err.message,
+                                     "type": "error"}] if err.lineno else [])
+
+    def _sync_sites(self):
+        value = _site_value(self.state.mode)
+        if value is not None and self.sites.value != value:
+            self._syncing = True
+            try:
+                self.sites.value = value
+            finally:
+                self._syncing = False
+
+    def close(self):
+        """Session destroyed: stop the sandbox."""
+        self._closed = True
+        shader, self.shader = self.shader, None
+        if shader is not None:
+            shader.close()
+
+
+SITE_WORDS = {"flat": "per face", "gouraud": "per vertex", "phong": "per pixel"}
+
+
+def _site_value(mode: str):
+    return mode if mode in LIT_MODES else None
