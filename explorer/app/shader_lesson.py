@@ -44,6 +44,9 @@ NO_USER_CODE_ENV = "EXPLORER_NO_USER_CODE"
 CALL_SECONDS = 2.0
 #: Seconds the sandbox may take to start and load the visitor's file.
 LOAD_SECONDS = 10.0
+#: Address space of the sandbox's process (NumPy itself takes ~150 MB; a 768x768 frame's sites
+#: are ~10 arrays of up to 14 MB).
+MEMORY_MB = 1024
 #: The heatmap's gain: 255 / 4 levels or more show white.
 AMPLIFY = 4.0
 SITES = {"per face (flat)": "flat", "per vertex (Gouraud)": "gouraud",
@@ -64,22 +67,84 @@ class ShaderRunError(Exception):
         self.message, self.lineno = message, lineno
 
 
-def pack_sites(s) -> dict:
-    """The shading sites ``s`` (``pipeline.ShadingSites``) as plain data for the sandbox: arrays,
-    numbers and strings only (no engine object crosses into the untrusted process). The child
-    sees the same names: ``s.kind``, ``s.P``, ``s.n``, ``s.v``, ``s.lights[i].l/.h/.r/.I``,
-    ``s.material.ka ...``, ``s.ambient``."""
-    m = s.material
-    return {
-        "kind": str(s.kind),
-        "P": np.asarray(s.P), "n": np.asarray(s.n), "v": np.asarray(s.v),
-        "lights": [{"l": np.asarray(li.l), "h": np.asarray(li.h), "r": np.asarray(li.r),
-                    "I": np.asarray(li.I)} for li in s.lights],
-        "material": {"ka": float(m.ka), "kd": float(m.kd), "ks": float(m.ks), "n": float(m.n),
-                     "color": np.asarray(m.color, dtype=np.float64),
-                     "specular_color": np.asarray(m.specular_color, dtype=np.float64)},
-        "ambient": np.asarray(s.ambient, dtype=np.float64),
-    }
+#: Appended to the visitor's source in the sandbox (after it, so the visitor's line numbers are
+#: unchanged). The sites arrive as what changed since the last call: an array, a (3,) row that
+#: stands for the same value at every site (a directional light's l), or None for "the same
+#: as last time" (a k_s slider move changes no vector). The arrays are read-only, as the
+#: engine's are: a shader that writes into s.n gets an error instead of spoiling the next call.
+CHILD_HELPER = """
+
+# -- appended by the lesson app: rebuilds s from what changed since the last call -------------
+def __explorer_fragment__(packed, _cache={}):
+    import numpy as _np
+    from types import SimpleNamespace as _NS
+    K = packed.K
+    for key, value in vars(packed.arrays).items():
+        if value is not None:
+            if key in packed.rows:
+                value = _np.broadcast_to(value, (K, 3))
+            value.flags.writeable = False
+            _cache[key] = value
+    lights = [_NS(l=_cache[f"l{i}"], h=_cache[f"h{i}"], r=_cache[f"r{i}"], I=_cache[f"I{i}"])
+              for i in range(packed.lights)]
+    s = _NS(kind=packed.kind, P=_cache["P"], n=_cache["n"], v=_cache["v"], lights=lights,
+            material=packed.material, ambient=packed.ambient)
+    return fragment(s)
+"""
+CHILD_ENTRY = "__explorer_fragment__"
+
+
+def site_arrays(s) -> dict:
+    """The arrays of the shading sites ``s`` (``pipeline.ShadingSites``) by name: P, n, v and
+    l0, h0, r0, I0, l1, ... (float64)."""
+    out = {"P": s.P, "n": s.n, "v": s.v}
+    for i, li in enumerate(s.lights):
+        out.update({f"l{i}": li.l, f"h{i}": li.h, f"r{i}": li.r, f"I{i}": li.I})
+    return {k: np.asarray(a, dtype=np.float64) for k, a in out.items()}
+
+
+def _is_row(a: np.ndarray) -> bool:
+    """A (K, 3) array that is one row repeated (a broadcast view: stride 0 along the sites)."""
+    return a.ndim == 2 and a.shape[1] == 3 and len(a) > 1 and a.strides[0] == 0
+
+
+class SiteSender:
+    """What to send for each call: the arrays that changed since the last call (the sandbox
+    keeps the others, see CHILD_HELPER), constant rows as one row. Only plain data crosses:
+    arrays, numbers, strings (no engine object reaches the untrusted process)."""
+
+    def __init__(self):
+        self.sent = {}      # name -> the array last sent (to compare the next one with)
+
+    def forget(self):
+        """The sandbox's process was replaced: it knows nothing any more."""
+        self.sent = {}
+
+    def pack(self, s) -> dict:
+        arrays = site_arrays(s)
+        K = len(arrays["P"])
+        m = s.material
+        send, rows = {}, []
+        for key, a in arrays.items():
+            row = _is_row(a)
+            last = self.sent.get(key)
+            same = last is not None and last.shape == a.shape and (
+                last is a or (_is_row(last) == row and np.array_equal(last[:1] if row else last,
+                                                                      a[:1] if row else a)))
+            if same:
+                send[key] = None
+                continue
+            send[key] = np.ascontiguousarray(a[0]) if row else a
+            if row:
+                rows.append(key)
+            self.sent[key] = a
+        return {"kind": str(s.kind), "K": K, "lights": len(s.lights), "arrays": send,
+                "rows": rows,
+                "material": {"ka": float(m.ka), "kd": float(m.kd), "ks": float(m.ks),
+                             "n": float(m.n),
+                             "color": np.asarray(m.color, dtype=np.float64),
+                             "specular_color": np.asarray(m.specular_color, dtype=np.float64)},
+                "ambient": np.asarray(s.ambient, dtype=np.float64)}
 
 
 class SandboxShader:
@@ -94,7 +159,9 @@ class SandboxShader:
     def __init__(self, source: str, filename: str = FILENAME, timeout: float = CALL_SECONDS):
         self.source, self.filename, self.timeout = source, filename, timeout
         self.error: ShaderRunError | None = None
+        self.__name__ = "fragment"  # how the engine's messages name the shader
         self._box = None
+        self._sender = SiteSender()
         self._lock = threading.Lock()
 
     # -- the sandbox -----------------------------------------------------------------------------
@@ -106,20 +173,30 @@ class SandboxShader:
     def _ensure(self):
         if self._box is not None:
             return self._box
-        from explorer.sandbox import Sandbox, SandboxCrashed, SandboxTimeout, UserCodeError
+        from explorer.sandbox import (Sandbox, SandboxCrashed, SandboxError, SandboxLimits,
+                                      SandboxTimeout, UserCodeError)
 
+        limits = SandboxLimits(memory_mb=MEMORY_MB, call_seconds=self.timeout,
+                               import_seconds=LOAD_SECONDS)
         try:
-            box = Sandbox(self.source, filename=self.filename)
-            box.__enter__()
+            box = Sandbox(self.source + CHILD_HELPER, filename=self.filename, limits=limits)
         except UserCodeError as exc:
             raise self._fail(_user_message(exc, self.filename), _lineno(exc)) from None
         except SandboxTimeout:
-            raise self._fail(f"loading {self.filename} took longer than the limit and was "
-                             f"stopped") from None
+            raise self._fail(f"loading {self.filename} took longer than {LOAD_SECONDS:g} s and "
+                             f"was stopped (an endless loop at the top level?)") from None
         except SandboxCrashed as exc:
-            raise self._fail(f"the shader's process died while loading {self.filename} "
-                             f"({_one_line(exc)})") from None
+            raise self._fail(f"the shader's process died while loading {self.filename}: "
+                             f"{_one_line(exc)}") from None
+        except SandboxError as exc:
+            raise self._fail(f"the sandbox could not start: {_one_line(exc)}") from None
+        if not box.defines("fragment"):
+            box.close()
+            raise self._fail(f"{self.filename} defines no function fragment(s): the shader's "
+                             f"entry point")
         self._box = box
+        self._restarts = box.restarts
+        self._sender.forget()
         return box
 
     def close(self):
@@ -127,7 +204,7 @@ class SandboxShader:
             box, self._box = self._box, None
         if box is not None:
             try:
-                box.__exit__(None, None, None)
+                box.close()
             except Exception:  # closing must never break the page
                 log.exception("closing a sandbox failed")
 
@@ -137,25 +214,32 @@ class SandboxShader:
 
     # -- the engine's side -----------------------------------------------------------------------
     def __call__(self, s):
-        from explorer.sandbox import SandboxCrashed, SandboxTimeout, UserCodeError
+        from explorer.sandbox import SandboxCrashed, SandboxError, SandboxTimeout, UserCodeError
 
-        sites = pack_sites(s)
         with self._lock:
             box = self._ensure()
+            if box.restarts != self._restarts:    # a fresh child since the last call
+                self._restarts = box.restarts
+                self._sender.forget()
+            packed = self._sender.pack(s)
             try:
-                out = box.call("fragment", [sites], timeout=self.timeout)
+                out = box.call(CHILD_ENTRY, (packed,), timeout=self.timeout)
             except UserCodeError as exc:
                 raise self._fail(_user_message(exc, self.filename), _lineno(exc)) from None
             except SandboxTimeout:
-                self._drop(box)
+                # (the sandbox killed its child; its next call starts a fresh one)
+                self._sender.forget()
                 raise self._fail(f"fragment(s) ran longer than {self.timeout:g} s for "
-                                 f"{len(sites['P'])} sites and was stopped (an endless loop? a "
+                                 f"{packed['K']} sites and was stopped (an endless loop? a "
                                  f"Python loop over the sites?)") from None
             except SandboxCrashed as exc:
-                self._drop(box)
+                self._sender.forget()
                 raise self._fail(f"the shader's process died while running fragment(s): "
-                                 f"{_one_line(exc)} (it was restarted; sys.exit, a memory or "
-                                 f"process limit?)") from None
+                                 f"{_one_line(exc)} (a fresh one starts with the next "
+                                 f"render)") from None
+            except SandboxError as exc:
+                self._sender.forget()
+                raise self._fail(f"the sandbox failed: {_one_line(exc)}") from None
         try:
             rgb = np.asarray(out, dtype=np.float64)
         except (TypeError, ValueError):
@@ -163,13 +247,6 @@ class SandboxShader:
                              f"{type(out).__name__}") from None
         self.error = None
         return rgb
-
-    def _drop(self, box):
-        self._box = None
-        try:
-            box.__exit__(None, None, None)
-        except Exception:
-            log.exception("closing a dead sandbox failed")
 
 
 def _lineno(exc) -> int | None:
@@ -183,9 +260,20 @@ def _one_line(exc) -> str:
 
 
 def _user_message(exc, filename: str) -> str:
+    """One line for a ``UserCodeError``: where, and what (a MemoryError and sys.exit said
+    plainly)."""
     line = _lineno(exc)
     where = f"{filename}, line {line}" if line else filename
-    return f"{where}: {_one_line(exc)}"
+    what = " ".join(str(getattr(exc, "message", "") or exc).split()) or "error"
+    if getattr(exc, "phase", "") == "missing":
+        return f"{filename} defines no function fragment(s): the shader's entry point"
+    if "MemoryError" in getattr(exc, "bases", ()) or getattr(exc, "exc_type", "") == "MemoryError":
+        what = f"MemoryError: the shader's process may use at most {MEMORY_MB} MB"
+    elif getattr(exc, "exc_type", "") == "SystemExit":
+        what = (f"the shader called sys.exit({getattr(exc, 'exit_code', '') or ''}); a shader "
+                f"returns its colours instead")
+    phase = "while loading the file" if getattr(exc, "phase", "") == "import" else ""
+    return f"{where}: {what}" + (f" ({phase})" if phase else "")
 
 
 class TrustedShader:
@@ -286,6 +374,7 @@ class ShaderEditor:
         self._busy = False          # a render is running in its thread
         self._queued = False        # another request arrived meanwhile
         self._queued_source = None  # ... with this new source (None: the current shader)
+        self._failed_source = None  # the last source that failed to load or run
         self._closed = False
         self._twin = _Twin()
 
@@ -296,10 +385,10 @@ class ShaderEditor:
                                    theme="github_light_default", on_keyup=False, height=430,
                                    sizing_mode="stretch_width", readonly=not self.user_code,
                                    css_classes=["pe-shader-editor"])
-        self.run_button = W.Button(label="Run (Ctrl+Enter)", button_type="primary", width=150,
+        self.run_button = W.Button(label="Run (Ctrl+Enter)", color="primary", width=150,
                                    css_classes=["pe-shader-run"], disabled=not self.user_code)
         self.sites = W.RadioButtonGroup(options=SITES, value=_site_value(state.mode),
-                                        button_type="default", css_classes=["pe-shader-sites"])
+                                        color="default", css_classes=["pe-shader-sites"])
         self.shader_image = ClickImage(css_classes=["pe-shader-image"], margin=(0, 5))
         self.builtin_image = ClickImage(css_classes=["pe-shader-builtin"], margin=(0, 5))
         self.diff_image = ClickImage(css_classes=["pe-shader-diff"], margin=(0, 5))
@@ -355,8 +444,14 @@ class ShaderEditor:
             self.refresh()
 
     def refresh(self, live: bool = False):
-        """The session's settings changed: render the current shader again."""
+        """The session's settings changed: render the current shader again (the first time, or
+        while no shader has run yet, the editor's text — unless that text just failed)."""
         self._sync_sites()
+        if self.shader is None:
+            text = self.editor.value
+            if text != self._failed_source:
+                self.request(text, force=True)
+            return
         self.request(None)
 
     def request(self, source: str | None, force: bool = False):
@@ -392,7 +487,8 @@ class ShaderEditor:
                 result = self.compute(*job)
             except Exception as exc:   # compute catches everything it expects
                 log.exception("shader render failed")
-                result = (None, None, job[-1], ShaderRunError(f"internal error: {exc}"), 0.0)
+                result = (None, None, job[-1], ShaderRunError(f"internal error: {exc}"), 0.0,
+                          job[0])
             doc.add_next_tick_callback(lambda: self._finish(doc, result))
 
         threading.Thread(target=work, name="shader-render", daemon=True).start()
@@ -423,7 +519,7 @@ class ShaderEditor:
 
     def compute(self, source, scene, camera, mode, size, specular, builtin):
         """(worker thread) Load ``source`` if given and render: returns the outcome for
-        ``apply``: (new shader or None, frame or None, builtin, error or None, ms)."""
+        ``apply``: (new shader or None, frame or None, builtin, error or None, ms, source)."""
         new = None
         shader = self.shader
         try:
@@ -431,17 +527,17 @@ class ShaderEditor:
                 new = self._make_shader(source).start()
                 shader = new
             if shader is None:
-                return new, None, builtin, None, 0.0
+                return new, None, builtin, None, 0.0, source
             t0 = time.perf_counter()
             frame = render_with_shader(scene, camera, mode, size, specular, shader)
-            return new, frame, builtin, None, (time.perf_counter() - t0) * 1e3
+            return new, frame, builtin, None, (time.perf_counter() - t0) * 1e3, source
         except ShaderRunError as exc:
             err = exc
         except Exception as exc:   # the engine's checks (StageError) and anything else
             err = engine_message(exc, shader)
         if new is not None:
             new.close()
-        return None, None, builtin, err, 0.0
+        return None, None, builtin, err, 0.0, source
 
     def _make_shader(self, source):
         if self.user_code:
@@ -451,7 +547,7 @@ class ShaderEditor:
             raise ShaderRunError("user code is turned off on this server: only the presets run")
         return TrustedShader(name)
 
-    def apply(self, new, frame, builtin, error, ms):
+    def apply(self, new, frame, builtin, error, ms, source=None):
         """(session thread) Show the outcome: new images, or the error beside the last ones."""
         import panel as pn
 
@@ -461,6 +557,8 @@ class ShaderEditor:
 
         with pn.io.hold():
             if error is not None:
+                if source is not None:
+                    self._failed_source = source
                 self._show_error(error)
                 return
             if new is not None:
