@@ -14,7 +14,7 @@ imports, no writes outside its temporary folder), and ``render(..., shader=proxy
 Run starts a new sandbox with the new source (the old one is closed); a slider move reuses the
 warm one. The sandbox is closed when the session is destroyed (``close``).
 
-Responsiveness: the shader's render runs in a worker thread (``run_in_executor``) on a twin of
+Responsiveness: the shader's render runs in the session's own worker thread on a twin of
 the session's Scene (its own stage cache; the meshes share their arrays), so a shader that loops
 for its whole 2 s costs its own session that time and no other session anything. Requests that
 arrive while one is running are merged: the next render uses the newest settings.
@@ -30,6 +30,7 @@ import logging
 import os
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -156,8 +157,10 @@ class SandboxShader:
     the engine checks its shape and finiteness. After a timeout or a crash the sandbox is gone:
     the next call starts a fresh one. ``error`` is the last ShaderRunError (the page shows it)."""
 
-    def __init__(self, source: str, filename: str = FILENAME, timeout: float = CALL_SECONDS):
+    def __init__(self, source: str, filename: str = FILENAME, timeout: float = CALL_SECONDS,
+                 memory_mb: int | None = None):
         self.source, self.filename, self.timeout = source, filename, timeout
+        self.memory_mb = int(memory_mb or MEMORY_MB)
         self.error: ShaderRunError | None = None
         self.__name__ = "fragment"  # how the engine's messages name the shader
         self._box = None
@@ -176,7 +179,7 @@ class SandboxShader:
         from explorer.sandbox import (Sandbox, SandboxCrashed, SandboxError, SandboxLimits,
                                       SandboxTimeout, UserCodeError)
 
-        limits = SandboxLimits(memory_mb=MEMORY_MB, call_seconds=self.timeout,
+        limits = SandboxLimits(memory_mb=self.memory_mb, call_seconds=self.timeout,
                                import_seconds=LOAD_SECONDS)
         try:
             box = Sandbox(self.source + CHILD_HELPER, filename=self.filename, limits=limits)
@@ -198,6 +201,12 @@ class SandboxShader:
         self._restarts = box.restarts
         self._sender.forget()
         return box
+
+    @property
+    def output(self) -> str:
+        """What the shader printed (bounded by the sandbox), "" before it started."""
+        box = self._box
+        return box.output if box is not None else ""
 
     def close(self):
         with self._lock:
@@ -268,7 +277,7 @@ def _user_message(exc, filename: str) -> str:
     if getattr(exc, "phase", "") == "missing":
         return f"{filename} defines no function fragment(s): the shader's entry point"
     if "MemoryError" in getattr(exc, "bases", ()) or getattr(exc, "exc_type", "") == "MemoryError":
-        what = f"MemoryError: the shader's process may use at most {MEMORY_MB} MB"
+        what = "MemoryError: the shader's process ran out of its memory limit"
     elif getattr(exc, "exc_type", "") == "SystemExit":
         what = (f"the shader called sys.exit({getattr(exc, 'exit_code', '') or ''}); a shader "
                 f"returns its colours instead")
@@ -375,6 +384,7 @@ class ShaderEditor:
         self._queued = False        # another request arrived meanwhile
         self._queued_source = None  # ... with this new source (None: the current shader)
         self._failed_source = None  # the last source that failed to load or run
+        self._worker = None         # the session's render thread (in a server)
         self._closed = False
         self._twin = _Twin()
 
@@ -386,7 +396,7 @@ class ShaderEditor:
                                    sizing_mode="stretch_width", readonly=not self.user_code,
                                    css_classes=["pe-shader-editor"])
         self.run_button = W.Button(label="Run (Ctrl+Enter)", color="primary", width=150,
-                                   css_classes=["pe-shader-run"], disabled=not self.user_code)
+                                   align="end", css_classes=["pe-shader-run"], disabled=not self.user_code)
         self.sites = W.RadioButtonGroup(options=SITES, value=_site_value(state.mode),
                                         color="default", css_classes=["pe-shader-sites"])
         self.shader_image = ClickImage(css_classes=["pe-shader-image"], margin=(0, 5))
@@ -407,7 +417,7 @@ class ShaderEditor:
         self.panel = pn.Column(
             "## Your shader",
             pn.pane.HTML(note, margin=0) if note else pn.Spacer(height=0),
-            pn.Row(self.preset, self.run_button, align="end"),
+            pn.Row(self.preset, self.run_button),
             self.editor, self.message,
             pn.pane.Markdown("**Where it runs:**", margin=(0, 10)), self.sites,
             pn.FlexBox(pn.Column("**Your shader**", self.shader_image),
@@ -491,7 +501,11 @@ class ShaderEditor:
                           job[0])
             doc.add_next_tick_callback(lambda: self._finish(doc, result))
 
-        threading.Thread(target=work, name="shader-render", daemon=True).start()
+        if self._worker is None:
+            # One long-lived thread per session: the sandbox's child is tied to the thread that
+            # started it (it is killed when that thread ends), so it must outlive one render.
+            self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="shader-session")
+        self._worker.submit(work)
 
     def _finish(self, doc, result):
         from panel.io.state import set_curdoc
@@ -614,6 +628,8 @@ class ShaderEditor:
         shader, self.shader = self.shader, None
         if shader is not None:
             shader.close()
+        if self._worker is not None:
+            self._worker.shutdown(wait=False)
 
 
 SITE_WORDS = {"flat": "per face", "gouraud": "per vertex", "phong": "per pixel"}

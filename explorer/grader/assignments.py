@@ -346,7 +346,42 @@ RASTER = Assignment(
                     size=(80, 64), visibility="after_due_date"),
     ))
 
-ASSIGNMENTS = {a.name: a for a in (SHADING, RASTER)}
+def _shader_checks():
+    return (Check("shader", 2.0), Check("color", 1.0))
+
+
+#: The fragment-shader assignment: graded by ``shader_hw.grade_shader`` (the student's shader runs
+#: in the sandbox at the engine's sites; checks: its output buffer, then the final image).
+SHADER = Assignment(
+    name="shader", title="A fragment shader: toon bands plus a rim light, in all three lit modes",
+    stages=("fragment",), starter="shader.py",
+    tests=(
+        GradingTest("3.1", "per pixel: one directional light", "sphere-sun", ("fragment",),
+                    _shader_checks(), "Bands of n·l and the rim, evaluated at every pixel.",
+                    mode="phong"),
+        GradingTest("3.2", "per vertex: the same scene, Gouraud", "sphere-sun", ("fragment",),
+                    _shader_checks(), "Your shader at the vertices; the engine interpolates "
+                    "its colours across each triangle.", mode="gouraud"),
+        GradingTest("3.3", "per face: the same scene, flat", "sphere-sun", ("fragment",),
+                    _shader_checks(), "Your shader once per face, at its centroid, with the "
+                    "face normal.", mode="flat"),
+        GradingTest("3.4", "a point light, per pixel", "sphere-bulb", ("fragment",),
+                    _shader_checks(), "l changes from pixel to pixel; I is the light's "
+                    "colour x intensity.", mode="phong"),
+        GradingTest("3.5", "three lights (directional and point), per pixel",
+                    "sphere-three-lights", ("fragment",), _shader_checks(),
+                    "The bands summed over every light.", mode="phong",
+                    visibility="after_due_date"),
+        GradingTest("3.6", "four coloured lights, per vertex", "torus-four-lights",
+                    ("fragment",), _shader_checks(), "Several lights at the vertices, "
+                    "interpolated.", mode="gouraud", size=(80, 64),
+                    visibility="after_due_date"),
+        GradingTest("3.7", "three objects, two lights, per face", "overlap-two-lights",
+                    ("fragment",), _shader_checks(), "One call per mesh, each with its own "
+                    "material.", mode="flat", visibility="after_due_date"),
+    ))
+
+ASSIGNMENTS = {a.name: a for a in (SHADING, RASTER, SHADER)}
 
 
 def get(name: str) -> Assignment:

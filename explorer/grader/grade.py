@@ -160,6 +160,11 @@ def grade(submission, assignment: str, *, limits: Limits | None = None, visible_
           artifacts_dir: str = "artifacts", only=None) -> Report:
     """Grade ``submission`` (a .py file) for ``assignment``; nothing is written (see
     ``Report.write``). ``only``: optional list of test numbers."""
+    if assignment == "shader":   # a fragment shader: its own runner (shader_hw.py)
+        from .shader_hw import grade_shader
+
+        return grade_shader(submission, limits=limits, visible_only=visible_only,
+                            artifacts_dir=artifacts_dir, only=only)
     t0 = time.monotonic()
     a = A.get(assignment)
     submission = Path(submission)

@@ -1,0 +1,14 @@
+"""A classic mistake in the ``shader`` assignment: only the first light is used."""
+import numpy as np
+
+
+def fragment(s):
+    m = s.material
+    C = np.asarray(m.color)
+    Cs = np.asarray(m.specular_color)
+    out = m.ka * np.asarray(s.ambient) * C + np.zeros((len(s.P), 3))
+    light = s.lights[0]
+    nl = np.clip(np.sum(s.n * light.l, axis=1), 0.0, None)
+    out = out + m.kd * np.minimum(np.floor(3.0 * nl) / 2.0, 1.0)[:, None] * C * light.I
+    nv = np.clip(np.sum(s.n * s.v, axis=1), 0.0, None)
+    return out + m.ks * ((1.0 - nv) ** 2)[:, None] * Cs
