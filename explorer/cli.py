@@ -91,7 +91,7 @@ def cmd_render(args) -> int:
     scene, cam = scene_from_args(args)
     frame = render(scene, cam, mode=args.mode, size=args.size, specular=args.specular,
                    cull_backfaces=args.cull, tie_rule=args.tie_rule, unlit=args.unlit,
-                   **({"shader": shader} if shader else {}))
+                   shader=shader)
     save_png(buffer_image(frame, args.buffer), args.out)
     print(f"wrote {args.out}: {args.scene}, mode {args.mode}, buffer {args.buffer}, "
           f"{args.size[0]}x{args.size[1]}")

@@ -67,6 +67,9 @@ def spec_fragment(s):
     return rgb + m.ks * rim[:, None] * Cs
 
 
+spec_fragment.__name__ = "specification"   # as the pixel stories in the feedback name it
+
+
 def edge_fragment(s):
     """1 at the sites within EDGE of a band edge of any light, else 0 (as RGB)."""
     near = np.zeros(len(s.P), dtype=bool)

@@ -1,0 +1,231 @@
+"""Lesson 14's shader editor without a browser: the app's path for a visitor's shader.
+
+The component (``ShaderEditor``) runs synchronously outside a server, so these tests drive it as
+the page does (preset menu, Run, the site selector) and read its panes. Each hostile shader is an
+attack on the server: it must get a clear message in the page, leave the last good image, never
+run in this process, and leave the editor able to run the next shader.
+"""
+from __future__ import annotations
+
+import base64
+import io
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from explorer.app.lessons import load_lesson
+from explorer.app.shader_lesson import (SandboxShader, ShaderEditor, ShaderRunError,
+                                        user_code_enabled)
+from explorer.app.state import LessonState
+from explorer.shaders import load_preset, preset_source
+from pipeline import render
+
+SIDE = 64
+
+
+@pytest.fixture
+def state():
+    st = LessonState.from_lesson(load_lesson("14-programmable-shading"))
+    st.size = SIDE
+    return st
+
+
+@pytest.fixture
+def editor(state):
+    ed = ShaderEditor(state, user_code=True)
+    yield ed
+    ed.close()
+
+
+def shown(pane) -> np.ndarray:
+    src = pane.src
+    assert src.startswith("data:image/png;base64,")
+    return np.asarray(Image.open(io.BytesIO(base64.b64decode(src.split(",", 1)[1])))
+                      .convert("RGB"))
+
+
+def error_text(ed) -> str:
+    return ed.message.object or ""
+
+
+def run(ed, source):
+    ed.editor.value = source       # what Ctrl+Enter does in the page
+
+
+def expected(state, preset, mode=None):
+    return render(state.scene, state.camera, mode=mode or state.mode, size=(SIDE, SIDE),
+                  specular=state.specular, shader=load_preset(preset)).rgb8()
+
+
+def test_default_shader_equals_the_builtin_and_toon_shows_its_bands(editor, state):
+    editor.refresh()
+    assert editor.version == 1 and editor.shader is not None
+    builtin = state.render().rgb8()
+    assert np.array_equal(shown(editor.shader_image), builtin)
+    assert np.array_equal(shown(editor.builtin_image), builtin)
+    assert shown(editor.diff_image)[state.frame.face >= 0].max() == 0
+    run(editor, preset_source("toon"))
+    assert error_text(editor) == ""
+    assert np.array_equal(shown(editor.shader_image), expected(state, "toon"))
+    assert shown(editor.diff_image).max() > 0
+
+
+def test_sites_selector_runs_the_same_shader_per_face_vertex_and_pixel(editor, state):
+    editor.preset.value = "toon"
+    images = {}
+    for mode in ("flat", "gouraud", "phong"):
+        editor.sites.value = mode
+        assert state.mode == mode
+        images[mode] = shown(editor.shader_image)
+        assert np.array_equal(images[mode], expected(state, "toon", mode))
+        assert f"data-mode='{mode}'" in editor.status.object
+    assert not np.array_equal(images["gouraud"], images["phong"])
+    assert not np.array_equal(images["flat"], images["gouraud"])
+
+
+def test_a_slider_change_reaches_the_shader(editor, state):
+    from dataclasses import replace
+
+    editor.preset.value = "lambert"
+    before = shown(editor.shader_image)
+    state.material = replace(state.material, kd=0.2)
+    state.render()
+    editor.refresh()
+    after = shown(editor.shader_image)
+    assert after.sum() < before.sum()
+    assert np.array_equal(after, expected(state, "lambert"))
+
+
+GOOD = preset_source("half_lambert")
+
+HOSTILE = {
+    "syntax": ("import numpy as np\n\ndef fragment(s)\n    return s.n\n", "line 3"),
+    "no fragment": ("import numpy as np\n\ndef shade(s):\n    return s.n\n",
+                    "defines no function fragment"),
+    "raises": ("import numpy as np\n\ndef fragment(s):\n    k = len(s.P)\n    return s.n / 0 + "
+               "undefined\n", "line 5"),
+    "loop": ("def fragment(s):\n    while True:\n        pass\n", "longer than 2 s"),
+    "memory": ("import numpy as np\n\ndef fragment(s):\n    big = np.ones(8 << 30, dtype=np.uint8)"
+               "\n    return s.n\n", "MemoryError"),
+    "sys.exit": ("import sys\n\ndef fragment(s):\n    sys.exit(0)\n", "sys.exit"),
+    "os._exit": ("import os\n\ndef fragment(s):\n    os._exit(0)\n", "died"),
+    "file write": ("def fragment(s):\n    open('/tmp/explorer-shader-attack', 'w').write('x')\n"
+                   "    return s.n\n", "line 2"),
+    "file read": ("def fragment(s):\n    open('/etc/shadow').read()\n    return s.n\n",
+                  "line 2"),
+    "project import": ("import pipeline\n\ndef fragment(s):\n    return s.n\n", "line 1"),
+    "fork": ("import os\n\ndef fragment(s):\n    os.fork()\n    return s.n\n", "line 4"),
+    "wrong shape": ("import numpy as np\n\ndef fragment(s):\n    return s.n[:, 0]\n", "shape"),
+    "NaN": ("import numpy as np\n\ndef fragment(s):\n    return s.n * np.nan\n", "NaN"),
+    "not an array": ("def fragment(s):\n    return {'rgb': 1}\n", "fragment"),
+}
+
+
+@pytest.mark.parametrize("attack", list(HOSTILE))
+def test_hostile_shader_is_contained_with_its_message(editor, state, attack):
+    source, words = HOSTILE[attack]
+    run(editor, GOOD)
+    good = shown(editor.shader_image)
+    version = editor.version
+    if os.path.exists("/tmp/explorer-shader-attack"):
+        os.remove("/tmp/explorer-shader-attack")
+    t0 = time.perf_counter()
+    run(editor, source)
+    took = time.perf_counter() - t0
+    msg = error_text(editor)
+    assert "pe-shader-error" in msg and words in msg, msg
+    assert editor.version == version                           # the last good image stays
+    assert np.array_equal(shown(editor.shader_image), good)
+    assert editor.good_source == GOOD
+    assert not os.path.exists("/tmp/explorer-shader-attack")
+    assert took < 10
+    # the editor goes on: the next shader runs
+    run(editor, preset_source("normals"))
+    assert error_text(editor) == ""
+    assert np.array_equal(shown(editor.shader_image), expected(state, "normals"))
+
+
+def test_error_line_is_marked_in_the_editor(editor):
+    run(editor, HOSTILE["raises"][0])
+    (mark,) = editor.editor.annotations
+    assert mark["row"] == 4 and mark["type"] == "error" and "NameError" in mark["text"]
+    run(editor, GOOD)
+    assert editor.editor.annotations == []
+
+
+def test_visitor_code_never_runs_in_the_server_process(editor):
+    marker = "import os\n\ndef fragment(s):\n    return s.n * 0 + os.getpid()\n"
+    run(editor, marker)
+    # the colour is clamped, but the proxy saw the raw answer: the sandbox's pid, not ours
+    proxy = editor.shader
+    assert isinstance(proxy, SandboxShader)
+    raw = proxy._box.call("fragment", ({"n": np.zeros((1, 3))},), timeout=2.0)
+    assert int(np.asarray(raw)[0, 0]) != os.getpid()
+
+
+def test_a_looping_session_does_not_stop_another(state):
+    other_state = LessonState.from_lesson(load_lesson("14-programmable-shading"))
+    other_state.size = SIDE
+    hostile, fine = ShaderEditor(state, user_code=True), ShaderEditor(other_state, user_code=True)
+    try:
+        done = {}
+
+        def attack():
+            hostile.editor.value = HOSTILE["loop"][0]
+            done["hostile"] = time.perf_counter()
+
+        t = threading.Thread(target=attack)
+        t.start()
+        time.sleep(0.3)
+        fine.editor.value = preset_source("toon")
+        done["fine"] = time.perf_counter()
+        t.join(30)
+        assert done["fine"] < done["hostile"]
+        assert error_text(fine) == ""
+        assert np.array_equal(shown(fine.shader_image), expected(other_state, "toon"))
+        assert "longer than 2 s" in error_text(hostile)
+    finally:
+        hostile.close()
+        fine.close()
+
+
+def test_close_stops_the_sandbox(editor):
+    run(editor, GOOD)
+    box = editor.shader._box
+    assert box.alive
+    editor.close()
+    assert not box.alive
+
+
+def test_no_user_code_runs_presets_only(state, monkeypatch):
+    monkeypatch.setenv("EXPLORER_NO_USER_CODE", "1")
+    assert not user_code_enabled()
+    ed = ShaderEditor(state)
+    try:
+        assert ed.editor.readonly and ed.run_button.disabled
+        ed.preset.value = "gooch"
+        assert np.array_equal(shown(ed.shader_image), expected(state, "gooch"))
+        ed.request("def fragment(s):\n    return s.n\n", force=True)
+        assert "turned off" in error_text(ed)
+        assert np.array_equal(shown(ed.shader_image), expected(state, "gooch"))
+    finally:
+        ed.close()
+
+
+def test_unlit_mode_asks_for_a_lit_one(editor, state):
+    editor.refresh()
+    state.mode = "zbuffer"
+    state.render()
+    editor.refresh()
+    assert "unlit" in error_text(editor)
+
+
+def test_proxy_error_without_sandbox_message_is_the_engines(state):
+    from explorer.app.shader_lesson import engine_message
+
+    err = engine_message(ValueError("stage 'shader': fragment returned shape (5,)"), None)
+    assert isinstance(err, ShaderRunError) and "shape (5,)" in err.message

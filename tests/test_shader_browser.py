@@ -1,0 +1,213 @@
+"""Lesson 14 in a real browser (Debian's Chromium via Playwright): type a shader, run it, see it;
+and a hostile visitor does not stop another one.
+
+Offline like the other browser tests: every non-localhost request is aborted and any console
+error, page error or failed request fails the test (the code editor, Ace, must come from the
+app's own /static).
+"""
+from __future__ import annotations
+
+import base64
+import io
+import os
+import socket
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = "/usr/bin/chromium"
+LAUNCH_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+               "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+LESSON = "14-programmable-shading"
+
+if not os.path.exists(CHROMIUM):
+    pytest.skip("Debian's chromium is not installed (apt-get install chromium)",
+                allow_module_level=True)
+sync_api = pytest.importorskip("playwright.sync_api")
+
+TOON_BY_HAND = '''import numpy as np
+
+
+def fragment(s):
+    m = s.material
+    C = np.asarray(m.color)
+    rgb = np.zeros_like(s.P) + m.ka * s.ambient * C
+    for light in s.lights:
+        nl = np.maximum(np.sum(s.n * light.l, axis=1), 0)
+        band = np.floor(3 * nl) / 2
+        rgb += m.kd * np.minimum(band, 1)[:, None] * C * light.I
+    return rgb
+'''
+LOOP = "def fragment(s):\n    while True:\n        pass\n"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    import urllib.request
+
+    import panel as pn
+
+    from explorer.app import create_app
+
+    port = free_port()
+    srv = pn.serve({"app": create_app}, port=port, address="127.0.0.1", threaded=True,
+                   show=False, websocket_origin=[f"127.0.0.1:{port}"])
+    url = f"http://127.0.0.1:{port}/app"
+    for _ in range(100):
+        try:
+            urllib.request.urlopen(url, timeout=5).read()
+            break
+        except OSError:
+            time.sleep(0.1)
+    yield url
+    srv.stop()
+
+
+@pytest.fixture(scope="module")
+def chromium():
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
+        yield browser
+        browser.close()
+
+
+class ShaderPage:
+    def __init__(self, browser, url):
+        self.context = browser.new_context(viewport={"width": 1280, "height": 800})
+        self.errors, self.external = [], []
+        self.page = self.context.new_page()
+        self.page.route("**/*", self._route)
+        self.page.on("console", lambda m: self.errors.append(f"console: {m.text}")
+                     if m.type == "error" else None)
+        self.page.on("pageerror", lambda e: self.errors.append(f"page error: {e}"))
+        self.page.on("requestfailed", lambda r: self.errors.append(f"failed: {r.url}"))
+        self.page.goto(f"{url}?lesson={LESSON}")
+        self.wait(lambda: self.version() >= 1, 60)
+
+    def _route(self, route):
+        u = route.request.url
+        if u.startswith(("http://127.0.0.1", "http://localhost", "data:", "blob:")):
+            route.continue_()
+        else:
+            self.external.append(u)
+            route.abort()
+
+    def wait(self, cond, timeout=20.0):
+        t0 = time.time()
+        while time.time() - t0 < timeout:
+            try:
+                if cond():
+                    return
+            except Exception:
+                pass
+            self.page.wait_for_timeout(50)
+        raise AssertionError("timed out waiting for the page")
+
+    def status(self, key):
+        return self.page.locator(".pe-shader-status-line").get_attribute(f"data-{key}")
+
+    def version(self) -> int:
+        return int(self.status("version"))
+
+    def message(self) -> str:
+        loc = self.page.locator(".pe-shader-error, .pe-shader-note")
+        return loc.first.inner_text() if loc.count() else ""
+
+    def image(self, css=".pe-shader-image img") -> np.ndarray:
+        from PIL import Image
+
+        src = self.page.locator(css).get_attribute("src")
+        return np.asarray(Image.open(io.BytesIO(base64.b64decode(src.split(",", 1)[1])))
+                          .convert("RGB"))
+
+    def type_shader(self, source: str, run="ctrl+enter"):
+        box = self.page.locator(".pe-shader-editor .ace_text-input")
+        box.focus()
+        self.page.keyboard.press("Control+a")
+        self.page.keyboard.insert_text(source)
+        if run == "ctrl+enter":
+            self.page.keyboard.press("Control+Enter")
+        else:
+            self.page.locator(".pe-shader-run button").click()
+
+    def check_clean(self):
+        assert not self.external, self.external
+        assert not self.errors, "\n".join(self.errors)
+
+    def close(self):
+        self.context.close()
+
+
+def expected(source, mode, side):
+    from explorer.app.lessons import load_lesson
+    from explorer.app.state import LessonState
+    from explorer.shaders.load import compile_shader
+    from pipeline import render
+
+    st = LessonState.from_lesson(load_lesson(LESSON))
+    return render(st.scene, st.camera, mode=mode, size=(side, side), specular=st.specular,
+                  shader=compile_shader(source)).rgb8()
+
+
+def test_type_a_shader_run_it_and_flip_the_sites(server, chromium, tmp_path):
+    pg = ShaderPage(chromium, server)
+    try:
+        assert pg.status("max-levels") == "0"          # the default shader is the built-in
+        side = pg.image().shape[0]
+        v0 = pg.version()
+        pg.type_shader(TOON_BY_HAND)
+        pg.wait(lambda: pg.version() > v0)
+        assert pg.message().strip() == ""
+        assert np.array_equal(pg.image(), expected(TOON_BY_HAND, "phong", side))
+        assert int(pg.status("max-levels")) > 0
+        v1 = pg.version()
+        pg.page.locator(".pe-shader-sites button", has_text="per vertex").click()
+        pg.wait(lambda: pg.version() > v1 and pg.status("mode") == "gouraud")
+        assert np.array_equal(pg.image(), expected(TOON_BY_HAND, "gouraud", side))
+        # an error: the message names the line, the last image stays
+        good = pg.image()
+        v2 = pg.version()
+        pg.type_shader(TOON_BY_HAND.replace("band = np.floor(3 * nl) / 2",
+                                            "band = np.floor(3 * nl) / 2 + undefined"),
+                       run="button")
+        pg.wait(lambda: "line 10" in pg.message())
+        assert "NameError" in pg.message()
+        assert pg.version() == v2 and np.array_equal(pg.image(), good)
+        pg.page.screenshot(path=str(tmp_path / "lesson14.png"), full_page=True)
+        pg.check_clean()
+    finally:
+        pg.close()
+
+
+def test_a_hostile_session_leaves_another_working(server, chromium):
+    attacker, visitor = ShaderPage(chromium, server), ShaderPage(chromium, server)
+    try:
+        side = visitor.image().shape[0]
+        v_before = visitor.version()
+        attacker.type_shader(LOOP)
+        t0 = time.time()
+        attacker.page.wait_for_timeout(300)          # the loop is running now
+        visitor.page.locator(".pe-shader-preset select").select_option(label="Toon (quantised n·l)")
+        visitor.wait(lambda: visitor.version() > v_before)
+        visitor_done = time.time() - t0
+        from explorer.shaders import preset_source
+
+        assert np.array_equal(visitor.image(), expected(preset_source("toon"), "phong", side))
+        attacker.wait(lambda: "longer than 2 s" in attacker.message(), 30)
+        attacker_done = time.time() - t0
+        assert visitor_done < attacker_done
+        assert visitor_done < 2.0, visitor_done
+        attacker.check_clean()
+        visitor.check_clean()
+    finally:
+        attacker.close()
+        visitor.close()
