@@ -31,19 +31,22 @@ from pathlib import Path
 LESSON = "14-programmable-shading"
 PRESET = "toon"
 
-_JS_ARM = """(img) => {
-  window.__ps = window.__ps || {times: [], t0: null};
-  if (!window.__ps.armed) {
-    document.addEventListener('keydown', () => { window.__ps.t0 = performance.now(); }, true);
+_JS_ARM = """([shader, main]) => {
+  // keydown -> the first animation frame after each image's next load
+  window.__ps = {shader: [], main: [], t0: null, seen: {shader: true, main: true}};
+  document.addEventListener('keydown', () => {
+    window.__ps.t0 = performance.now();
+    window.__ps.seen = {shader: false, main: false};
+  }, true);
+  for (const [name, img] of [['shader', shader], ['main', main]]) {
     img.addEventListener('load', () => {
       requestAnimationFrame(() => {
-        if (window.__ps.t0 !== null) {
-          window.__ps.times.push(performance.now() - window.__ps.t0);
-          window.__ps.t0 = null;
+        if (window.__ps.t0 !== null && !window.__ps.seen[name]) {
+          window.__ps[name].push(performance.now() - window.__ps.t0);
+          window.__ps.seen[name] = true;
         }
       });
     });
-    window.__ps.armed = true;
   }
 }"""
 
@@ -81,7 +84,7 @@ def server_side(size: int, repeats: int) -> dict:
     out = {k: [] for k in ("sandbox", "in_process", "builtin_only")}
     try:
         for i in range(repeats + 3):
-            ks = 0.3 + 0.01 * (i % 2)
+            ks = 0.2 + 0.01 * i        # a new value every time (no cached result)
             for name, (st, ed) in runs.items():
                 st.material = replace(st.material, ks=ks)
                 t0 = time.perf_counter()
@@ -103,7 +106,9 @@ def server_side(size: int, repeats: int) -> dict:
     return out
 
 
-def browser_latency(size: int, changes: int) -> list[float]:
+def browser_latency(size: int, changes: int) -> tuple[list[float], list[float]]:
+    """ms from key press to the visible shader image, and to the visible main image (the
+    app's own, the same-run peer), per k_s step."""
     import panel as pn
     from playwright.sync_api import sync_playwright
 
@@ -139,20 +144,22 @@ def browser_latency(size: int, changes: int) -> list[float]:
             else:
                 raise RuntimeError("the shader image never reached the requested size")
             page.wait_for_timeout(500)
-            img.evaluate(_JS_ARM)
+            page.evaluate(_JS_ARM, [img.element_handle(),
+                                    page.locator(".pe-final img").element_handle()])
             handle = page.locator(".pe-ks .noUi-handle")
             handle.focus()
             for i in range(changes + 3):  # 3 warm-up presses
-                n_before = page.evaluate("window.__ps.times.length")
-                handle.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
-                page.wait_for_function("(n) => window.__ps.times.length > n", arg=n_before,
+                n_before = page.evaluate("window.__ps.shader.length")
+                handle.press("ArrowLeft")         # a new k_s every time (no cached result)
+                page.wait_for_function("(n) => window.__ps.shader.length > n", arg=n_before,
                                        timeout=10000)
                 page.wait_for_timeout(150)
-            times = page.evaluate("window.__ps.times")[3:]
+            times = page.evaluate("window.__ps.shader")[3:]
+            main_times = page.evaluate("window.__ps.main")[3:]
             browser.close()
     finally:
         server.stop()
-    return times
+    return times, main_times
 
 
 def main(argv=None) -> int:
@@ -166,7 +173,8 @@ def main(argv=None) -> int:
         ap.error("--changes must be >= 1")
     load = os.getloadavg()
     srv = server_side(args.size, args.changes)
-    times = [] if args.no_browser else browser_latency(args.size, args.changes)
+    times, main_times = ([], []) if args.no_browser else browser_latency(args.size,
+                                                                            args.changes)
     now = datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     med = {k: statistics.median(v) for k, v in srv.items()}
     rows = "\n".join(
@@ -176,8 +184,12 @@ def main(argv=None) -> int:
                          ("builtin_only", "no shader: the app's own update only")))
     browser = ""
     if times:
-        browser = (f"| **browser: key press to visible shader image** | **{statistics.median(times):.1f}"
-                   f" ms** | **{p95(times):.1f} ms** | {len(times)} |\n")
+        browser = (f"| **browser: key press to visible shader image** | "
+                   f"**{statistics.median(times):.1f} ms** | **{p95(times):.1f} ms** | "
+                   f"{len(times)} |\n"
+                   f"| browser, same presses: key press to the app's own image | "
+                   f"{statistics.median(main_times):.1f} ms | {p95(main_times):.1f} ms | "
+                   f"{len(main_times)} |\n")
     target = p95(times) if times else p95(srv["sandbox"])
     report = f"""# Lesson 14 latency: slider change with a visitor's shader
 
@@ -189,7 +201,8 @@ Command: `python -m explorer.bench_shader --changes {args.changes} --size {args.
   load average before the run {load[0]:.2f} (shared machine: other work slows every number)
 - lesson `{LESSON}` (UV sphere, 10 bands, one light) at {args.size}x{args.size}, mode phong
   (one shader site per visible pixel), the `{PRESET}` preset as the visitor's code
-- change: one k_s step (shading only)
+- change: one k_s step (shading only), to a value not seen before (a value seen in one of the
+  last two renders would come from the engine's stage cache)
 
 | | median | p95 | n |
 |---|---|---|---|

@@ -229,3 +229,17 @@ def test_proxy_error_without_sandbox_message_is_the_engines(state):
 
     err = engine_message(ValueError("stage 'shader': fragment returned shape (5,)"), None)
     assert isinstance(err, ShaderRunError) and "shape (5,)" in err.message
+
+
+def test_difference_is_the_metrics_heatmap():
+    from explorer.app.shader_lesson import AMPLIFY, difference
+    from explorer.metrics import error_heatmap
+
+    rng = np.random.default_rng(3)
+    a = rng.integers(0, 256, (40, 30, 3), dtype=np.uint8)
+    b = np.clip(a.astype(int) + rng.integers(-90, 90, a.shape), 0, 255).astype(np.uint8)
+    mask = rng.random((40, 30)) > 0.3
+    heat, worst, n = difference(a, b, mask)
+    assert np.array_equal(heat, error_heatmap(a, b, AMPLIFY, mask))
+    d = np.abs(a.astype(int) - b).max(axis=2)
+    assert worst == d[mask].max() and n == (d[mask] > 0).sum()

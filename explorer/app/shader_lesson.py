@@ -55,6 +55,32 @@ SITES = {"per face (flat)": "flat", "per vertex (Gouraud)": "gouraud",
 FILENAME = "shader.py"
 
 
+def difference(a: np.ndarray, b: np.ndarray, mask: np.ndarray):
+    """The difference of two (H, W, 3) uint8 images over ``mask`` (H, W) bool: (heatmap (H, W, 3)
+    uint8 — exactly ``explorer.metrics.error_heatmap(a, b, AMPLIFY, mask)``, by a 256-entry
+    table of its colour scale —, the largest channel difference in levels, the number of
+    pixels that differ)."""
+    from explorer.metrics import NEITHER
+
+    ad = np.maximum(a, b) - np.minimum(a, b)            # |a - b| per channel, in uint8
+    d = np.maximum(np.maximum(ad[..., 0], ad[..., 1]), ad[..., 2])
+    heat = _heat_table()[d]
+    heat[~mask] = NEITHER
+    inside = d[mask]
+    return heat, int(inside.max()) if inside.size else 0, int(np.count_nonzero(inside))
+
+
+_HEAT = []
+
+
+def _heat_table() -> np.ndarray:
+    if not _HEAT:
+        from explorer.metrics import heat_colors
+
+        _HEAT.append(heat_colors(np.arange(256), AMPLIFY))
+    return _HEAT[0]
+
+
 def user_code_enabled() -> bool:
     """False when the server was started with ``--no-user-code``."""
     return os.environ.get(NO_USER_CODE_ENV, "").strip().lower() not in ("1", "true", "yes")
@@ -544,7 +570,8 @@ class ShaderEditor:
                 return new, None, builtin, None, 0.0, source
             t0 = time.perf_counter()
             frame = render_with_shader(scene, camera, mode, size, specular, shader)
-            return new, frame, builtin, None, (time.perf_counter() - t0) * 1e3, source
+            ms = (time.perf_counter() - t0) * 1e3
+            return new, pictures(frame, builtin), builtin, None, ms, source
         except ShaderRunError as exc:
             err = exc
         except Exception as exc:   # the engine's checks (StageError) and anything else
@@ -561,13 +588,10 @@ class ShaderEditor:
             raise ShaderRunError("user code is turned off on this server: only the presets run")
         return TrustedShader(name)
 
-    def apply(self, new, frame, builtin, error, ms, source=None):
-        """(session thread) Show the outcome: new images, or the error beside the last ones."""
+    def apply(self, new, view, builtin, error, ms, source=None):
+        """(session thread) Show the outcome: new images (``view``: see ``pictures``), or the
+        error beside the last ones."""
         import panel as pn
-
-        from explorer.metrics import compare_images, error_heatmap
-
-        from .widgets import data_url
 
         with pn.io.hold():
             if error is not None:
@@ -579,29 +603,31 @@ class ShaderEditor:
                 old, self.shader, self.good_source = self.shader, new, new.source
                 if old is not None and old is not new:
                     old.close()
-            if frame is None:
+            if view is None:
                 if self.state.mode not in LIT_MODES:
                     self.message.object = (
                         "<div class='pe-shader-note'>The shader runs where the mode shades: "
                         "choose per face, per vertex or per pixel above (the "
                         f"{html.escape(self.state.mode)} mode is unlit).</div>")
                 return
-            a, b = frame.rgb8(), builtin.rgb8()
-            mask = builtin.face >= 0
-            m = compare_images(a, b, mask)
             self.version += 1
             self.render_ms = ms
-            for img, pic in ((self.shader_image, a), (self.builtin_image, b),
-                             (self.diff_image, error_heatmap(a, b, AMPLIFY, mask))):
-                img.src = data_url(pic)
+            for img, url in ((self.shader_image, view["shader"]),
+                             (self.builtin_image, view["builtin"]),
+                             (self.diff_image, view["diff"])):
+                img.src = url
                 img.version = self.version
             self.message.object = ""
             self.editor.annotations = []
+            mode, worst, n_diff = view["mode"], view["worst"], view["n_diff"]
             self.status.object = (
                 f"<div class='pe-shader-status-line' data-version='{self.version}' "
-                f"data-runs='{self.runs}' data-mode='{frame.mode}' "
-                f"data-max-levels='{int(m.max_abs)}'>shader render {ms:.0f} ms, "
-                f"{frame.mode} ({SITE_WORDS[frame.mode]}); {html.escape(m.summary())}</div>")
+                f"data-runs='{self.runs}' data-mode='{mode}' "
+                f"data-max-levels='{worst}'>shader render {ms:.0f} ms, {mode} "
+                f"({SITE_WORDS[mode]}); "
+                + (f"differs from the built-in model at {n_diff} of {view['covered']} pixels, "
+                   f"by up to {worst} levels" if n_diff else
+                   "identical to the built-in model") + "</div>")
 
     def _show_error(self, err: ShaderRunError):
         where = f" (line {err.lineno})" if err.lineno else ""
@@ -633,6 +659,19 @@ class ShaderEditor:
 
 
 SITE_WORDS = {"flat": "per face", "gouraud": "per vertex", "phong": "per pixel"}
+
+
+def pictures(frame, builtin) -> dict:
+    """What the page shows of a shader frame and the built-in one, made off the session's
+    thread: the three images as data URLs ("shader", "builtin", "diff") and the numbers of the
+    difference ("worst" levels, "n_diff" pixels of "covered"; "mode")."""
+    from .widgets import data_url
+
+    a, b = frame.rgb8(), builtin.rgb8()
+    mask = builtin.face >= 0
+    heat, worst, n_diff = difference(a, b, mask)
+    return {"shader": data_url(a), "builtin": data_url(b), "diff": data_url(heat),
+            "worst": worst, "n_diff": n_diff, "covered": int(mask.sum()), "mode": frame.mode}
 
 
 def _site_value(mode: str):
