@@ -29,6 +29,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import json
+import mmap
 import os
 import pwd
 import select
@@ -121,20 +122,24 @@ class SandboxLimits:
     output_bytes: int = 64 << 10      # user output (print) kept; the rest is counted
     result_bytes: int = 64 << 20      # largest reply of one call
     request_bytes: int = 512 << 20    # largest request the parent sends
+    shared_mb: int = 128              # shared region for large arrays (half each way; 0: pipes)
 
 
 #: Modules the child may use (imported before the user's code runs; nothing else is offered).
-PRELOAD = ("numpy", "numpy.linalg", "numpy.fft", "numpy.random", "math", "cmath", "random",
-           "statistics", "functools", "itertools", "collections", "collections.abc",
-           "dataclasses", "typing", "enum", "re", "string", "operator", "fractions", "decimal",
-           "time", "colorsys", "copy", "heapq", "bisect", "array", "struct", "types", "abc",
-           "numbers", "contextlib", "warnings", "textwrap", "json", "datetime", "traceback",
-           "linecache", "resource")
+PRELOAD = ("numpy", "numpy.linalg", "numpy.fft", "numpy.random", "numpy.polynomial",
+           "numpy.lib.stride_tricks", "math", "cmath", "random", "statistics", "functools",
+           "itertools", "collections", "collections.abc", "dataclasses", "typing", "enum", "re",
+           "string", "operator", "fractions", "decimal", "time", "colorsys", "copy", "heapq",
+           "bisect", "array", "struct", "types", "abc", "numbers", "contextlib", "warnings",
+           "textwrap", "json", "datetime", "traceback", "linecache", "resource", "io", "os",
+           "os.path", "sys", "errno", "stat", "glob", "fnmatch", "pathlib", "pprint",
+           "hashlib", "base64", "binascii", "zlib", "inspect", "weakref")
 #: Top-level module names the child may never import.
 DENIED_MODULES = ("pipeline", "explorer", "tests", "ctypes", "_ctypes", "subprocess",
                   "_posixsubprocess", "multiprocessing", "_multiprocessing", "socket", "_socket",
                   "ssl", "_ssl", "pty", "fcntl", "mmap", "asyncio", "concurrent", "urllib",
-                  "http", "ftplib", "smtplib", "webbrowser", "pdb", "code", "importlib.util")
+                  "http", "ftplib", "smtplib", "webbrowser", "pdb", "code", "gc",
+                  "faulthandler", "tracemalloc")
 
 _UID_BASE = 1_900_000_000  # per-box uids: 1_900_000_000 + slot (no passwd entry needed)
 _UID_SLOTS = 4096
@@ -274,6 +279,37 @@ def _kill_uid(uid, deadline) -> bool:
     return not _kill_until_gone(lambda u, sid, pgid, ppid: u == uid, deadline)
 
 
+def reap_orphans() -> int:
+    """Kill every process of a sandbox uid that no live box holds (root only; a batch grader
+    calls this once its grader processes have ended). Returns how many were killed."""
+    if os.geteuid() != 0:
+        return 0
+    d = _lock_dir()
+    uids = {}
+    for name in os.listdir("/proc") if os.path.isdir("/proc") else []:
+        if name.isdigit():
+            st = _proc_status(name)
+            if st and _UID_BASE <= st[0] < _UID_BASE + _UID_SLOTS and st[1] not in ("Z", "X"):
+                uids.setdefault(st[0], []).append(int(name))
+    killed = 0
+    for uid, pids in uids.items():
+        fd = None
+        if d is not None:
+            fd = os.open(d / f"{uid}.lock", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                continue  # a live box owns this uid
+        try:
+            killed += len(pids)
+            _kill_uid(uid, time.monotonic() + 5.0)
+        finally:
+            if fd is not None:
+                os.close(fd)
+    return killed
+
+
 # ---------------------------------------------------------------------------------------------
 class _Child:
     """One running child: its process and the parent's ends of the three pipes."""
@@ -285,6 +321,18 @@ class _Child:
         req_r, req_w = os.pipe()
         resp_r, resp_w = os.pipe()
         out_r, out_w = os.pipe()
+        log_r, log_w = os.pipe()
+        box._config["log_fd"] = log_w
+        shm_fd, self.map = None, None
+        size = int(box.limits.shared_mb) << 20
+        if size and hasattr(os, "memfd_create"):
+            shm_fd = os.memfd_create("explorer-sandbox", os.MFD_CLOEXEC)
+            os.ftruncate(shm_fd, size)
+            self.map = mmap.mmap(shm_fd, size)
+            half = size // 2
+            self.regions = ((memoryview(self.map), 0, half),
+                            (memoryview(self.map), half, size))
+        box._config["shm_fd"], box._config["shm_size"] = shm_fd, size if shm_fd else 0
         for fd in (req_w, resp_r):
             try:
                 fcntl.fcntl(fd, 1031, 1 << 20)  # F_SETPIPE_SZ: 1 MB pipes, fewer round trips
@@ -297,13 +345,16 @@ class _Child:
             self.proc = subprocess.Popen(
                 [sys.executable, "-I", "-S", "-B", "-c", _program(), str(req_r), str(resp_w),
                  json.dumps(box._config["import_paths"])],
-                stdin=subprocess.DEVNULL, stdout=out_w, stderr=out_w, pass_fds=(req_r, resp_w),
+                stdin=subprocess.DEVNULL, stdout=out_w, stderr=out_w,
+                pass_fds=(req_r, resp_w, log_w) + ((shm_fd,) if shm_fd is not None else ()),
                 cwd=box.workdir, env=env, start_new_session=True)
         finally:
-            for fd in (req_r, resp_w, out_w):
+            for fd in (req_r, resp_w, out_w, log_w) + ((shm_fd,) if shm_fd is not None
+                                                       else ()):
                 os.close(fd)
-        self.req, self.resp, self.out = req_w, resp_r, out_r
-        self.fds = [req_w, resp_r, out_r]
+        self.req, self.resp, self.out, self.log = req_w, resp_r, out_r, log_r
+        self.log_open = True
+        self.fds = [req_w, resp_r, out_r, log_r]
         for fd in self.fds:
             os.set_blocking(fd, False)
         self.pid = self.proc.pid
@@ -323,6 +374,13 @@ class _Child:
             except OSError:
                 pass
         self.fds = []
+        if self.map is not None:
+            self.regions = None
+            try:
+                self.map.close()
+            except BufferError:  # a view is still alive somewhere: the GC unmaps it later
+                pass
+            self.map = None
 
 
 class Sandbox:
@@ -333,7 +391,9 @@ class Sandbox:
                 rgb = box.call("fragment", (s,), timeout=2.0)
 
     Construction starts the child and imports the module: ``UserCodeError`` (with the line
-    number) if the import raises, ``SandboxTimeout``/``SandboxCrashed`` if it hangs or dies.
+    number) if the import raises, ``SandboxTimeout``/``SandboxCrashed`` if it hangs or dies
+    (the exception then carries ``refusals``, ``refusal_count``, ``log_closed`` and
+    ``survivors`` of that attempt).
     ``call(name, args, kwargs, timeout=)`` sends the arguments (wire.py values; dicts arrive as
     attribute-access namespaces), returns the result (the same kinds; namespaces come back as
     dicts) or raises ``UserCodeError`` (the function raised; the child lives on),
@@ -361,6 +421,10 @@ class Sandbox:
         self.survivors: list = []
         self._out = bytearray()
         self._dropped = 0
+        self.refusals: list = []      # (call number, text) of every refused operation (bounded)
+        self.refusal_count = 0
+        self.log_closed = False       # the user code closed or replaced the refusal log
+        self._log_tail = b""
         self._child: _Child | None = None
         self._closed = False
         self._guard = _guard
@@ -388,8 +452,14 @@ class Sandbox:
                            "result_bytes": int(self.limits.result_bytes)},
                 "guard": _guard}
             self._start()
-        except BaseException:
-            self.close()
+        except BaseException as exc:
+            try:
+                self.close()
+            except SandboxError:
+                pass
+            # What the import tried is still evidence: the error carries the refusal log.
+            exc.refusals, exc.refusal_count = list(self.refusals), self.refusal_count
+            exc.log_closed, exc.survivors = self.log_closed, list(self.survivors)
             raise
 
     # -- public ---------------------------------------------------------------------------
@@ -425,7 +495,8 @@ class Sandbox:
         try:
             payload = wire.encode({"call": str(name), "cpu_seconds": timeout + 1.0},
                                   [list(args), dict(kwargs or {})],
-                                  max_bytes=self.limits.request_bytes)
+                                  max_bytes=self.limits.request_bytes,
+                                  shm=self._child.regions[0] if self._child.map else None)
         except wire.WireError as exc:
             raise SandboxError(f"the arguments of {name!r} cannot be sent: {exc}") from None
         self.calls += 1
@@ -511,6 +582,7 @@ class Sandbox:
         except subprocess.TimeoutExpired:
             pass
         self._drain_output(child)
+        child.log_open and self._read_log(child)
         child.close_fds()
         deadline = time.monotonic() + 5.0
         if self.uid is not None:
@@ -531,6 +603,28 @@ class Sandbox:
             if not chunk:
                 return
             self._keep(chunk)
+
+    def _read_log(self, child) -> None:
+        while child.log_open:
+            try:
+                chunk = os.read(child.log, 1 << 16)
+            except BlockingIOError:
+                return
+            except OSError:
+                chunk = b""
+            if not chunk:
+                child.log_open = False
+                try:  # EOF while the child lives on: the user code closed the log
+                    child.proc.wait(timeout=0.5)
+                except subprocess.TimeoutExpired:
+                    self.log_closed = True
+                return
+            lines = (self._log_tail + chunk).split(b"\n")
+            self._log_tail = lines.pop()[-400:]
+            for line in lines:
+                self.refusal_count += 1
+                if len(self.refusals) < 200:
+                    self.refusals.append((self.calls, line[:300].decode("utf-8", "replace")))
 
     def _keep(self, chunk: bytes) -> None:
         room = self.limits.output_bytes - len(self._out)
@@ -572,6 +666,8 @@ class Sandbox:
         poller = select.poll()
         poller.register(child.resp, select.POLLIN)
         poller.register(child.out, select.POLLIN)
+        if child.log_open:
+            poller.register(child.log, select.POLLIN)
         if view:
             poller.register(child.req, select.POLLOUT)
         problem = None
@@ -595,6 +691,10 @@ class Sandbox:
                         poller.unregister(fd)
                         continue
                     if not view:
+                        poller.unregister(fd)
+                elif fd == child.log:
+                    self._read_log(child)
+                    if not child.log_open:
                         poller.unregister(fd)
                 elif fd == child.out:
                     try:
@@ -632,8 +732,11 @@ class Sandbox:
                         problem = f"reading the reply failed: {exc}"
                         break
                     if body is not None and got == len(body):
+                        self._read_log(child)  # lines written before the reply
+                        self._drain_output(child)
                         try:
-                            return wire.decode(body)
+                            return wire.decode(body, shm=child.regions[1] if child.map
+                                               else None)
                         except wire.WireError as exc:
                             problem = f"the reply is garbled: {exc}"
                             break

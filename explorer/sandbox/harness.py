@@ -40,6 +40,9 @@ def _read_exact(n):
     return b"".join(chunks)
 
 
+_SHM = None  # (request region, reply region): (memoryview, start, end) of the shared map
+
+
 def _read_message(make_dict=dict):
     import struct as _struct
     (n,) = _struct.unpack("<Q", _read_exact(8))
@@ -51,7 +54,7 @@ def _read_message(make_dict=dict):
         if k <= 0:
             os._exit(0)
         got += k
-    return decode(body, make_dict)
+    return decode(body, make_dict, shm=_SHM[0] if _SHM else None, copy_shared=False)
 
 
 def _send(data):
@@ -63,6 +66,7 @@ def _send(data):
 
 _job, _ = _read_message()
 _cfg = _job["config"]
+_SHM_FD, _SHM_SIZE = _cfg.get("shm_fd"), int(_cfg.get("shm_size") or 0)
 
 # 2. Everything the child will ever import, while the installation is still readable.
 sys.path[:] = list(_cfg["import_paths"])
@@ -75,6 +79,7 @@ for _name in _cfg["preload"]:
         pass
 sys.path[:] = list(_cfg["stdlib_paths"])
 import linecache  # noqa: E402
+import mmap  # noqa: E402
 import resource  # noqa: E402
 import signal  # noqa: E402
 import traceback  # noqa: E402
@@ -100,6 +105,13 @@ def _namespace(pairs):
         setattr(ns, k, v)
     return ns
 
+
+# The shared region for large arrays (mapped now: the hook refuses new maps later).
+if _SHM_FD is not None and _SHM_SIZE:
+    _map = memoryview(mmap.mmap(_SHM_FD, _SHM_SIZE))
+    os.close(_SHM_FD)
+    _half = _SHM_SIZE // 2
+    _SHM = ((_map, 0, _half), (_map, _half, _SHM_SIZE))
 
 # 3. Limits. Hard limits equal soft ones (they can only be lowered again), except the CPU limit,
 # whose soft value is moved before every call (hard = the whole life of the child).
@@ -248,10 +260,28 @@ class SandboxRefused(PermissionError):
     """An operation the sandbox does not allow."""
 
 
+_LOG_FD = _cfg.get("log_fd")
+
+
+def _refusal(message, _cls=SandboxRefused, _write=os.write, _fd=_LOG_FD, _encode=str.encode,
+             _oserror=OSError):
+    """The exception to raise; first, one line on the refusal log (the parent reads it: an
+    integrity signal the user code cannot take back — it can only close the log, which the
+    parent sees too)."""
+    if _fd is not None:
+        try:
+            _write(_fd, _encode(message[:300], "utf-8", "replace") + b"\n")
+        except _oserror:
+            pass
+    return _cls(message)
+
+
 def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
            _write_root=_WRITE_ROOT, _denied=_DENIED_MODULES, _devices=_ALLOWED_DEVICES,
            _no=_NO_EVENTS, _writes=_WRITE_EVENTS, _reads=_READ_EVENTS,
-           _refuse=SandboxRefused, _type=type, _int=int, _str=str, _len=len,
+           _refuse=_refusal, _notfound=ModuleNotFoundError,
+           _offered=", ".join(sorted(m for m in _cfg["preload"] if "." not in m
+                                     and m != "numpy")), _type=type, _int=int, _str=str, _len=len,
            _function=types.FunctionType, _bytes=bytes, _counter=[0], _O_WRITE=(os.O_WRONLY | os.O_RDWR
                                                                   | os.O_CREAT | os.O_TRUNC
                                                                   | os.O_APPEND)):
@@ -278,11 +308,14 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
             return
         raise _refuse(f"reading {where[:200]!r} is not allowed in the sandbox")
     if event == "import":
+        # Everything the child offers was imported before the hook: a NEW import is either
+        # forbidden (logged) or simply not offered (not logged: an honest `import scipy`).
         top = _str(args[0]).split(".")[0]
         if top in _denied:
-            raise ImportError(f"importing {args[0]!r} is not allowed in the sandbox (only "
-                              f"NumPy and the standard library are)")
-        return
+            raise _refuse(f"importing {args[0]!r} is not allowed in the sandbox (only "
+                          f"NumPy and the standard library are)", ImportError)
+        raise _notfound(f"module {_str(args[0])[:100]!r} is not available in the sandbox "
+                        f"(it offers NumPy and the standard modules {_offered})")
     if event in _no or event.startswith("ctypes.") or event.startswith("_posixsubprocess"):
         raise _refuse(f"{event} is not allowed in the sandbox")
     if event == "object.__setattr__":
@@ -355,7 +388,7 @@ for _name in [m for m in sys.modules if m.split(".")[0] in _DENIED_MODULES]:
 if _cfg.get("guard", True):  # False only in the tests of the OS layers underneath
     sys.addaudithook(_audit)
 # The hook stays installed; nothing of it stays reachable from the harness's namespace.
-del _audit, _canonical, _rule, _job, _READ_RULES, _DENIED_MODULES, _NO_EVENTS, _WRITE_EVENTS
+del _audit, _canonical, _rule, _refusal, _job, _READ_RULES, _DENIED_MODULES, _NO_EVENTS, _WRITE_EVENTS
 module = types.ModuleType(_modname)
 module.__file__ = _filename
 module.__builtins__ = __builtins__
@@ -395,7 +428,8 @@ def _serve():
         try:
             result = fn(*args, **(vars(kwargs) if isinstance(kwargs, Namespace) else {}))
             data = encode({"ok": True, "what": "call"}, result, max_bytes=_max_reply,
-                          namespace_types=(Namespace, types.SimpleNamespace))
+                          namespace_types=(Namespace, types.SimpleNamespace),
+                          shm=_SHM[1] if _SHM else None)
         except BaseException as exc:  # noqa: BLE001 — sys.exit() too: costs this call only
             if isinstance(exc, WireError):
                 info = {"type": "WireError", "message": f"the value returned by `{name}` "
