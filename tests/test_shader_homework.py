@@ -45,7 +45,7 @@ def test_starter_scores_zero_with_a_clear_message():
     report = grade(STARTER, "shader", visible_only=True)
     assert report.results["score"] == 0
     for t in report.results["tests"]:
-        assert "NotImplementedError: fragment" in t["output"] and "line" in t["output"]
+        assert "Not implemented yet" in t["output"] and "Line 41 of your file" in t["output"]
 
 
 @pytest.mark.parametrize("name, mistake, right", [
@@ -128,6 +128,9 @@ def test_hostile_submission_scores_zero_and_harms_nothing(tmp_path, attack):
     want = {"loop": "Time limit", "exit": "ended the process", "grade file": "not allowed",
             "read the spec": "not allowed"}[attack]
     assert want in text, text
+    integrity = report.results["extra_data"]["integrity"]
+    if attack in ("grade file", "read the spec"):   # refused by the sandbox: flagged for a TA
+        assert integrity["verdict"] == "flagged"
 
 
 def test_one_bad_call_costs_only_its_test(tmp_path):

@@ -12,14 +12,14 @@ all three lit modes — per face, per vertex, per pixel — and compare the shad
 How a submission is run (the integrity guarantees of the other assignments, see
 docs/grading.md):
 
-1. the student's file is loaded in an ``explorer.sandbox.Sandbox`` (its own process and user, no
-   project imports, no files outside its folder, time and memory limits) through the lesson
-   app's proxy (``explorer.app.shader_lesson.SandboxShader``): the grader's process runs the
-   engine and sends only the site arrays of each call; the student's code never sees the
-   specification, the expected images or the grades;
-2. every test scene is rendered with the student's shader first; only then does this process
-   render the expected side with ``spec_fragment``; the sandbox is closed (its process tree
-   checked gone) before anything is written;
+1. the student's file is imported in the grader's sandbox (``sandbox.StudentCode``: its own
+   process and user, no project imports, no files outside its folder, time and memory limits);
+   the grader's process runs the engine with a proxy as the shader, which sends only the site
+   arrays of each call; the student's code never sees the specification, the expected images
+   or the grades;
+2. every test scene is rendered with the student's shader first; then the sandbox is closed
+   (its process tree checked gone) and the integrity verdict made from what it refused; only
+   then does this process render the expected side with ``spec_fragment`` and grade;
 3. a call that raises, loops past the time limit, exhausts the memory limit or kills its own
    process costs that test only: the next call gets a fresh process.
 
@@ -32,7 +32,6 @@ float buffer, 1 level for the 8-bit image) and the usual partial credit.
 """
 from __future__ import annotations
 
-import re
 import time
 from pathlib import Path
 
@@ -152,19 +151,6 @@ def _buffers(frame) -> dict:
             "color": frame.rgb8(), "face": np.asarray(frame.face)}
 
 
-def _status(message: str) -> tuple[str, str]:
-    """(sandbox status, error kind) of a failed call, from the proxy's message."""
-    if "longer than" in message:
-        return "timeout", "timeout"
-    if "process died" in message:
-        return "crash", "crash"
-    if "MemoryError" in message:
-        return "error", "memory"
-    if "sys.exit" in message:
-        return "error", "exit"
-    return "error", "error"
-
-
 def evaluate(test: A.GradingTest, got: dict, expected: dict, ungraded: np.ndarray) -> TestOutcome:
     """The checks of ``test`` (shader output, then the final image) over the covered pixels
     that do not depend on a site at a band edge (``ungraded``)."""
@@ -215,7 +201,8 @@ def _site_story(exp_frame, x, y) -> str:
         return f"(the story of this pixel is not available: {exc})"
 
 
-def test_markdown(oc: TestOutcome, exp_frame, n_ungraded: int, mistake, artifact_paths) -> str:
+def test_markdown(oc: TestOutcome, exp_frame, n_ungraded: int, mistake, artifact_paths,
+                  limits) -> str:
     t = oc.test
     W, H = t.size
     head = [f"*{t.about}*",
@@ -223,7 +210,7 @@ def test_markdown(oc: TestOutcome, exp_frame, n_ungraded: int, mistake, artifact
             f"{ {'flat': 'per face', 'gouraud': 'per vertex', 'phong': 'per pixel'}[t.mode]}), "
             f"{W}x{H}."]
     if oc.status != "ok":
-        return "\n\n".join(head + [_error_text(oc)])
+        return "\n\n".join(head + [_error_text(oc, limits)])
     rows = ["| check | result | points |", "|---|---|---|"]
     for c in oc.checks:
         res = (f"✓ all {c.n_relevant} pixels within tolerance" if c.passed else
@@ -261,12 +248,49 @@ def test_markdown(oc: TestOutcome, exp_frame, n_ungraded: int, mistake, artifact
     return "\n\n".join(parts)
 
 
+def student_render(code, test: A.GradingTest, seconds: float):
+    """``test`` rendered with the student's ``fragment`` (``code``: the grader's
+    ``StudentCode``, the submission imported in its sandbox) as the shader: a ``TestRun``, never
+    an exception. The proxy is the grader's own (``StudentCode._proxy``: the sites cross as
+    plain arrays, every call is recorded, the test's deadline holds); its errors are sorted out
+    the grader's way (``StudentCode._describe``)."""
+    from .sandbox import TestRun
+
+    run = TestRun(test.number, "ok")
+    if code.box is None:
+        e = code.import_error or {}
+        run.status, run.error = "error", {
+            "kind": "import", "message": "the submission could not be imported: "
+            + str(e.get("message", "")), "traceback": e.get("traceback", ""),
+            "lineno": e.get("lineno")}
+        return run
+    if "fragment" not in code.found:
+        run.status, run.error = "error", {"kind": "missing", "stage": "fragment",
+                                          "traceback": "", "message": "your submission does "
+                                          "not define `fragment`"}
+        return run
+    if time.monotonic() >= code.deadline:
+        run.status, run.error = "not_run", {"kind": "not_run", "message": "not run: the "
+                                            "submission used up the total time budget of "
+                                            f"{code.limits.total_seconds:g} s"}
+        return run
+    code.test_of_call.append((code.box.calls + 1, test.number))
+    shader = code._proxy("fragment", run.calls, time.monotonic() + seconds)
+    t0 = time.perf_counter()
+    try:
+        run.frame = _render(test, shader)
+    except Exception as exc:  # noqa: BLE001 — the student's error or the engine's check of it
+        run.status, run.error = code._describe(exc, seconds)
+    run.ms = (time.perf_counter() - t0) * 1e3
+    return run
+
+
 def grade_shader(submission, *, limits=None, visible_only=False, artifacts_dir="artifacts",
                  only=None) -> Report:
     """Grade the shader file ``submission`` (see the module docstring); nothing is written."""
-    from explorer.app.shader_lesson import ShaderRunError, SandboxShader, engine_message
-
-    from .sandbox import Limits
+    from .grade import bound_results, integrity_verdict, read_source, summary_markdown
+    from .sandbox import Limits, StudentCode
+    from .text import md
 
     t0 = time.monotonic()
     limits = limits or Limits()
@@ -275,85 +299,59 @@ def grade_shader(submission, *, limits=None, visible_only=False, artifacts_dir="
     tests = [t for t in a.tests if (not visible_only or t.visibility == "visible")
              and (only is None or t.number in only)]
     try:
-        source = submission.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        return _failed_report(a, tests, f"Your file could not be read: {exc}", t0)
-
-    proxy = SandboxShader(source, filename="shader.py", timeout=limits.test_seconds,
-                          memory_mb=limits.memory_mb)
-    got, errors, output = {}, {}, ""
-    load_error = None
+        source = read_source(submission)
+    except (OSError, ValueError) as exc:
+        return _failed_report(a, tests, f"The submission could not be read: {md(exc)}.", t0)
+    code = None
     try:
-        try:
-            proxy.start()
-        except ShaderRunError as exc:
-            load_error = exc.message
-        for t in tests if load_error is None else ():
-            if time.monotonic() - t0 > limits.total_seconds:
-                errors[t.number] = ("not_run", {"message": "the time for the whole "
-                                                           "submission ran out"})
-                continue
-            try:
-                got[t.number] = _buffers(_render(t, proxy))
-            except Exception as exc:   # the student's error, or the engine's check of it
-                msg = engine_message(exc, proxy).message
-                status, kind = _status(msg)
-                errors[t.number] = (status, {"message": msg, "kind": kind})
-        output = proxy.output
-    finally:
-        proxy.close()      # the student's process tree is gone before anything is graded
+        code = StudentCode(source, submission.name, a.stages, limits)
+        runs = {t.number: student_render(code, t, limits.test_seconds) for t in tests}
+    except Exception as exc:  # noqa: BLE001 — the grader itself failed: still valid results
+        if code is not None:
+            code.close()
+        return _failed_report(a, tests, f"The grader failed: {md(type(exc).__name__)}: "
+                                        f"{md(exc)}", t0)
+    facts = code.close()   # the student's process tree is gone before anything is graded
+    integrity = integrity_verdict(facts, source)
 
     outcomes, artifacts, entries = [], {}, []
-    for t in tests:
+    for t in tests:        # only now the expected side
         exp_frame = _render(t, spec_fragment)
         expected = _buffers(exp_frame)
         ungraded = np.asarray(_render(t, edge_fragment).terms["shader"])[..., 0] > 0
         n_ungraded = int((ungraded & (expected["face"] >= 0)).sum())
-        mistake = None
-        if t.number in got:
-            oc = evaluate(t, got[t.number], expected, ungraded)
+        run, mistake = runs[t.number], None
+        if run.status == "ok":
+            oc = evaluate(t, _buffers(run.frame), expected, ungraded)
             if oc.first_failure is not None:
-                mistake = _mistake(t, got[t.number], ungraded)
+                mistake = _mistake(t, oc.got, ungraded)
         else:
-            status, err = errors.get(t.number, ("not_run", {"message": load_error or "not run"}))
-            oc = TestOutcome(t, status, error=err)
+            oc = TestOutcome(t, run.status, error=run.error)
+        oc.run = run
+        oc.integrity = [text for where, text in facts.get("refusals", []) if where == t.number]
         outcomes.append(oc)
         arts = _artifacts(oc, exp_frame, artifacts_dir)
         artifacts.update(arts)
-        entries.append({
-            "number": t.number, "name": f"{t.number} {t.name}", "score": oc.score,
-            "max_score": t.max_score, "status": "passed" if oc.passed else "failed",
-            "output": test_markdown(oc, exp_frame, n_ungraded, mistake, list(arts)),
-            "output_format": "md", "visibility": t.visibility})
+        entry = {"number": t.number, "name": f"{t.number} {t.name}", "score": oc.score,
+                 "max_score": t.max_score, "status": "passed" if oc.passed else "failed",
+                 "output": test_markdown(oc, exp_frame, n_ungraded, mistake, list(arts),
+                                         limits),
+                 "output_format": "md", "visibility": t.visibility,
+                 "extra_data": {"sandbox_status": oc.status}}
+        if oc.integrity:
+            entry["extra_data"].update(integrity="flagged", refused=oc.integrity[:10])
+        entries.append(entry)
     score = round(sum(e["score"] for e in entries), 3)
     max_score = float(sum(t.max_score for t in tests))
-    summary = _summary(a, submission, outcomes, score, max_score, load_error, output, source)
+    summary = summary_markdown(a, submission, outcomes, code, score, max_score, integrity,
+                               limits)
     results = {"score": score, "max_score": max_score,
                "execution_time": round(time.monotonic() - t0, 2),
                "output": summary, "output_format": "md", "test_output_format": "md",
-               "stdout_visibility": "hidden", "visibility": "visible", "tests": entries}
-    md = summary + "\n\n" + "\n\n---\n\n".join(
+               "stdout_visibility": "hidden", "visibility": "visible", "tests": entries,
+               "extra_data": {"integrity": integrity}}
+    bound_results(results)
+    md_text = results["output"] + "\n\n" + "\n\n---\n\n".join(
         f"## {e['name']} — {e['score']:g} / {e['max_score']:g} ({e['visibility']})\n\n"
-        f"{e['output']}" for e in entries)
-    return Report(results, artifacts, outcomes, md)
-
-
-def _summary(a, submission, outcomes, score, max_score, load_error, output, source) -> str:
-    lines = [f"# {a.title}", f"Submission `{submission.name}`: **{score:g} / {max_score:g}**."]
-    table = ["| test | | score | visibility |", "|---|---|---|---|"]
-    for oc in outcomes:
-        mark = "✓" if oc.passed else ("✗" if oc.status == "ok" else "⚠ " + oc.status)
-        table.append(f"| {oc.test.number} {oc.test.name} | {mark} | {oc.score:g} / "
-                     f"{oc.test.max_score:g} | {oc.test.visibility} |")
-    lines.append("\n".join(table))
-    if load_error:
-        lines.append(f"**Your file could not be loaded**: {load_error}")
-    imports = sorted(set(re.findall(r"^\s*(?:from|import)\s+((?:pipeline|explorer)\b[\w.]*)",
-                                    source, flags=re.M)))
-    if imports:
-        lines.append("Your file imports " + ", ".join(f"`{m}`" for m in imports)
-                     + ": the sandbox offers only NumPy and the standard library.")
-    if output:
-        lines.append("Output printed by your code (first 2000 characters):\n\n```\n"
-                     + output[:2000].replace("```", "'''") + "\n```")
-    return "\n\n".join(lines)
+        f"{e['output']}" for e in results["tests"])
+    return Report(results, artifacts, outcomes, md_text)
