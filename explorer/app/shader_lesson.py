@@ -630,7 +630,8 @@ class ShaderEditor:
                    "identical to the built-in model") + "</div>")
 
     def _show_error(self, err: ShaderRunError):
-        where = f" (line {err.lineno})" if err.lineno else ""
+        where = f" (line {err.lineno})" if err.lineno and f"line {err.lineno}" not in \
+            err.message else ""
         self.message.object = (
             f"<div class='pe-shader-error' role='alert' data-line='{err.lineno or ''}' "
             f"style='color:#b42318;white-space:pre-wrap'><b>Shader error{where}:</b> "
