@@ -515,6 +515,8 @@ class LessonApp:
             return
         self.version += 1
         self.ref_stale = True
+        if self.shader_editor is not None:  # first: its render runs while this one is sent
+            self.shader_editor.refresh(live)
         with pn.io.hold():
             self.image.src = data_url(frame.rgb8())
             self.image.version = self.version
@@ -523,8 +525,6 @@ class LessonApp:
             self.status.object = self._status_html(frame, live)
             if not live:
                 self.timings.object = timings_html(frame)
-        if self.shader_editor is not None:
-            self.shader_editor.refresh(live)
         if self.alert.visible and self.alert.object.startswith("render failed"):
             self.message(None)
 
