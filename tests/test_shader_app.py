@@ -243,3 +243,25 @@ def test_difference_is_the_metrics_heatmap():
     assert np.array_equal(heat, error_heatmap(a, b, AMPLIFY, mask))
     d = np.abs(a.astype(int) - b).max(axis=2)
     assert worst == d[mask].max() and n == (d[mask] > 0).sum()
+
+
+def test_serve_no_user_code_reaches_the_server_environment(monkeypatch):
+    import explorer.serve as serve
+    from explorer.cli import build_parser
+
+    seen = {}
+
+    class Exec(Exception):
+        pass
+
+    def fake_execve(path, argv, env):
+        seen["env"] = env
+        raise Exec
+
+    monkeypatch.setattr(serve.os, "execve", fake_execve)
+    for argv, want in ((["serve", "--no-user-code"], "1"), (["serve"], None)):
+        args = build_parser().parse_args(argv)
+        monkeypatch.delenv("EXPLORER_NO_USER_CODE", raising=False)
+        with pytest.raises(Exec):
+            args.func(args)
+        assert seen["env"].get("EXPLORER_NO_USER_CODE") == want
