@@ -40,6 +40,7 @@ class ShaderComparison:
     heatmap: np.ndarray
     metrics: object
     amplify: float
+    specular: str = "blinn"
 
 
 def compare_shader(scene, cam, shader, mode: str = "phong", size=(384, 384),
@@ -53,7 +54,7 @@ def compare_shader(scene, cam, shader, mode: str = "phong", size=(384, 384),
     a, b = shaded.rgb8(), builtin.rgb8()
     mask = builtin.face >= 0
     return ShaderComparison(mode, shaded, builtin, error_heatmap(a, b, amplify, mask),
-                            compare_images(a, b, mask), float(amplify))
+                            compare_images(a, b, mask), float(amplify), specular)
 
 
 def draw_shader_comparison(c: ShaderComparison, shader_name: str, scale: int = 1):
@@ -66,7 +67,9 @@ def draw_shader_comparison(c: ShaderComparison, shader_name: str, scale: int = 1
     st = Style(pw)
     ft, fh, fb, fs = font(st.title, True), font(st.head, True), font(st.body), font(st.small)
     heads = [(f"Shader {shader_name}", f"run {SITE_NAMES[c.mode]} ({c.mode} mode)"),
-             ("Built-in model", "the lecture's Blinn-Phong, same scene and mode"),
+             ("Built-in model", "the lecture's model with "
+              + ("Blinn-Phong n·h" if c.specular == "blinn" else "Phong v·r")
+              + " specular, same scene and mode"),
              (f"Difference ×{c.amplify:g}", "largest channel |error| per pixel, black = equal")]
     width = 2 * st.margin + 3 * pw + 2 * st.gap
     text = [ln for t in (c.metrics.summary(),) for ln in wrap(t, fb, width - 2 * st.margin)]
