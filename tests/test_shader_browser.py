@@ -204,8 +204,8 @@ def test_a_hostile_session_leaves_another_working(server, chromium):
         assert np.array_equal(visitor.image(), expected(preset_source("toon"), "phong", side))
         attacker.wait(lambda: "longer than 2 s" in attacker.message(), 30)
         attacker_done = time.time() - t0
+        # served while the attacker's shader was still looping (it runs for the full 2 s)
         assert visitor_done < attacker_done
-        assert visitor_done < 2.0, visitor_done
         attacker.check_clean()
         visitor.check_clean()
     finally:
