@@ -265,3 +265,33 @@ def test_serve_no_user_code_reaches_the_server_environment(monkeypatch):
         with pytest.raises(Exec):
             args.func(args)
         assert seen["env"].get("EXPLORER_NO_USER_CODE") == want
+
+
+def test_lesson_14_in_the_lesson_app(monkeypatch):
+    """The app's hook: lesson 14 (``panel = "shader"``) gets the editor below its images, the
+    sidebar drives it, its site selector drives the app's mode, and opening another lesson
+    closes its sandbox."""
+    from explorer.app import shader_lesson, views
+
+    made = []
+
+    class Recorded(shader_lesson.ShaderEditor):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    monkeypatch.setattr(shader_lesson, "ShaderEditor", Recorded)
+    app = views.LessonApp("14-programmable-shading")
+    (ed,) = made
+    assert app.extra.visible and app.extra.objects == [ed.panel]
+    assert ed.version >= 1 and ed.state is app.state
+    box = ed.shader._box
+    before = ed.version
+    app.ks.value = 0.1                                  # a sidebar slider: the shader follows
+    assert ed.version > before and ed.state.material.ks == 0.1
+    ed.sites.value = "gouraud"                          # the site selector: the app's mode
+    assert app.mode.value == "gouraud" and app.state.mode == "gouraud"
+    assert "data-mode='gouraud'" in ed.status.object
+    assert box.alive
+    app.lesson_select.value = "05-phong-shading"
+    assert not app.extra.visible and not box.alive      # its sandbox closed with the panel

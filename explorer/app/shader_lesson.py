@@ -19,6 +19,10 @@ the session's Scene (its own stage cache; the meshes share their arrays), so a s
 for its whole 2 s costs its own session that time and no other session anything. Requests that
 arrive while one is running are merged: the next render uses the newest settings.
 
+In the lesson app it is the extra panel "shader" (``views.EXTRA_PANELS``; a lesson file asks for
+it with ``panel = "shader"``, as lesson 14 does): ``shader_panel(app)`` builds it for one
+session and ties it to the app (see there).
+
 ``explorer serve --no-user-code`` (environment ``EXPLORER_NO_USER_CODE=1``) turns the editor
 off: it shows the presets read-only and runs them in the server (they are the project's own
 files), and no visitor code is accepted.
@@ -389,7 +393,7 @@ def render_with_shader(scene, camera, mode, size, specular, shader):
 
 class ShaderEditor:
     """The shader editor of one session (see the module docstring). ``panel`` is the servable
-    object; ``refresh()`` is called by the lesson app after each update of ``state``;
+    object; ``refresh()`` is called after each update of ``state`` (``shader_panel`` does it);
     ``set_mode(mode)`` (optional) lets the site selector drive the app's own mode control."""
 
     def __init__(self, state, set_mode=None, user_code: bool | None = None):
@@ -677,3 +681,52 @@ def pictures(frame, builtin) -> dict:
 
 def _site_value(mode: str):
     return mode if mode in LIT_MODES else None
+
+
+# -- the lesson app's hook ------------------------------------------------------------------------
+def shader_panel(app):
+    """``views.EXTRA_PANELS["shader"]`` (a lesson with ``panel = "shader"``, lesson 14): the
+    editor for one session's ``LessonApp``. It renders the app's state (so the sidebar's sliders
+    drive it), runs again after every new image of the app (``app.image.version``), drives the
+    app's mode control from its site selector, and closes its sandbox when the lesson's panel is
+    replaced (another lesson opened) or the session ends."""
+    import panel as pn
+
+    editor = ShaderEditor(app.state, set_mode=lambda mode: setattr(app.mode, "value", mode))
+    watchers = []
+
+    def close(*_):
+        for obj, w in watchers:
+            try:
+                obj.param.unwatch(w)
+            except Exception:   # already gone with the session
+                pass
+        watchers.clear()
+        editor.close()
+
+    def new_image(event):
+        if editor.state is not app.state:    # a new lesson state: this panel is on its way out
+            return
+        editor.refresh()
+
+    def panels_changed(event):
+        if editor.panel not in (event.new or []):
+            close()
+
+    watchers.append((app.image, app.image.param.watch(new_image, "version")))
+    watchers.append((app.extra, app.extra.param.watch(panels_changed, "objects")))
+    doc = pn.state.curdoc
+    if doc is not None and doc.session_context is not None:
+        pn.state.on_session_destroyed(close)
+    editor.close_panel = close
+    return editor.panel
+
+
+def register() -> None:
+    """Offer the editor to the lesson app as the extra panel "shader"."""
+    from .views import EXTRA_PANELS
+
+    EXTRA_PANELS["shader"] = shader_panel
+
+
+register()
