@@ -445,7 +445,7 @@ class ShaderEditor:
                 "<p class='pe-shader-off'><b>User code is turned off on this server</b> "
                 "(<code>explorer serve --no-user-code</code>): pick a preset to see it run.</p>")
         self.panel = pn.Column(
-            "## Your shader",
+            "### Your shader",
             pn.pane.HTML(note, margin=0) if note else pn.Spacer(height=0),
             pn.Row(self.preset, self.run_button),
             self.editor, self.message,
