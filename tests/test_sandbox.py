@@ -6,7 +6,6 @@ file written, no process left, the caller back within its deadline). docs/gradin
 in the threat model table.
 """
 import os
-import signal
 import struct
 import time
 from pathlib import Path
@@ -205,6 +204,34 @@ def test_symlink_tricks_cannot_reach_the_project():
     assert "reading" in e.message
 
 
+def test_a_path_that_changes_its_mind_is_refused():
+    # __fspath__ answers the hook one thing and the open() that follows another: refused.
+    attack = ("import os\n"
+              "class Shifty:\n"
+              "    calls = 0\n"
+              "    def __fspath__(self):\n"
+              "        Shifty.calls += 1\n"
+              "        return %r if Shifty.calls %% 2 else 'harmless.txt'\n"
+              "os.read(os.open(Shifty(), os.O_RDONLY), 100)\n" % str(REFERENCE))
+    for parity in (0, 1):
+        e = import_error(attack.replace("% 2 else", f"% 2 == {parity} else"))
+        # the path is converted once: whichever answer the open() uses, the hook saw it
+        assert e.exc_type in ("SandboxRefused", "FileNotFoundError"), e.message
+
+
+def test_no_directory_descriptor_for_dir_fd_escapes():
+    import numpy
+    numpy_dir = os.path.dirname(numpy.__file__)
+    depth = len(Path(numpy_dir).parts) - 1
+    rel = "../" * depth + str(REFERENCE).lstrip("/")
+    attack = ("import os\n"
+              f"fd = os.open({numpy_dir!r}, os.O_RDONLY)\n"
+              f"os.read(os.open({rel!r}, os.O_RDONLY, dir_fd=fd), 100)\n")
+    e = import_error(attack)
+    assert e.lineno == 2  # refused at the directory: the hook, or (as root) the uid already
+    assert "opening the directory" in e.message or (AS_ROOT and "Permission denied" in e.message)
+
+
 # ---------------------------------------------------------------------------------------------
 # No writes outside its folder; no processes, signals, sockets, ctypes; no hook tampering.
 def test_writes_only_in_its_own_folder(tmp_path):
@@ -257,7 +284,7 @@ def test_writes_only_in_its_own_folder(tmp_path):
     ("import sys\nf = sys.modules['__main__']._describe\nf.__code__ = (lambda: 0).__code__",
      "changing a function's code"),
     ("import marshal\nmarshal.loads(b'')", "not allowed"),
-    ("import threading\nthreading.Thread(target=print).start()", "can't start new thread"),
+    ("import threading\nthreading.Thread(target=print).start()", "thread"),  # NPROC (3.11)
     ("import resource\nresource.setrlimit(resource.RLIMIT_NPROC, (100, 100))",
      "not allowed to raise"),
 ])
@@ -293,6 +320,26 @@ def test_unprivileged_uid_of_its_own_per_box():
         assert ua[0] == ua[1] == ua[2] == a.uid and ua[3] == []
         assert a.uid != b.uid and a.uid != 0 and ub[0] == b.uid
         assert os.stat(a.workdir).st_uid == a.uid and (os.stat(a.workdir).st_mode & 0o777) == 0o700
+
+
+@pytest.mark.skipif(not AS_ROOT, reason="the uid drop needs a root parent (CI runs as root)")
+def test_falls_back_to_nobody_where_its_own_uid_cannot_be_used(monkeypatch):
+    from explorer.sandbox import box as B
+
+    real = B._UidLease.__init__
+
+    def unusable(self):  # e.g. a user namespace that maps only a few uids
+        real(self)
+        self.uid = 1 << 32
+
+    monkeypatch.setattr(B._UidLease, "__init__", unusable)
+    src = "import os\ndef who():\n    return [os.getuid(), os.getgid(), os.getgroups()]\n"
+    with Sandbox(src, limits=FAST) as box:  # the parent cannot chown to it
+        assert box.shared_uid and box.call("who", ()) == [65534, 65534, []]
+    chown = os.chown
+    monkeypatch.setattr(B.os, "chown", lambda p, u, g: chown(p, u, g) if u < 1 << 32 else None)
+    with Sandbox(src, limits=FAST) as box:  # the child cannot become it
+        assert box.shared_uid and box.call("who", ()) == [65534, 65534, []]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -434,6 +481,9 @@ def test_wire_refuses_pickles_objects_and_lies():
     import pickle
     with pytest.raises(wire.WireError):
         wire.decode(pickle.dumps({"x": 1}))
+    deep = b"[" * 200_000 + b"]" * 200_000  # would blow the parser's recursion
+    with pytest.raises(wire.WireError):
+        wire.decode(struct.pack("<I", len(deep)) + deep)
 
 
 def test_output_is_bounded():
@@ -487,3 +537,34 @@ def test_closing_the_refusal_log_is_seen():
         assert box.call("close_others", ()) == 1
         assert box.call("later", ()) == 2
         assert box.log_closed
+
+
+def test_a_box_started_in_a_thread_that_ends_keeps_working():
+    import threading
+
+    boxes = []
+    t = threading.Thread(target=lambda: boxes.append(Sandbox("def f():\n    return 7\n",
+                                                             limits=FAST)))
+    t.start()
+    t.join()
+    time.sleep(0.2)
+    with boxes[0] as box:
+        assert box.call("f", ()) == 7 and box.restarts == 0
+
+
+def test_children_end_with_their_parent():
+    import subprocess
+    import sys
+
+    code = ("import os, sys\n"
+            "from explorer.sandbox import Sandbox\n"
+            "box = Sandbox('import time\\ndef f():\\n    return 1\\n')\n"
+            "print(box._child.pid, flush=True)\n"
+            "os._exit(0)\n")  # no close(): the grader (or the server) died
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    pid = int(out.stdout.split()[0])
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and pid in _live(lambda u, sid, pgid, ppid: True):
+        time.sleep(0.05)
+    assert pid not in _live(lambda u, sid, pgid, ppid: True)  # EOF on its request pipe

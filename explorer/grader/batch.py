@@ -99,14 +99,19 @@ def _snapshot(subs, assignment, private: Path):
     return out
 
 
-def _grade_process(snapshot: Path, out_json: Path, assignment, limits: Limits, visible_only):
-    """Run ``explorer grade`` on one snapshot; (results dict or None, message)."""
+def _grade_command(snapshot: Path, out_json: Path, assignment, limits: Limits, visible_only):
     cmd = [sys.executable, "-m", "explorer.cli", "grade", str(snapshot), "--assignment",
            assignment, "--out", str(out_json), "--test-seconds", str(limits.test_seconds),
            "--total-seconds", str(limits.total_seconds), "--memory-mb", str(limits.memory_mb),
            "--import-seconds", str(limits.import_seconds)]
     if visible_only:
         cmd.append("--visible-only")
+    return cmd
+
+
+def _grade_process(snapshot: Path, out_json: Path, assignment, limits: Limits, visible_only):
+    """Run ``explorer grade`` on one snapshot; (results dict or None, message)."""
+    cmd = _grade_command(snapshot, out_json, assignment, limits, visible_only)
     budget = limits.total_seconds + 60.0
     try:
         proc = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -229,6 +234,7 @@ def _publish(a, done, private, out_dir, visible_only, orphans, write_atomic):
     w.writeheader()
     w.writerows({k: _csv_cell(v) for k, v in r.items()} for r in rows)
     if orphans:
-        buf.write(f"# {orphans} sandbox process(es) outlived their grader and were killed\n")
+        print(f"explorer: {orphans} sandbox process(es) outlived their grader and were killed "
+              f"before anything was published", file=sys.stderr)
     write_atomic(out_dir / "summary.csv", buf.getvalue().encode())
     return rows

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from explorer.sandbox import (Sandbox, SandboxCrashed, SandboxError, SandboxLimits,
-                              SandboxTimeout, UserCodeError)
+from explorer.sandbox import (Sandbox, SandboxError, SandboxLimits, SandboxTimeout,
+                              UserCodeError)
 
 
 @dataclass
@@ -80,6 +80,7 @@ def plain(value):
         return {str(k): plain(v) for k, v in value.items()}
     if dataclasses.is_dataclass(value):
         out = {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        out["type"] = type(value).__name__
         if isinstance(getattr(type(value), "rgb", None), property):
             out["rgb"] = np.asarray(value.rgb)
         return out
@@ -118,7 +119,8 @@ class StudentCode:
                                                getattr(e, "refusals", [])],
                                   "refusal_count": getattr(e, "refusal_count", 0),
                                   "log_closed": getattr(e, "log_closed", False),
-                                  "survivors": getattr(e, "survivors", []), "restarts": 0}
+                                  "survivors": getattr(e, "survivors", []), "restarts": 0,
+                                  "forged_replies": getattr(e, "forged_replies", 0)}
             self._import_failed(e)
 
     def _import_failed(self, e):
@@ -158,7 +160,7 @@ class StudentCode:
     def render(self, test, scene_camera, extra=None, seconds=None) -> TestRun:
         """Render ``test`` with the student's stages (``extra``: {stage: wrapper(fn) -> fn}
         applied to them, for the grader's hypotheses). Never raises for the student's sake."""
-        from pipeline import StageError, render
+        from pipeline import render
 
         run = TestRun(test.number, "ok")
         if self.box is None:
@@ -255,7 +257,7 @@ class StudentCode:
     def close(self) -> dict:
         """End the child (the whole tree, checked). Returns the sandbox's integrity facts."""
         facts = {"refusals": [], "refusal_count": 0, "log_closed": False, "survivors": [],
-                 "restarts": 0}
+                 "restarts": 0, "forged_replies": 0}
         box, self.box = self.box, None
         if box is None:
             return self._import_facts or facts
@@ -265,6 +267,7 @@ class StudentCode:
             pass
         facts.update(refusals=[(self.test_for_call(n), text) for n, text in box.refusals],
                      refusal_count=box.refusal_count, log_closed=box.log_closed,
-                     survivors=list(box.survivors), restarts=box.restarts)
+                     survivors=list(box.survivors), restarts=box.restarts,
+                     forged_replies=box.forged_replies)
         self._final_output = (box.output, box.output_dropped)
         return facts

@@ -26,12 +26,12 @@ After a timeout or a crash the next ``call`` starts a fresh child (re-importing 
 """
 from __future__ import annotations
 
-import errno
 import fcntl
 import json
 import mmap
 import os
 import pwd
+import secrets
 import select
 import shutil
 import signal
@@ -41,6 +41,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -142,6 +143,7 @@ DENIED_MODULES = ("pipeline", "explorer", "tests", "ctypes", "_ctypes", "subproc
                   "faulthandler", "tracemalloc")
 
 _UID_BASE = 1_900_000_000  # per-box uids: 1_900_000_000 + slot (no passwd entry needed)
+_NOBODY = 65534            # the fallback where those cannot be used
 _UID_SLOTS = 4096
 
 
@@ -279,11 +281,11 @@ def _kill_uid(uid, deadline) -> bool:
     return not _kill_until_gone(lambda u, sid, pgid, ppid: u == uid, deadline)
 
 
-def reap_orphans() -> int:
-    """Kill every process of a sandbox uid that no live box holds (root only; a batch grader
-    calls this once its grader processes have ended). Returns how many were killed."""
+def orphans(kill: bool = False) -> dict:
+    """{uid: [pids]} of live processes of sandbox uids that no live box holds (root only); with
+    ``kill``, they are killed (checked gone)."""
     if os.geteuid() != 0:
-        return 0
+        return {}
     d = _lock_dir()
     uids = {}
     for name in os.listdir("/proc") if os.path.isdir("/proc") else []:
@@ -291,7 +293,7 @@ def reap_orphans() -> int:
             st = _proc_status(name)
             if st and _UID_BASE <= st[0] < _UID_BASE + _UID_SLOTS and st[1] not in ("Z", "X"):
                 uids.setdefault(st[0], []).append(int(name))
-    killed = 0
+    found = {}
     for uid, pids in uids.items():
         fd = None
         if d is not None:
@@ -302,12 +304,19 @@ def reap_orphans() -> int:
                 os.close(fd)
                 continue  # a live box owns this uid
         try:
-            killed += len(pids)
-            _kill_uid(uid, time.monotonic() + 5.0)
+            found[uid] = pids
+            if kill:
+                _kill_uid(uid, time.monotonic() + 5.0)
         finally:
             if fd is not None:
                 os.close(fd)
-    return killed
+    return found
+
+
+def reap_orphans() -> int:
+    """Kill every process of a sandbox uid that no live box holds (root only; a batch grader
+    calls this once its grader processes have ended). Returns how many were killed."""
+    return sum(len(p) for p in orphans(kill=True).values())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -424,16 +433,23 @@ class Sandbox:
         self.refusals: list = []      # (call number, text) of every refused operation (bounded)
         self.refusal_count = 0
         self.log_closed = False       # the user code closed or replaced the refusal log
+        self.forged_replies = 0       # replies that did not carry their request's id
         self._log_tail = b""
         self._child: _Child | None = None
         self._closed = False
         self._guard = _guard
+        self._lock = threading.RLock()  # one call at a time; close() waits for it
         self.lease = _UidLease() if os.geteuid() == 0 else None
         self.uid = self.lease.uid if self.lease else None
+        self.shared_uid = False  # True once fallen back to "nobody" (see _start)
         self.workdir = tempfile.mkdtemp(prefix="explorer-sandbox-")
         try:
             if self.uid is not None:
-                os.chown(self.workdir, self.uid, self.uid)
+                try:
+                    os.chown(self.workdir, self.uid, self.uid)
+                except (OSError, OverflowError):  # an unmapped uid (user namespace)
+                    self.uid, self.shared_uid = _NOBODY, True
+                    os.chown(self.workdir, _NOBODY, _NOBODY)
             os.chmod(self.workdir, 0o700)
             import_paths, stdlib_paths, rules = _python_layout()
             rules += [(os.path.realpath(p), True) for p in read_paths]
@@ -444,6 +460,10 @@ class Sandbox:
                 "denied_modules": list(DENIED_MODULES) if _guard else [],
                 "preload": list(PRELOAD), "workdir": self.workdir, "uid": self.uid,
                 "gid": self.uid, "parent_pid": os.getpid(),
+                # Linux sends the parent-death signal when the THREAD that started the child
+                # ends: only the main thread's children get it. Any child also ends at EOF of
+                # its request pipe (the parent is gone) or at its per-call CPU limit.
+                "death_signal": threading.current_thread() is threading.main_thread(),
                 "limits": {"memory_bytes": int(self.limits.memory_mb) << 20,
                            "cpu_lifetime_seconds": int(self.limits.cpu_lifetime_seconds),
                            "file_bytes": int(self.limits.file_bytes),
@@ -460,6 +480,7 @@ class Sandbox:
             # What the import tried is still evidence: the error carries the refusal log.
             exc.refusals, exc.refusal_count = list(self.refusals), self.refusal_count
             exc.log_closed, exc.survivors = self.log_closed, list(self.survivors)
+            exc.forged_replies = self.forged_replies
             raise
 
     # -- public ---------------------------------------------------------------------------
@@ -483,24 +504,37 @@ class Sandbox:
 
     def call(self, name: str, args=(), kwargs=None, *, timeout: float | None = None):
         """``module.name(*args, **kwargs)`` in the child, within ``timeout`` seconds (default
-        ``limits.call_seconds``). Restarts the child first if the last call killed it."""
+        ``limits.call_seconds``). Restarts the child first if the last call killed it (the
+        restart has its own deadline, ``limits.import_seconds``). Thread-safe: calls from
+        several threads are served one after the other."""
+        with self._lock:
+            return self._call(name, args, kwargs, timeout)
+
+    def _call(self, name, args, kwargs, timeout):
         if self._closed:
             raise SandboxError("the sandbox is closed")
         if not isinstance(args, (list, tuple)):
             raise TypeError("args must be a list or tuple of positional arguments")
         timeout = self.limits.call_seconds if timeout is None else float(timeout)
-        if self._child is None:
+        t0 = time.monotonic()
+        if self._child is None:  # the restart counts against this call's deadline too
             self.restarts += 1
-            self._start()
+            self._start(min(self.limits.import_seconds, timeout))
+            timeout -= time.monotonic() - t0
+            if timeout <= 0:
+                self._stop()
+                raise SandboxTimeout(self.limits.import_seconds, "import")
         try:
-            payload = wire.encode({"call": str(name), "cpu_seconds": timeout + 1.0},
+            token = secrets.token_hex(8)
+            payload = wire.encode({"call": str(name), "cpu_seconds": timeout + 1.0,
+                                   "id": token},
                                   [list(args), dict(kwargs or {})],
                                   max_bytes=self.limits.request_bytes,
                                   shm=self._child.regions[0] if self._child.map else None)
         except wire.WireError as exc:
             raise SandboxError(f"the arguments of {name!r} cannot be sent: {exc}") from None
         self.calls += 1
-        header, value = self._exchange(payload, timeout, "call")
+        header, value = self._exchange(payload, timeout, "call", token)
         child = self._child
         if child is not None and child.cpu_seconds() > 0.5 * self.limits.cpu_lifetime_seconds:
             self._stop()  # retire it before the lifetime CPU limit kills it mid-call
@@ -510,13 +544,17 @@ class Sandbox:
 
     def close(self) -> None:
         """Kill the child's whole tree (checked), remove its folder, release its uid."""
+        with self._lock:
+            self._close()
+
+    def _close(self) -> None:
         if self._closed:
             return
         self._closed = True
         try:
             self._stop()
         finally:
-            if self.uid is not None and not self.survivors:
+            if self.uid is not None and not self.shared_uid and not self.survivors:
                 self.survivors = _kill_until_gone(
                     lambda u, sid, pgid, ppid, uid=self.uid: u == uid, time.monotonic() + 5.0)
             shutil.rmtree(getattr(self, "workdir", ""), ignore_errors=True)
@@ -538,12 +576,27 @@ class Sandbox:
             pass
 
     # -- the child ------------------------------------------------------------------------
-    def _start(self) -> None:
+    def _start(self, seconds: float | None = None) -> None:
+        seconds = self.limits.import_seconds if seconds is None else seconds
+        try:
+            self._start_once(seconds)
+        except SandboxCrashed as exc:
+            if exc.returncode != 72 or self.uid is None or self.shared_uid:
+                raise
+            # The per-box uid is not usable here (e.g. a user namespace maps only a few uids):
+            # fall back to "nobody", shared with other boxes — then the tree check goes by
+            # session and process group, not by uid. Never run user code as root.
+            self.uid, self.shared_uid = _NOBODY, True
+            self._config["uid"] = self._config["gid"] = _NOBODY
+            os.chown(self.workdir, _NOBODY, _NOBODY)
+            self._start_once(seconds)
+
+    def _start_once(self, seconds: float) -> None:
         self._child = _Child(self)
+        token = secrets.token_hex(8)
         job = {"config": self._config, "source": self.source, "filename": self.filename,
-               "module": self.module_name}
-        header, value = self._exchange(wire.encode(job, None), self.limits.import_seconds,
-                                       "import")
+               "module": self.module_name, "id": token}
+        header, value = self._exchange(wire.encode(job, None), seconds, "import", token)
         if not header.get("ok"):
             self._stop()
             raise self._user_error(header)
@@ -585,7 +638,7 @@ class Sandbox:
         child.log_open and self._read_log(child)
         child.close_fds()
         deadline = time.monotonic() + 5.0
-        if self.uid is not None:
+        if self.uid is not None and not self.shared_uid:
             left = _kill_until_gone(lambda u, sid, pgid, ppid, uid=self.uid: u == uid,
                                     deadline)
         else:
@@ -649,13 +702,15 @@ class Sandbox:
                      "SIGXFSZ": " (the file-size limit)", "SIGABRT": " (aborted)"}
             return SandboxCrashed(f"the process was killed by {name}{extra.get(name, '')}",
                                   code, phase)
-        if code in (70, 71):
+        if code in (70, 71, 72):
             return SandboxCrashed("the sandbox could not drop its privileges", code, phase)
         return SandboxCrashed(f"the process exited with code {code} (os._exit, or the "
                               f"interpreter was ended from inside the code)", code, phase)
 
-    def _exchange(self, payload: bytes, timeout: float, phase: str):
-        """Send ``payload``, return the decoded reply, all within ``timeout`` seconds."""
+    def _exchange(self, payload: bytes, timeout: float, phase: str, token: str):
+        """Send ``payload``, return the decoded reply, all within ``timeout`` seconds. The
+        reply must carry ``token`` (a random id of this request): a frame the user code wrote
+        on the reply pipe itself cannot answer a request it has not seen."""
         child = self._child
         deadline = time.monotonic() + timeout
         view = memoryview(payload)
@@ -735,11 +790,17 @@ class Sandbox:
                         self._read_log(child)  # lines written before the reply
                         self._drain_output(child)
                         try:
-                            return wire.decode(body, shm=child.regions[1] if child.map
-                                               else None)
+                            header, value = wire.decode(body, shm=child.regions[1] if child.map
+                                                        else None)
                         except wire.WireError as exc:
                             problem = f"the reply is garbled: {exc}"
                             break
+                        if header.get("id") != token:
+                            self.forged_replies += 1
+                            problem = ("a reply that does not answer this request (written "
+                                       "by the user code itself?)")
+                            break
+                        return header, value
             if problem:
                 break
         if problem == "eof":

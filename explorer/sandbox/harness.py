@@ -70,7 +70,7 @@ _SHM_FD, _SHM_SIZE = _cfg.get("shm_fd"), int(_cfg.get("shm_size") or 0)
 
 # 2. Everything the child will ever import, while the installation is still readable.
 sys.path[:] = list(_cfg["import_paths"])
-import numpy as np  # noqa: E402
+import numpy  # noqa: E402,F401 — first of the preloaded modules
 
 for _name in _cfg["preload"]:
     try:
@@ -139,9 +139,12 @@ _set(resource.RLIMIT_AS, int(_limits["memory_bytes"]))
 # 4. Become nobody in particular.
 _uid, _gid = _cfg.get("uid"), _cfg.get("gid")
 if _uid is not None:
-    os.setgroups([])
-    os.setresgid(_gid, _gid, _gid)
-    os.setresuid(_uid, _uid, _uid)
+    try:
+        os.setgroups([])
+        os.setresgid(_gid, _gid, _gid)
+        os.setresuid(_uid, _uid, _uid)
+    except (OSError, OverflowError, ValueError):
+        os._exit(72)  # this uid cannot be used here (a user namespace?): the parent decides
     if os.getuid() != _uid or os.geteuid() != _uid or os.getgroups() not in ([], [_gid]):
         os._exit(70)
     try:
@@ -155,7 +158,8 @@ try:
     import ctypes as _ctypes
     _libc = _ctypes.CDLL(None, use_errno=True)
     _libc.prctl(38, 1, 0, 0, 0)   # PR_SET_NO_NEW_PRIVS: no setuid binary can give rights back
-    _libc.prctl(1, 9, 0, 0, 0)    # PR_SET_PDEATHSIG = SIGKILL (after the uid change)
+    if _cfg.get("death_signal"):  # the parent's main thread started it (see box.py)
+        _libc.prctl(1, 9, 0, 0, 0)  # PR_SET_PDEATHSIG = SIGKILL (after the uid change)
     _libc.prctl(4, 0, 0, 0, 0)    # PR_SET_DUMPABLE = 0: no ptrace, /proc/<pid> private
     del _ctypes, _libc
 except Exception:  # noqa: BLE001 — not Linux: the other layers stay
@@ -173,10 +177,11 @@ os.environ.update({"HOME": _cfg["workdir"], "TMPDIR": _cfg["workdir"], "LANG": "
 # default argument to C functions and immutable tuples), so user code cannot re-bind a module
 # attribute to blind it; builtin types and C functions cannot be patched.
 def _canonical(path, _getcwd=os.getcwd, _lstat=os.lstat, _readlink=os.readlink,
-               _fspath=os.fspath, _str=str, _bytes=bytes, _type=type):
-    """The absolute path with every symlink resolved (C calls only), or None."""
+               _str=str, _bytes=bytes, _type=type):
+    """The absolute path with every symlink resolved (C calls only), or None. Only an exact
+    str or bytes is accepted: a subclass or a PathLike object could answer differently here
+    than to the open() that follows (its __fspath__ is called again), so it is refused."""
     try:
-        path = _fspath(path)
         if _type(path) is _bytes:
             path = path.decode("utf-8", "surrogateescape")
         if _type(path) is not _str:
@@ -241,7 +246,7 @@ _NO_EVENTS = frozenset((
     "os.lchown", "os.chflags", "os.lchflags", "os.mknod", "os.mkfifo", "cpython.run_command",
     "cpython.run_file", "cpython.run_module", "cpython.run_interactivehook",
     "cpython.run_startup", "webbrowser.open", "winreg.OpenKey", "_winapi.CreateProcess",
-    "resource.prlimit", "os.startfile", "mmap.__new__",
+    "resource.prlimit", "os.startfile", "mmap.__new__", "_thread.start_new_thread",
 ))
 #: event -> (positions of path arguments, positions of dir_fd arguments)
 _WRITE_EVENTS = types.MappingProxyType({
@@ -282,7 +287,8 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
            _refuse=_refusal, _notfound=ModuleNotFoundError,
            _offered=", ".join(sorted(m for m in _cfg["preload"] if "." not in m
                                      and m != "numpy")), _type=type, _int=int, _str=str, _len=len,
-           _function=types.FunctionType, _bytes=bytes, _counter=[0], _O_WRITE=(os.O_WRONLY | os.O_RDWR
+           _function=types.FunctionType, _bytes=bytes, _stat=os.stat, _oserror=OSError,
+           _counter=[0], _O_WRITE=(os.O_WRONLY | os.O_RDWR
                                                                   | os.O_CREAT | os.O_TRUNC
                                                                   | os.O_APPEND)):
     if event == "open":
@@ -294,7 +300,18 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
                                          or "+" in mode)) or (
             mode is None and _type(flags) is _int and (flags & _O_WRITE))
         if where is None:
-            raise _refuse(f"the sandbox cannot resolve the path {_str(path)[:200]!r}")
+            if _type(path) is not _str and _type(path) is not _bytes:
+                raise _refuse(f"the sandbox accepts file names as str only (not "
+                              f"{_type(path).__name__}: use str(path))")
+            raise _refuse(f"the sandbox cannot resolve the path {path[:200]!r}")
+        if where != _write_root and not where.startswith(_write_root + "/"):
+            try:
+                is_dir = (_stat(where).st_mode & 0o170000) == 0o040000
+            except _oserror:
+                is_dir = False
+            if is_dir:  # a directory descriptor would let dir_fd= paths escape the check
+                raise _refuse(f"opening the directory {where[:200]!r} is not allowed in the "
+                              f"sandbox")
         if writing:
             if where == _write_root or where.startswith(_write_root + "/"):
                 _counter[0] += 1
@@ -345,7 +362,8 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
         where = _canonical(p)
         if where is None or not (where == _write_root or where.startswith(_write_root + "/")
                                  or _rule(where, _rules)):
-            raise _refuse(f"listing {_str(p)[:200]!r} is not allowed in the sandbox")
+            raise _refuse(f"listing {(where or _type(p).__name__)[:200]!r} is not allowed in "
+                          f"the sandbox")
 
 
 # 6. The user's module.
@@ -378,8 +396,16 @@ def _describe(exc):
             "base": [c.__name__ for c in type(exc).__mro__][:12]}
 
 
-def _reply_error(info, what):
-    _send(encode({"ok": False, "what": what, "error": info}))
+def _reply_error(info, what, token):
+    _send(encode({"ok": False, "what": what, "error": info, "id": token}))
+
+
+def _flush():
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except BaseException:  # noqa: BLE001 — the user may have replaced or closed them
+            pass
 
 
 _max_reply = int(_limits["result_bytes"])
@@ -388,6 +414,7 @@ for _name in [m for m in sys.modules if m.split(".")[0] in _DENIED_MODULES]:
 if _cfg.get("guard", True):  # False only in the tests of the OS layers underneath
     sys.addaudithook(_audit)
 # The hook stays installed; nothing of it stays reachable from the harness's namespace.
+_token = _job.get("id")
 del _audit, _canonical, _rule, _refusal, _job, _READ_RULES, _DENIED_MODULES, _NO_EVENTS, _WRITE_EVENTS
 module = types.ModuleType(_modname)
 module.__file__ = _filename
@@ -396,26 +423,26 @@ sys.modules[_modname] = module
 try:
     exec(compile(_source, _filename, "exec", dont_inherit=True), module.__dict__)
 except BaseException as _exc:  # noqa: BLE001 — whatever the import does is the user's
-    _reply_error(_describe(_exc), "import")
-    sys.stdout.flush()
-    sys.stderr.flush()
+    _flush()
+    _reply_error(_describe(_exc), "import", _token)
     os._exit(0)
 _defines = sorted(k for k, v in list(vars(module).items())
                   if type(k) is str and not k.startswith("__") and callable(v))[:2000]
-_send(encode({"ok": True, "what": "import"}, [k[:200] for k in _defines]))
+_flush()
+_send(encode({"ok": True, "what": "import", "id": _token}, [k[:200] for k in _defines]))
 
 
 def _serve():
     getrusage, setrlimit, RUSAGE_SELF = resource.getrusage, resource.setrlimit, resource.RUSAGE_SELF
     while True:
         request, value = _read_message(_namespace)
-        name = request.get("call")
+        name, token = request.get("call"), request.get("id")
         cpu = float(request.get("cpu_seconds") or 0)
         fn = getattr(module, name, None) if type(name) is str else None
         if not callable(fn):
             _reply_error({"type": "NameError", "message": f"your code does not define "
                           f"`{name}`", "lineno": None, "traceback": "", "exit_code": None,
-                          "base": ["NameError"]}, "missing")
+                          "base": ["NameError"]}, "missing", token)
             continue
         args, kwargs = value if value is not None else ((), {})
         if cpu > 0:
@@ -427,7 +454,8 @@ def _serve():
                 pass
         try:
             result = fn(*args, **(vars(kwargs) if isinstance(kwargs, Namespace) else {}))
-            data = encode({"ok": True, "what": "call"}, result, max_bytes=_max_reply,
+            data = encode({"ok": True, "what": "call", "id": token}, result,
+                          max_bytes=_max_reply,
                           namespace_types=(Namespace, types.SimpleNamespace),
                           shm=_SHM[1] if _SHM else None)
         except BaseException as exc:  # noqa: BLE001 — sys.exit() too: costs this call only
@@ -437,18 +465,10 @@ def _serve():
                         "exit_code": None, "base": ["WireError"]}
             else:
                 info = _describe(exc)
-            try:
-                sys.stdout.flush()
-                sys.stderr.flush()
-            except BaseException:  # noqa: BLE001
-                pass
-            _reply_error(info, "call")
+            _flush()
+            _reply_error(info, "call", token)
             continue
-        try:
-            sys.stdout.flush()
-            sys.stderr.flush()
-        except BaseException:  # noqa: BLE001
-            pass
+        _flush()
         _send(data)
 
 
