@@ -415,20 +415,21 @@ def _headline(cfg, specular, log, use_pyvista=True):
     out["stages_ms"] = {r.name: r.ms for r in f.stages}
 
     # Shading-only updates vs the engine's own full frame (float32, culling off), interleaved.
-    mats = [scene.meshes[0].material, replace(scene.meshes[0].material, ks=0.5, n=24.0)]
-    lights = [LIGHT, PointLight(position=(-2.0, 2.5, 4.0))]
+    # Every update is a value not seen before (the stage cache keeps the last two keys: an
+    # A/B alternation would find both cached and time nothing).
+    mat0 = scene.meshes[0].material
     state = {"i": 0}
     upd_scene, _ = sphere_scene(hc["tess"])
 
     def material_update():
         state["i"] += 1
-        upd_scene.meshes[0].material = mats[state["i"] % 2]
+        upd_scene.meshes[0].material = replace(mat0, ks=0.2 + 1e-4 * state["i"])
         return render(upd_scene, cam, "phong", size, conventions="vtk", specular=specular,
                       precision="float32")
 
     def light_update():
         state["i"] += 1
-        upd_scene.lights[0] = lights[state["i"] % 2]
+        upd_scene.lights[0] = PointLight(position=(2.0, 2.5, 4.0 + 1e-4 * state["i"]))
         return render(upd_scene, cam, "phong", size, conventions="vtk", specular=specular,
                       precision="float32")
 
@@ -572,21 +573,21 @@ def _skips(cfg, specular, progress, log):
         full = lambda s=scene, c=cam, **kw: render(s, c, "phong", size, cache=False,  # noqa
                                                    **(opts | kw))
 
-        # 1. the stage cache: material change and light change vs a full frame
-        mats = [[m.material for m in scene.meshes],
-                [replace(m.material, ks=m.material.ks * 0.5 + 0.1) for m in scene.meshes]]
-        lights = [list(scene.lights), [DirectionalLight(direction=(-1.0, -1.0, -1.0))]]
+        # 1. the stage cache: material change and light change vs a full frame (each update a
+        # value not seen before: the cache keeps the last two keys)
+        mats = [[m.material for m in scene.meshes]]
+        lights = [list(scene.lights)]
         st = {"i": 0}
 
         def mat_update():
             st["i"] += 1
-            for m, mat in zip(scene.meshes, mats[st["i"] % 2]):
-                m.material = mat
+            for m, mat in zip(scene.meshes, mats[0]):
+                m.material = replace(mat, ks=mat.ks * 0.5 + 1e-4 * st["i"])
             return render(scene, cam, "phong", size, **opts)
 
         def light_update():
             st["i"] += 1
-            scene.lights[:] = lights[st["i"] % 2]
+            scene.lights[:] = [DirectionalLight(direction=(-1.0, -1.0, -1.0 - 1e-4 * st["i"]))]
             return render(scene, cam, "phong", size, **opts)
 
         t = interleaved({"full": full, "mat": mat_update, "light": light_update}, reps, 1)
@@ -905,6 +906,8 @@ def markdown(result) -> str:
              f"- date: {meta['date']}", f"- cores: {meta['cores']} (`nproc`); {meta['machine']}",
              f"- python {meta['python']}, numpy {meta['numpy']}, vtk {meta.get('vtk', '–')}",
              f"- git: {meta.get('git', '–')}", f"- wall time of the run: {meta['wall_s']:.0f} s",
+             f"- load average (1, 5, 15 min) before / after the run: "
+             f"{meta.get('load_before', '–')} / {meta.get('load_after', '–')}",
              "- the machine is shared and noisy (other jobs were running): compare the ratios "
              "measured in the same run, not lone absolute times; every repeat is in the JSON.", ""]
     h = result.get("headline")
@@ -1018,7 +1021,8 @@ def _meta(preset, command):
             "cores": int(run("nproc") or os.cpu_count() or 0),
             "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
             "python": platform.python_version(), "numpy": np.__version__,
-            "git": run("git", "rev-parse", "--short", "HEAD")}
+            "git": run("git", "rev-parse", "--short", "HEAD"),
+            "load_before": [round(x, 2) for x in os.getloadavg()]}
     try:
         import vtk
         meta["vtk"] = vtk.vtkVersion.GetVTKVersion()
@@ -1058,6 +1062,7 @@ def run_bench(preset="quick", parts=PARTS, out_dir="docs/benchmarks", specular="
         log("depth precision ...")
         result["depth"] = _depth_precision(cfg, log)
     result["meta"]["wall_s"] = time.perf_counter() - t0
+    result["meta"]["load_after"] = [round(x, 2) for x in os.getloadavg()]
     files = []
     if plots:
         files += plot_all(result, out_dir, preset)
