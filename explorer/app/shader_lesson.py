@@ -532,8 +532,8 @@ class ShaderEditor:
             doc.add_next_tick_callback(lambda: self._finish(doc, result))
 
         if self._worker is None:
-            # One long-lived thread per session: the sandbox's child is tied to the thread that
-            # started it (it is killed when that thread ends), so it must outlive one render.
+            # One thread per session, for the session's life: its renders run one after the
+            # other, in order, and the sandbox is started, called and closed from one thread.
             self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="shader-session")
         self._worker.submit(work)
 
