@@ -382,7 +382,8 @@ class _Twin:
 
 
 def render_with_shader(scene, camera, mode, size, specular, shader):
-    """The engine's frame with ``shader`` at the mode's sites (ValueError for an unlit mode)."""
+    """The engine's frame with ``shader`` at the mode's sites (ShaderRunError for an unlit
+    mode: it has no shading sites)."""
     from pipeline import render
 
     if mode not in LIT_MODES:
