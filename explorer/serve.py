@@ -100,6 +100,8 @@ def cmd_serve(args) -> int:
         if args.lesson not in lesson_names():
             raise ValueError(f"no lesson {args.lesson!r}; lessons: {', '.join(lesson_names())}")
         env["EXPLORER_LESSON"] = args.lesson
+    if args.no_user_code:  # lesson 14's editor off: no visitor code runs (shader_lesson.py)
+        env["EXPLORER_NO_USER_CODE"] = "1"
     if args.num_procs < 0:
         raise ValueError(f"--num-procs {args.num_procs}: must be 0 (one per core) or more")
     check_port(args.address, args.port)
@@ -139,4 +141,7 @@ def register(subparsers) -> None:
                    help="server processes (Panel's --num-procs, default 1; 0 = one per core): "
                         "sessions are shared out among them, each renders on its own core")
     p.add_argument("--show", action="store_true", help="open a browser")
+    p.add_argument("--no-user-code", action="store_true",
+                   help="turn off the shader editor (lesson 14): visitors cannot run code, only "
+                        "the preset shaders")
     p.set_defaults(func=cmd_serve)

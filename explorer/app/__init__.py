@@ -24,6 +24,7 @@ def create_app(lesson: str | None = None):
 
     import panel as pn
 
+    from . import shader_lesson  # noqa: F401 (registers the "shader" panel of lesson 14)
     from .views import LessonApp
 
     args = pn.state.session_args or {}
