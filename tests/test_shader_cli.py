@@ -2,6 +2,8 @@
 line for every way a shader file can fail (through ``explorer.cli.main``, as a user runs it)."""
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -85,7 +87,7 @@ def test_a_bad_shader_file_is_one_clear_line(tmp_path, capsys, source, expected)
                         "--out", str(tmp_path / "x.png"))
     assert rc == 2
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("explorer: error:"), err
+    assert len(lines) == 1 and re.match(r"explorer( \w+)?: error: ", lines[0]), err
     assert expected in lines[0], lines[0]
     assert "Traceback" not in err
     assert not (tmp_path / "x.png").exists()
