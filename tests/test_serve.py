@@ -62,20 +62,22 @@ def test_serve_answers_and_sigterm_stops_the_server(num_procs):
         while time.time() < deadline and status != 200:
             assert proc.poll() is None, proc.stdout.read().decode(errors="replace")
             try:
-                with urllib.request.urlopen(f"http://localhost:{port}/app", timeout=5) as r:
+                # a long timeout: each retry makes the server build one more session
+                with urllib.request.urlopen(f"http://localhost:{port}/app", timeout=30) as r:
                     status = r.status
             except OSError:
                 time.sleep(0.5)
         assert status == 200, "the app did not answer at /app within 60 s"
         tree = _tree(proc.pid)
-        assert len(tree) >= 1 + num_procs           # (--num-procs 2: a parent and two servers)
+        # one server process; --num-procs 2: a parent and two forked servers
+        assert len(tree) >= (1 if num_procs == 1 else 1 + num_procs), tree
         proc.send_signal(signal.SIGTERM)            # what a process manager sends
         proc.wait(timeout=20)
         deadline = time.time() + 10
         while _listening(port) and time.time() < deadline:
             time.sleep(0.2)
         assert not _listening(port), "a server still holds the port after SIGTERM"
-        # (the engine's worker process and multiprocessing's tracker follow within seconds)
+        # (multiprocessing's resource tracker, if one started, follows within seconds)
         deadline = time.time() + 15
         while [p for p in tree if _running(p)] and time.time() < deadline:
             time.sleep(0.2)
