@@ -445,14 +445,19 @@ class ShaderEditor:
         note = ("" if self.user_code else
                 "<p class='pe-shader-off'><b>User code is turned off on this server</b> "
                 "(<code>explorer serve --no-user-code</code>): pick a preset to see it run.</p>")
+        # The code and what it draws side by side (the edit-run loop on one screen; they wrap
+        # under each other on a narrow window), the built-in model and the difference below.
+        code = pn.Column(pn.Row(self.preset, self.run_button), self.editor, self.message,
+                         min_width=420, sizing_mode="stretch_width",
+                         styles={"flex": "1 1 420px"})
+        result = pn.Column(pn.pane.Markdown("**Where it runs:**", margin=(0, 10)), self.sites,
+                           "**Your shader**", self.shader_image)
         self.panel = pn.Column(
             "### Your shader",
             pn.pane.HTML(note, margin=0) if note else pn.Spacer(height=0),
-            pn.Row(self.preset, self.run_button),
-            self.editor, self.message,
-            pn.pane.Markdown("**Where it runs:**", margin=(0, 10)), self.sites,
-            pn.FlexBox(pn.Column("**Your shader**", self.shader_image),
-                       pn.Column("**Built-in model**", self.builtin_image),
+            pn.FlexBox(code, result, flex_wrap="wrap", align_items="flex-start",
+                       sizing_mode="stretch_width"),
+            pn.FlexBox(pn.Column("**Built-in model**", self.builtin_image),
                        pn.Column(f"**Difference ×{AMPLIFY:g}** (black = equal)",
                                  self.diff_image),
                        flex_wrap="wrap"),
