@@ -146,13 +146,15 @@ def interleaved(fns: dict, repeats: int, warmup: int = 1):
 
 
 def sphere_scene(tessellation: int, material: Material | None = None, lights=None):
-    """(Scene, Camera): the catalog's UV sphere (radius 1 at the origin) lit by ``LIGHT``."""
-    from .scenes import build_scene
+    """(Scene, Camera): the UV sphere (radius 1 at the origin, ``scenes.uv_sphere``: poles on z,
+    seen pole-on from ``EYE``) lit by ``LIGHT``. Kept as it is so that figures stay comparable
+    across runs; the catalog's "sphere" is the same mesh turned to be seen from the side."""
+    from .scenes import lit_scene, uv_sphere
 
-    scene, cam = build_scene("sphere", tessellation=tessellation,
-                             lights=list(lights) if lights is not None else [LIGHT], eye=EYE,
-                             material=material)
-    return scene, cam
+    mesh = uv_sphere(tessellation=tessellation)
+    if material is not None:
+        mesh.material = material
+    return lit_scene([mesh], list(lights) if lights is not None else [LIGHT], eye=EYE)
 
 
 def _progress(total, desc, enabled):
