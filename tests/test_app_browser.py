@@ -10,58 +10,19 @@ import base64
 import io
 import json
 import os
-import socket
 import time
 
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.browser
+from browser_harness import CHROMIUM
 
-CHROMIUM = "/usr/bin/chromium"
-LAUNCH_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-               "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+pytestmark = pytest.mark.browser
 
 if not os.path.exists(CHROMIUM):
     pytest.skip("Debian's chromium is not installed (apt-get install chromium)",
                 allow_module_level=True)
-sync_api = pytest.importorskip("playwright.sync_api")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture(scope="session")
-def app_server():
-    import urllib.request
-
-    import panel as pn
-
-    from explorer.app import create_app
-
-    port = free_port()
-    server = pn.serve({"app": create_app}, port=port, address="127.0.0.1", threaded=True,
-                      show=False, websocket_origin=[f"127.0.0.1:{port}"])
-    url = f"http://127.0.0.1:{port}/app"
-    for _ in range(100):
-        try:
-            urllib.request.urlopen(url, timeout=5).read()
-            break
-        except OSError:
-            time.sleep(0.1)
-    yield url
-    server.stop()
-
-
-@pytest.fixture(scope="session")
-def chromium():
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
-        yield browser
-        browser.close()
+pytest.importorskip("playwright.sync_api")
 
 
 class Page:

@@ -10,23 +10,20 @@ from __future__ import annotations
 import base64
 import io
 import os
-import socket
 import time
 
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.browser
+from browser_harness import CHROMIUM
 
-CHROMIUM = "/usr/bin/chromium"
-LAUNCH_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-               "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+pytestmark = pytest.mark.browser
 LESSON = "14-programmable-shading"
 
 if not os.path.exists(CHROMIUM):
     pytest.skip("Debian's chromium is not installed (apt-get install chromium)",
                 allow_module_level=True)
-sync_api = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("playwright.sync_api")
 
 TOON_BY_HAND = '''import numpy as np
 
@@ -42,42 +39,6 @@ def fragment(s):
     return rgb
 '''
 LOOP = "def fragment(s):\n    while True:\n        pass\n"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def server():
-    import urllib.request
-
-    import panel as pn
-
-    from explorer.app import create_app
-
-    port = free_port()
-    srv = pn.serve({"app": create_app}, port=port, address="127.0.0.1", threaded=True,
-                   show=False, websocket_origin=[f"127.0.0.1:{port}"])
-    url = f"http://127.0.0.1:{port}/app"
-    for _ in range(100):
-        try:
-            urllib.request.urlopen(url, timeout=5).read()
-            break
-        except OSError:
-            time.sleep(0.1)
-    yield url
-    srv.stop()
-
-
-@pytest.fixture(scope="module")
-def chromium():
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
-        yield browser
-        browser.close()
 
 
 class ShaderPage:
@@ -158,8 +119,8 @@ def expected(source, mode, side):
                   shader=compile_shader(source)).rgb8()
 
 
-def test_type_a_shader_run_it_and_flip_the_sites(server, chromium, tmp_path):
-    pg = ShaderPage(chromium, server)
+def test_type_a_shader_run_it_and_flip_the_sites(app_server, chromium, tmp_path):
+    pg = ShaderPage(chromium, app_server)
     try:
         assert pg.status("max-levels") == "0"          # the default shader is the built-in
         side = pg.image().shape[0]
@@ -188,8 +149,8 @@ def test_type_a_shader_run_it_and_flip_the_sites(server, chromium, tmp_path):
         pg.close()
 
 
-def test_a_hostile_session_leaves_another_working(server, chromium):
-    attacker, visitor = ShaderPage(chromium, server), ShaderPage(chromium, server)
+def test_a_hostile_session_leaves_another_working(app_server, chromium):
+    attacker, visitor = ShaderPage(chromium, app_server), ShaderPage(chromium, app_server)
     try:
         side = visitor.image().shape[0]
         v_before = visitor.version()
