@@ -177,8 +177,18 @@ def test_importlib_with_a_project_path_is_refused_and_logged(folder, module):
     e = import_error(f"import sys, importlib\nsys.path.insert(0, {str(folder)!r})\n"
                      f"importlib.import_module({module!r})")
     assert "No module named" in e.message and e.lineno == 3
-    assert any("is not allowed in the sandbox" in text and str(folder) in text
-               for _, text in e.refusals)
+    if module == "pipeline" or _reachable_by_others(folder) or os.geteuid() != 0:
+        # the audit hook refused it (the project's own names are refused by name anywhere)
+        assert any("is not allowed in the sandbox" in text and str(folder) in text
+                   for _, text in e.refusals)
+    # else: a checkout in a folder only root may enter (e.g. mktemp -d, 0700): the box's own
+    # uid cannot even look, so the file system refuses before the hook is asked
+
+
+def _reachable_by_others(folder) -> bool:
+    """Whether a user other than the owner may enter ``folder`` and every folder above it."""
+    path = Path(folder).resolve()
+    return all(os.stat(d).st_mode & 0o001 for d in (path, *path.parents))
 
 
 def test_sys_modules_holds_nothing_of_the_project():
