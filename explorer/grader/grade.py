@@ -369,9 +369,18 @@ def grade(submission, assignment: str, *, limits: Limits | None = None, visible_
         if oc.integrity:
             entry["extra_data"].update(integrity="flagged", refused=oc.integrity[:10])
         entries.append(entry)
+    return finish_report(a, submission, tests, entries, ordered, code, integrity, limits,
+                         artifacts, t0)
+
+
+def finish_report(a, submission, tests, entries, outcomes, code, integrity, limits, artifacts,
+                  t0) -> Report:
+    """The Report of a graded submission from its test entries: score, summary, results.json
+    (bounded) and results.md (any assignment)."""
     score = round(sum(e["score"] for e in entries), 3)
     max_score = float(sum(t.max_score for t in tests))
-    summary = summary_markdown(a, submission, ordered, code, score, max_score, integrity, limits)
+    summary = summary_markdown(a, submission, outcomes, code, score, max_score, integrity,
+                               limits)
     results = {"score": score, "max_score": max_score,
                "execution_time": round(time.monotonic() - t0, 2),
                "output": summary, "output_format": "md", "test_output_format": "md",
@@ -381,7 +390,7 @@ def grade(submission, assignment: str, *, limits: Limits | None = None, visible_
     md_text = results["output"] + "\n\n" + "\n\n---\n\n".join(
         f"## {e['name']} — {e['score']:g} / {e['max_score']:g} ({e['visibility']})\n\n"
         f"{e['output']}" for e in results["tests"])
-    return Report(results, artifacts, ordered, md_text)
+    return Report(results, artifacts, outcomes, md_text)
 
 
 def bound_results(results: dict, limit: int = MAX_RESULTS_BYTES) -> None:

@@ -288,7 +288,7 @@ def student_render(code, test: A.GradingTest, seconds: float):
 def grade_shader(submission, *, limits=None, visible_only=False, artifacts_dir="artifacts",
                  only=None) -> Report:
     """Grade the shader file ``submission`` (see the module docstring); nothing is written."""
-    from .grade import bound_results, integrity_verdict, read_source, summary_markdown
+    from .grade import finish_report, integrity_verdict, read_source
     from .sandbox import Limits, StudentCode
     from .text import md
 
@@ -341,17 +341,5 @@ def grade_shader(submission, *, limits=None, visible_only=False, artifacts_dir="
         if oc.integrity:
             entry["extra_data"].update(integrity="flagged", refused=oc.integrity[:10])
         entries.append(entry)
-    score = round(sum(e["score"] for e in entries), 3)
-    max_score = float(sum(t.max_score for t in tests))
-    summary = summary_markdown(a, submission, outcomes, code, score, max_score, integrity,
-                               limits)
-    results = {"score": score, "max_score": max_score,
-               "execution_time": round(time.monotonic() - t0, 2),
-               "output": summary, "output_format": "md", "test_output_format": "md",
-               "stdout_visibility": "hidden", "visibility": "visible", "tests": entries,
-               "extra_data": {"integrity": integrity}}
-    bound_results(results)
-    md_text = results["output"] + "\n\n" + "\n\n---\n\n".join(
-        f"## {e['name']} — {e['score']:g} / {e['max_score']:g} ({e['visibility']})\n\n"
-        f"{e['output']}" for e in results["tests"])
-    return Report(results, artifacts, outcomes, md_text)
+    return finish_report(a, submission, tests, entries, outcomes, code, integrity, limits,
+                         artifacts, t0)
