@@ -11,8 +11,9 @@ results are plain values (wire.py: arrays, numbers, str, lists, tuples, dicts; n
 The threat model and the attacks that prove each guarantee: docs/grading.md.
 """
 from .box import (DENIED_MODULES, PRELOAD, Sandbox, SandboxCrashed, SandboxError,
-                  SandboxLimits, SandboxTimeout, UserCodeError, reap_orphans)
+                  SandboxLimits, SandboxTimeout, SandboxUnavailable, UserCodeError,
+                  reap_orphans)
 from .wire import WireError
 
 __all__ = ["Sandbox", "SandboxLimits", "SandboxError", "UserCodeError", "SandboxTimeout",
-           "SandboxCrashed", "WireError", "PRELOAD", "DENIED_MODULES", "reap_orphans"]
+           "SandboxCrashed", "SandboxUnavailable", "WireError", "PRELOAD", "DENIED_MODULES", "reap_orphans"]

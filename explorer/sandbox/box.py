@@ -99,6 +99,17 @@ class SandboxTimeout(SandboxError):
         self.seconds, self.phase = seconds, phase
 
 
+class SandboxUnavailable(SandboxError):
+    """The box could not be built on this machine: an infrastructure failure, not the user's code
+    (a folder the box cannot reach, a missing tool or interpreter, isolation that cannot be set up).
+    ``reason``: what failed, for the operator. A grader never turns this into a score and the app
+    never into a visitor's error; both say it and stop."""
+
+    def __init__(self, reason):
+        super().__init__(f"the sandbox cannot run on this machine: {reason}")
+        self.reason = reason
+
+
 class SandboxCrashed(SandboxError):
     """The child died or broke the protocol. ``description``: what happened (exit code,
     signal, CPU or memory limit, garbled reply); ``returncode``: as in subprocess."""
