@@ -108,7 +108,7 @@ MATERIAL = Material(color=(0.85, 0.55, 0.3), ka=0.15, kd=0.7, ks=0.5, n=24.0,
 
 
 def _sphere(tessellation=16, radius=1.0) -> Mesh:
-    """UV sphere with analytic normals (pure NumPy: no trimesh, so the sandbox imports less)."""
+    """UV sphere with analytic normals, wound outwards (pure NumPy: no trimesh)."""
     bands, segs = int(tessellation), 2 * int(tessellation)
     theta = np.linspace(0, np.pi, bands + 1)
     phi = np.linspace(0, 2 * np.pi, segs, endpoint=False)
@@ -119,8 +119,10 @@ def _sphere(tessellation=16, radius=1.0) -> Mesh:
     b = i * segs + (j + 1) % segs
     c = (i + 1) * segs + (j + 1) % segs
     d = (i + 1) * segs + j
-    faces = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
-                            np.stack([a, d, c], -1).reshape(-1, 3)])
+    # counter-clockwise seen from outside: the face normals point outwards, as the vertex
+    # normals do (flat shading lights a face with its face normal)
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                            np.stack([a, c, d], -1).reshape(-1, 3)])
     return Mesh(radius * n, faces, normals=n, name="sphere")
 
 
@@ -420,6 +422,19 @@ SHADER = Assignment(
     ))
 
 ASSIGNMENTS = {a.name: a for a in (SHADING, RASTER, SHADER)}
+
+
+def select(a: Assignment, visible_only: bool = False, only=None) -> list:
+    """The tests of ``a`` to grade: all, the visible ones, or those numbered in ``only``
+    (ValueError naming any number the assignment does not have)."""
+    if only is not None:
+        numbers = {t.number for t in a.tests}
+        unknown = [n for n in only if n not in numbers]
+        if unknown:
+            raise ValueError(f"assignment {a.name!r} has no test {', '.join(unknown)}; its "
+                             f"tests are {', '.join(t.number for t in a.tests)}")
+    return [t for t in a.tests if (not visible_only or t.visibility == "visible")
+            and (only is None or t.number in only)]
 
 
 def get(name: str) -> Assignment:

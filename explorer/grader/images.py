@@ -1,14 +1,29 @@
-"""Pictures of buffers for the feedback artifacts: the student's, the expected, the difference.
+"""Pictures of buffers for the feedback: the student's, the expected, the difference — as PNG
+files next to results.json (a local grading) and as one small inline picture in the feedback
+itself (Gradescope shows students results.json, never files), with a sentence that says the
+same in words for a reader whose page shows no pictures.
 
-All outputs are (H, W, 3) uint8, top-down. The colour heatmap is ``explorer.metrics
+All images are (H, W, 3) uint8, top-down. The colour heatmap is ``explorer.metrics
 .error_heatmap`` (black = equal, red -> yellow -> white = growing error; cyan / magenta = covered
-in only one image). Other buffers are shown on one shared scale for both sides.
+in only one image). Other buffers are shown on one shared scale for both sides. Grading needs
+NumPy and Pillow only (no matplotlib: scalar buffers use the ramp below).
 """
 from __future__ import annotations
 
+import base64
+import colorsys
+import io
+
 import numpy as np
 
-import colorsys
+from .assignments import buffer_kind, tolerance
+
+#: Largest inline picture (bytes of PNG) put into the feedback; a larger one is left out and
+#: only described.
+MAX_INLINE_BYTES = 24 << 10
+#: Dark blue -> teal -> green -> yellow: the ramp of scalar buffers (coverage, depth).
+_RAMP = np.array([[0.27, 0.00, 0.33], [0.23, 0.32, 0.55], [0.13, 0.57, 0.55],
+                  [0.37, 0.79, 0.38], [0.99, 0.91, 0.14]])
 
 
 def to_rgb8(color) -> np.ndarray:
@@ -23,16 +38,19 @@ def face_palette(face) -> np.ndarray:
     table = np.array([colorsys.hsv_to_rgb(h, 0.65, 0.95) for h in hues]).reshape(-1, 3)
     return table[where]  # one colour per distinct id, then gathered
 
-from .assignments import buffer_kind, tolerance
-
 
 def _scalar_image(values, lo, hi, mask):
-    from explorer.visualize import apply_colormap
-    return apply_colormap(np.asarray(values, dtype=float), lo, hi, "viridis", mask)
+    t = np.clip((np.asarray(values, dtype=float) - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
+    x = t * (len(_RAMP) - 1)
+    i = np.minimum(x.astype(int), len(_RAMP) - 2)
+    f = (x - i)[..., None]
+    img = _RAMP[i] * (1 - f) + _RAMP[i + 1] * f
+    img[~mask] = 0
+    return to_rgb8(img)
 
 
 def picture(name, buf, mask, scale=None) -> np.ndarray:
-    """One buffer as an image: coverage/depth through viridis, face/mesh a colour per id,
+    """One buffer as an image: coverage/depth on a ramp, face/mesh a colour per id,
     vectors/terms as RGB (terms divided by ``scale``)."""
     kind = buffer_kind(name)
     if kind == "color":
@@ -91,8 +109,60 @@ def buffer_pictures(name, exp, got, mask_e, mask_g) -> dict:
     elif kind == "position":
         pts = np.concatenate([np.asarray(exp)[mask_e], np.asarray(got)[mask_g]])
         scale = (pts.min(axis=0), pts.max(axis=0)) if len(pts) else (np.zeros(3), np.ones(3))
-    elif kind in ("ambient", "diffuse", "specular"):
+    elif kind not in ("normal", "bary"):  # a term: one scale for both sides
         scale = max(float(np.abs(both).max()), 1e-6)
     return {"student": picture(name, got, mask_g, scale),
             "expected": picture(name, exp, mask_e, scale),
             "diff": _diff(name, exp, got, mask_e, mask_g)}
+
+
+# ---------------------------------------------------------------------------------------------
+def png_bytes(img: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(img)).save(buf, format="PNG", optimize=True)
+    return buf.getvalue()
+
+
+def strip(pics: dict, gap: int = 2) -> np.ndarray:
+    """yours | expected | difference side by side, with a grey gap between them."""
+    panels = [pics["student"], pics["expected"], pics["diff"]]
+    h = max(p.shape[0] for p in panels)
+    sep = np.full((h, gap, 3), 128, np.uint8)
+    parts = []
+    for p in panels:
+        parts += [np.pad(p, ((0, h - p.shape[0]), (0, 0), (0, 0))), sep]
+    return np.concatenate(parts[:-1], axis=1)
+
+
+def where_words(wrong: np.ndarray, covered: np.ndarray) -> str:
+    """Where in the object the wrong pixels lie, in words ("in the upper left", "all over")."""
+    if not wrong.any():
+        return "nowhere"
+    share = wrong.sum() / max(int(covered.sum()), 1)
+    if share > 0.6:
+        return "almost everywhere on the object"
+    ys, xs = np.nonzero(covered if covered.any() else wrong)
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    wy, wx = np.nonzero(wrong)
+    cy = (wy.mean() - y0) / max(y1 - y0, 1)
+    cx = (wx.mean() - x0) / max(x1 - x0, 1)
+    spread = max(wy.std() / max(y1 - y0, 1), wx.std() / max(x1 - x0, 1))
+    if spread > 0.3:
+        return "spread over the object"
+    vert = "upper " if cy < 0.36 else ("lower " if cy > 0.64 else "")
+    horiz = "left" if cx < 0.36 else ("right" if cx > 0.64 else "")
+    if not vert and not horiz:
+        return "in the middle of the object"
+    return f"in the {(vert + horiz).strip() or 'middle'} part of the object"
+
+
+def inline(pics: dict, caption: str) -> str:
+    """Markdown: the strip as a small PNG data URL (left out when too large) and the caption
+    that says in words what it shows."""
+    data = png_bytes(strip(pics))
+    if len(data) > MAX_INLINE_BYTES:
+        return f"*(Picture left out: too large for the feedback.)* {caption}"
+    url = "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+    return f"![yours | expected | difference]({url})\n\n{caption}"

@@ -241,4 +241,32 @@ def candidates(stages) -> list[Mistake]:
     return [m for m in CATALOGUE if m.stages <= stages]
 
 
-Renderer = Callable[[dict], object]
+def first_explained(mistakes, *, reproduce: Callable, like_got: Callable,
+                    changes_nothing: Callable, degenerate: Callable, undone: Callable,
+                    fixed: Callable):
+    """The first of ``mistakes`` that the evidence shows the student made, or None — the one
+    rule of every assignment's diagnosis:
+
+    - a mistake with a trusted render (``overrides``; ``reproduce(m)`` gives its buffers, or
+      raises where it does not apply) must reproduce the student's buffers (``like_got``) and
+      change something the student got wrong (not ``changes_nothing``);
+    - where that render is ``degenerate`` (nothing covered, a term zero everywhere: many bugs
+      look alike there), or the mistake has none, it is claimed only if undoing it on the
+      student's OWN function (``undone(m)``: its buffers, None if that render failed) gives the
+      expected result (``fixed``)."""
+    for m in mistakes:
+        if m.overrides:
+            try:
+                b = reproduce(m)
+            except Exception:  # noqa: BLE001 — a catalogue entry that does not apply here
+                continue
+            if not like_got(b) or changes_nothing(b):
+                continue
+            if not degenerate(b):
+                return m
+        if not m.undo:
+            continue
+        u = undone(m)
+        if u is not None and fixed(u):
+            return m
+    return None

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer.sandbox import (Sandbox, SandboxError, SandboxLimits, SandboxTimeout,
-                              UserCodeError)
+                              SandboxUnavailable, UserCodeError)
 
 
 @dataclass
@@ -114,6 +114,8 @@ class StudentCode:
             self.box = Sandbox(source, filename=filename, limits=limits.sandbox(),
                                module_name="submission")
             self.found = [s for s in self.stages if self.box.defines(s)]
+        except SandboxUnavailable:
+            raise  # this machine cannot run the box: the operator's problem, never a score
         except SandboxError as e:
             self._import_facts = {"refusals": [("import", t) for _, t in
                                                getattr(e, "refusals", [])],
@@ -149,6 +151,8 @@ class StudentCode:
                                {k: plain(v) for k, v in kwargs.items()}, timeout=left)
             except UserCodeError as e:
                 raise _StudentRaised(name, e) from None
+            except SandboxUnavailable:
+                raise
             except SandboxError as e:
                 raise _SandboxStopped(name, e) from None
             calls.append((name, args, out))
@@ -157,11 +161,12 @@ class StudentCode:
         stage.__name__ = name
         return stage
 
-    def render(self, test, scene_camera, extra=None, seconds=None) -> TestRun:
-        """Render ``test`` with the student's stages (``extra``: {stage: wrapper(fn) -> fn}
-        applied to them, for the grader's hypotheses). Never raises for the student's sake."""
-        from pipeline import render
-
+    def run(self, test, draw, seconds=None, needs=()) -> TestRun:
+        """``draw(stage)`` with the student's functions: ``stage(name)`` is the proxy of the
+        student's function ``name`` (its calls recorded in the run, held to this test's
+        deadline); ``draw`` returns the Frame. A TestRun, never an exception for the student's
+        sake (``needs``: functions besides ``test.stages`` that must be defined).
+        ``SandboxUnavailable`` (this machine cannot run the box) is raised, never a score."""
         run = TestRun(test.number, "ok")
         if self.box is None:
             e = self.import_error or {}
@@ -170,8 +175,7 @@ class StudentCode:
                 + str(e.get("message", "")), "traceback": e.get("traceback", ""),
                 "lineno": e.get("lineno")}
             return run
-        swaps = [v for v in (extra or {}).values() if isinstance(v, str)]
-        missing = [s for s in list(test.stages) + swaps if s not in self.found]
+        missing = [s for s in list(test.stages) + list(needs) if s not in self.found]
         if missing:
             run.status = "error"
             run.error = {"kind": "missing", "stage": missing[0], "traceback": "",
@@ -186,23 +190,38 @@ class StudentCode:
         seconds = self.limits.test_seconds if seconds is None else seconds
         test_deadline = time.monotonic() + seconds
         self.test_of_call.append((self.box.calls + 1, test.number))
-        overrides = {}
-        for name in test.stages:
-            fn = self._proxy(name, run.calls, test_deadline)
-            if extra and name in extra:
-                how = extra[name]
-                fn = (self._proxy(how, run.calls, test_deadline) if isinstance(how, str)
-                      else how(fn))
-            overrides[name] = fn
-        scene, camera = scene_camera
         t0 = time.perf_counter()
         try:
-            run.frame = render(scene, camera, overrides=overrides, cache=False,
-                               **test.render_kwargs())
+            run.frame = draw(lambda name: self._proxy(name, run.calls, test_deadline))
         except Exception as exc:  # noqa: BLE001 — sorted out below
+            cause = exc
+            while cause is not None and not isinstance(cause, SandboxUnavailable):
+                cause = cause.__cause__ or cause.__context__
+            if cause is not None:
+                raise cause from None
             run.status, run.error = self._describe(exc, seconds)
         run.ms = (time.perf_counter() - t0) * 1e3
         return run
+
+    def render(self, test, scene_camera, extra=None, seconds=None) -> TestRun:
+        """Render ``test`` with the student's stages (``extra``: {stage: wrapper(fn) -> fn, or
+        the name of another of the student's functions to use instead} applied to them, for
+        the grader's hypotheses). Never raises for the student's sake."""
+        from pipeline import render
+
+        scene, camera = scene_camera
+
+        def draw(stage):
+            overrides = {}
+            for name in test.stages:
+                how = (extra or {}).get(name)
+                fn = stage(how) if isinstance(how, str) else stage(name)
+                overrides[name] = how(fn) if callable(how) else fn
+            return render(scene, camera, overrides=overrides, cache=False,
+                          **test.render_kwargs())
+
+        swaps = [v for v in (extra or {}).values() if isinstance(v, str)]
+        return self.run(test, draw, seconds, needs=swaps)
 
     def _describe(self, exc, seconds):
         from pipeline import StageError
