@@ -214,6 +214,14 @@ SCENE_BUILDERS = {
          PointLight((-1.5, -1.2, 1.8), color=(0.3, 0.6, 1.0), intensity=0.8)],
         (0.3, 0.5, 4.0)),
     "overlap-two-lights": lambda: _overlap([SUN, BULB]),
+    "sphere-two-lights": lambda: _scene(
+        [_sphere()],
+        [DirectionalLight((1.0, -0.6, -1.0), color=(1.0, 0.85, 0.6), intensity=0.9),
+         PointLight((-1.8, 0.9, 1.8), color=(0.45, 0.7, 1.0), intensity=1.0)],
+        (0.0, 0.3, 4.0), ambient=(0.55, 0.65, 0.9)),
+    "quad-facing-light": lambda: _scene(
+        [_quad()], [DirectionalLight((0.0, 0.0, -1.0), color=(1.0, 0.95, 0.85))],
+        (0.5, 0.4, 3.6), ambient=(0.8, 0.9, 1.0)),
     "quad": lambda: _scene([_quad()], [SUN], (0, 0, 4.5)),
     "grid-ortho": _grid_scene,
     "tilted-triangle": lambda: _tilted_triangle(),
@@ -386,39 +394,55 @@ RASTER = Assignment(
                     mode="zbuffer"),
     ))
 
-def _shader_checks():
-    return (Check("shader", 2.0), Check("color", 1.0))
+def _toon(n_lights: int, ambient=0.6, bands=2.4, rim=2.4, whole=0.6):
+    """The shader homework's checks: each term of the specification read from the student's
+    own function (shader_spec.probe), then the whole output: points of the ambient, of the
+    bands (split equally over the lights), of the rim and of the sum."""
+    return ((Check("ambient", ambient),)
+            + tuple(Check(f"band[{i}]", round(bands / n_lights, 6)) for i in range(n_lights))
+            + (Check("rim", rim), Check("sum", whole)))
 
 
 #: The fragment-shader assignment: graded by ``shader_hw.grade_shader`` (the student's shader runs
-#: in the sandbox at the engine's sites; checks: its output buffer, then the final image).
+#: in the sandbox at the engine's sites; its terms are read from it one by one, shader_spec.py).
 SHADER = Assignment(
     name="shader", title="A fragment shader: toon bands plus a rim light, in all three lit modes",
     stages=("fragment",), starter="shader.py",
     tests=(
-        GradingTest("3.1", "per pixel: one directional light", "sphere-sun", ("fragment",),
-                    _shader_checks(), "Bands of n·l and the rim, evaluated at every pixel.",
+        GradingTest("3.1", "per pixel: two coloured lights and a coloured ambient light",
+                    "sphere-two-lights", ("fragment",), _toon(2),
+                    "The bands of both lights (a directional and a point light) added, and the "
+                    "rim, at every pixel; I_a is not white here.", mode="phong"),
+        GradingTest("3.2", "per vertex: the same scene, Gouraud", "sphere-two-lights",
+                    ("fragment",), _toon(2), "Your shader at the vertices; the engine "
+                    "interpolates its colours across each triangle.", mode="gouraud"),
+        GradingTest("3.3", "per face: the same scene, flat", "sphere-two-lights", ("fragment",),
+                    _toon(2), "Your shader once per face, at its centroid, with the face "
+                    "normal.", mode="flat"),
+        GradingTest("3.4", "one directional light, per pixel", "sphere-sun", ("fragment",),
+                    _toon(1), "The bands of n·l and the rim with a single white-ish light.",
                     mode="phong"),
-        GradingTest("3.2", "per vertex: the same scene, Gouraud", "sphere-sun", ("fragment",),
-                    _shader_checks(), "Your shader at the vertices; the engine interpolates "
-                    "its colours across each triangle.", mode="gouraud"),
-        GradingTest("3.3", "per face: the same scene, flat", "sphere-sun", ("fragment",),
-                    _shader_checks(), "Your shader once per face, at its centroid, with the "
-                    "face normal.", mode="flat"),
-        GradingTest("3.4", "a point light, per pixel", "sphere-bulb", ("fragment",),
-                    _shader_checks(), "l changes from pixel to pixel; I is the light's "
-                    "colour x intensity.", mode="phong"),
-        GradingTest("3.5", "three lights (directional and point), per pixel",
-                    "sphere-three-lights", ("fragment",), _shader_checks(),
+        GradingTest("3.5", "a point light, per vertex", "sphere-bulb", ("fragment",), _toon(1),
+                    "l changes from vertex to vertex; I is the light's colour x intensity.",
+                    mode="gouraud"),
+        GradingTest("3.6", "a surface facing the light square on (n·l = 1), per pixel",
+                    "quad-facing-light", ("fragment",),
+                    _toon(1, ambient=0.25, bands=1.0, rim=0.5, whole=0.25),
+                    "n·l is exactly 1 at every pixel: the top band, capped at 1.", mode="phong"),
+        GradingTest("3.7", "the rim where the surface turns away from the eye (n·v < 0), per "
+                    "vertex", "sphere-sun", ("fragment",), (Check("rim", 1.0, where="away"),),
+                    "Silhouette vertices face away from the eye (n·v < 0); only the pixels they "
+                    "colour are compared.", mode="gouraud"),
+        GradingTest("3.8", "three lights (directional and point), per pixel",
+                    "sphere-three-lights", ("fragment",), _toon(3),
                     "The bands summed over every light.", mode="phong",
                     visibility="after_due_date"),
-        GradingTest("3.6", "four coloured lights, per vertex", "torus-four-lights",
-                    ("fragment",), _shader_checks(), "Several lights at the vertices, "
-                    "interpolated.", mode="gouraud", size=(80, 64),
-                    visibility="after_due_date"),
-        GradingTest("3.7", "three objects, two lights, per face", "overlap-two-lights",
-                    ("fragment",), _shader_checks(), "One call per mesh, each with its own "
-                    "material.", mode="flat", visibility="after_due_date"),
+        GradingTest("3.9", "four coloured lights, per vertex", "torus-four-lights",
+                    ("fragment",), _toon(4), "Several lights at the vertices, interpolated.",
+                    mode="gouraud", size=(80, 64), visibility="after_due_date"),
+        GradingTest("3.10", "three objects, two lights, per face", "overlap-two-lights",
+                    ("fragment",), _toon(2), "One call per mesh, each with its own material.",
+                    mode="flat", visibility="after_due_date"),
     ))
 
 ASSIGNMENTS = {a.name: a for a in (SHADING, RASTER, SHADER)}

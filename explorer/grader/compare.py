@@ -1,10 +1,13 @@
 """Buffer-by-buffer comparison, partial credit, symptoms and the worst pixel's story.
 
-Scoring of one check (``score_check``): full points when EVERY relevant pixel is within the
-buffer's tolerance (assignments.TOLERANCE); otherwise half the points times the share of relevant
+Scoring of one check (``compare``): full points when EVERY relevant pixel is within the
+buffer's tolerance (assignments.TOLERANCE); otherwise, with ``credit="half"`` (the stage
+assignments, whose checks each test one stage), half the points times the share of relevant
 pixels that are right — so any real bug costs at least half the check, and a mostly-right buffer
-keeps up to the other half. Relevant pixels: those covered in the expected or the student's image
-(all pixels for ``coverage``, ``face`` and ``mesh``).
+keeps up to the other half; with ``credit="share"`` (the shader assignment, whose checks each
+read one term of the student's one function) the points times the share of right pixels.
+Relevant pixels: those covered in the expected or the student's image (all pixels for
+``coverage``, ``face`` and ``mesh``).
 """
 from __future__ import annotations
 
@@ -47,8 +50,9 @@ def _error(name, exp, got):
     return diff.max(axis=-1) if diff.ndim == 3 else diff
 
 
-def compare(name, points, exp, got, relevant) -> tuple[CheckResult, np.ndarray]:
-    """Compare buffer ``name`` (arrays of the same shape) over ``relevant`` (H, W) bool."""
+def compare(name, points, exp, got, relevant, credit="half") -> tuple[CheckResult, np.ndarray]:
+    """Compare buffer ``name`` (arrays of the same shape) over ``relevant`` (H, W) bool;
+    ``credit``: "half" or "share" (see the module docstring)."""
     err = _error(name, exp, got).astype(np.float64)
     kind = buffer_kind(name)
     rel = np.ones(err.shape, dtype=bool) if kind in ("coverage", "face", "mesh") else relevant
@@ -60,7 +64,7 @@ def compare(name, points, exp, got, relevant) -> tuple[CheckResult, np.ndarray]:
         worst = (int(x), int(y))
     passed = n_wrong == 0
     share = 1.0 if n_rel == 0 else 1.0 - n_wrong / n_rel
-    score = points if passed else 0.5 * points * share
+    score = points if passed else (0.5 if credit == "half" else 1.0) * points * share
     return CheckResult(name, points, round(score, 4), passed, n_wrong, n_rel,
                        float(err[rel].max()) if n_rel else 0.0, worst), wrong
 
@@ -86,21 +90,7 @@ def symptom(name, exp, got, wrong, exp_buffers, got_buffers, stages=(), where=No
     stages = set(stages)
     mine_depth = "depth_test" in stages
     if kind == "coverage":
-        over = int(((got > exp) & wrong).sum())
-        under = int(((got < exp) & wrong).sum())
-        if got.sum() == 0:
-            return ("No pixel is covered at all: no pixel centre passes your edge tests "
-                    "(every E > 0, or E == 0 on an owned edge).")
-        parts = []
-        if over:
-            parts.append(f"{over} pixel(s) receive MORE fragments than they should — pixel "
-                         f"centres on an edge shared by two triangles are covered by both "
-                         f"(double coverage: the tie rule is missing or owns too much)")
-        if under:
-            parts.append(f"{under} pixel(s) receive FEWER fragments than they should — holes "
-                         f"(pixel centres on an edge covered by neither triangle, or an edge "
-                         f"test that is too strict)")
-        return "; ".join(parts) + "."
+        return _coverage_symptom(exp, got, wrong)
     if kind in ("face", "mesh"):
         what = "triangle" if kind == "face" else "object"
         gf = got_buffers.get("face")
@@ -156,14 +146,51 @@ def symptom(name, exp, got, wrong, exp_buffers, got_buffers, stages=(), where=No
                 f"barycentrics they are interpolated with.")
     if kind in ("ambient", "diffuse", "specular"):
         relevant = (exp_buffers["face"] >= 0) | (got_buffers["face"] >= 0)
-        return _term_symptom(name, exp, got, wrong, relevant, where)
+        lit = None
+        light = name[len(kind):]                    # "[i]" of "specular[i]"
+        if kind == "specular" and f"diffuse{light}" in exp_buffers:
+            lit = np.abs(np.asarray(exp_buffers[f"diffuse{light}"])).max(axis=-1) > 0
+        return term_symptom(name, exp, got, wrong, relevant, where, lit=lit)
     if kind == "color":
         return (f"The final image differs at {n} pixel(s) by up to "
                 f"{int(_error('color', exp, got).max())} levels (of 255).")
     return f"{n} pixel(s) differ."
 
 
-def _term_symptom(name, exp, got, wrong, relevant, where=None) -> str:
+def _coverage_symptom(exp, got, wrong) -> str:
+    """Coverage: centres covered twice, covered that should not be, or left out — told apart,
+    so a consistent tie rule that owns the wrong edges is not called double coverage."""
+    if got.sum() == 0:
+        return ("No pixel is covered at all: no pixel centre passes your edge tests "
+                "(every E > 0, or E == 0 on an owned edge).")
+    twice = int(((got > exp) & (got >= 2) & wrong).sum())
+    extra = int(((got > exp) & (got < 2) & wrong).sum())
+    holes = int(((got < exp) & wrong).sum())
+    parts = []
+    if twice:
+        parts.append(f"{twice} pixel centre(s) are covered by TWO triangles — centres on an "
+                     f"edge shared by two triangles covered by both (the tie rule is missing or "
+                     f"owns too much)")
+    if holes:
+        parts.append(f"{holes} pixel centre(s) are covered by no triangle where one should "
+                     f"cover them — holes (centres on an edge owned by neither, or an edge "
+                     f"test that is too strict)")
+    if extra:
+        parts.append(f"{extra} pixel centre(s) are covered (once) where no triangle should "
+                     f"cover them — centres on an edge the top-left rule does not own")
+    if holes and extra and not twice:
+        parts.append("none is covered twice: your tie rule is consistent (a shared edge goes "
+                     "to exactly one triangle) but owns other edges than the top-left rule "
+                     "(the left edges, dy < 0, and the top edges, dy == 0 and dx < 0)")
+    return "; ".join(parts) + "."
+
+
+def term_symptom(name, exp, got, wrong, relevant, where=None, lit=None,
+                 opposite="the light seems to come from the opposite side — does l point "
+                          "from the surface TOWARDS the light?") -> str:
+    """One or two sentences on a wrong term buffer (any (H, W, 3) float term). ``lit``: the
+    pixels the light reaches (n·l > 0), to tell a misplaced highlight from a missing gate;
+    ``opposite``: what to say when the term is lit where it should be dark and vice versa."""
     # "Zero" and "negative" are judged against the expected buffer's own scale: a term the
     # engine computes as -7e-7 (rounding) is not a missing max(0, .).
     eps = max(tolerance(name), 1e-4 * _scale(exp, relevant))
@@ -185,10 +212,16 @@ def _term_symptom(name, exp, got, wrong, relevant, where=None) -> str:
     dark_wrongly = int((~dark_exp & dark_got & wrong).sum())
     if lit_wrongly > 0.2 * n and dark_wrongly > 0.2 * n:
         parts.append(f"lit where it should be dark ({lit_wrongly} px) and dark where it should "
-                     f"be lit ({dark_wrongly} px): the light seems to come from the opposite "
-                     f"side — does l point from the surface TOWARDS the light?")
+                     f"be lit ({dark_wrongly} px): {opposite}")
     elif lit_wrongly > 0.5 * n and not neg.any():
-        parts.append(f"non-zero at {lit_wrongly} pixel(s) where it should be 0")
+        where_lit = ""
+        if lit is not None:
+            on_lit = int((dark_exp & ~dark_got & wrong & lit).sum())
+            if on_lit > 0.5 * lit_wrongly:
+                where_lit = (f", {on_lit} of them where the light DOES reach the surface "
+                             f"(n·l > 0) but the expected highlight is 0: the highlight is in "
+                             f"the wrong place — check how r (or h) is built")
+        parts.append(f"non-zero at {lit_wrongly} pixel(s) where it should be 0{where_lit}")
     elif dark_wrongly == n and n:
         parts.append(f"zero at all {n} wrong pixel(s), where the expected term is not")
     if not parts:

@@ -59,6 +59,8 @@ def _buffer_spec(test: A.GradingTest) -> dict:
             spec[c.buffer] = ((H, W, 3), "f")
         if c.where and c.where.startswith("unlit["):
             spec[f"diffuse[{c.where[6:-1]}]"] = ((H, W, 3), "f")
+        if kind == "specular":  # where the light reaches: to place a wrong highlight
+            spec["diffuse" + c.buffer[len(kind):]] = ((H, W, 3), "f")
     if "mesh" in spec or "face" in spec:
         spec.setdefault("depth", ((H, W), "f"))
     return spec

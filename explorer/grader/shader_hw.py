@@ -1,197 +1,334 @@
-"""The homework assignment ``shader``: the student writes a fragment shader to a specification.
+"""The homework assignment ``shader``: the student writes a fragment shader to a specification
+(toon bands plus a rim light, ``shader_spec.py``), graded term by term.
 
-    band_i = min(floor(3 max(0, n·l_i)) / 2, 1)          (levels 0, 1/2, 1)
-    rim    = (1 - max(0, n·v))^2
-    L      = k_a I_a C  +  sum_i k_d I_i C band_i  +  k_s rim C_s
+How a submission is run (the integrity guarantees of the other assignments, docs/grading.md):
 
-(the starter, ``starters/shader.py``, states it for the student; ``spec_fragment`` below is the
-grader's own, trusted, implementation). The tests (``assignments.SHADER``) render small scenes in
-all three lit modes — per face, per vertex, per pixel — and compare the shader's output buffer
-(``frame.terms["shader"]``, unclamped) and the final 8-bit image with the specification's.
+1. the student's file is imported in the grader's sandbox (``student.start``: its own process
+   and user, no project imports, no files outside its folder, time and memory limits), with the
+   lesson app's helper appended (``explorer.app.shader_run.CHILD_HELPER``): the sites cross as
+   plain arrays and ``fragment(s)`` gets them READ-ONLY, as in ``explorer render --shader`` and
+   in the app; the student's code never sees the specification, the expected images or grades;
+2. every test is rendered with the student's shader, once per term (``shader_spec.probe``:
+   the ambient alone, each light's band alone, the rim alone, then everything) — all of these
+   before anything expected exists; a call that raises, loops past the time limit, exhausts
+   the memory limit or kills its own process costs that test only (the next call gets a fresh
+   process);
+3. then the expected terms are rendered with the specification in this process and compared
+   term by term: each check earns its points times the share of graded pixels within 1e-5
+   (values above 1 count as 1: the output stage clamps them, so clamping is allowed); a
+   failing term is diagnosed by undoing catalogued mistakes on the student's own function
+   (``mistakes.first_explained``, the rule of every assignment);
+4. the sandbox is closed (its process tree checked gone), the integrity verdict made from what
+   it refused, and the report built (report.py).
 
-How a submission is run (the integrity guarantees of the other assignments, see
-docs/grading.md):
-
-1. the student's file is imported in the grader's sandbox (``sandbox.StudentCode``: its own
-   process and user, no project imports, no files outside its folder, time and memory limits);
-   the grader's process runs the engine with a proxy as the shader, which sends only the site
-   arrays of each call; the student's code never sees the specification, the expected images
-   or the grades;
-2. every test scene is rendered with the student's shader first; then the sandbox is closed
-   (its process tree checked gone) and the integrity verdict made from what it refused; only
-   then does this process render the expected side with ``spec_fragment`` and grade;
-3. a call that raises, loops past the time limit, exhausts the memory limit or kills its own
-   process costs that test only: the next call gets a fresh process.
-
-Fairness: the specification has jumps (the band edges at n·l = 1/3 and 2/3). A site within
-``EDGE`` of a jump may legitimately land on either side of it (the order of a sum changes the last
-bit of n·l), so the pixels that depend on such a site — the pixel itself (Phong), every pixel of
-the face (flat), every pixel whose triangle has such a vertex (Gouraud) — are not graded; the
-feedback says how many. Everything else is compared with the usual tolerances (1e-5 for the
-float buffer, 1 level for the 8-bit image) and the usual partial credit.
+Fairness at the band edges (n·l = 1/3 and 2/3): a site within ``EDGE`` of an edge may land in
+either band (the order of a sum changes the last bit of n·l), so the pixels that depend on such
+a site — the pixel (per pixel), the face (per face), every pixel of a triangle with such a
+vertex (per vertex) — are not graded; the feedback says how many.
 """
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from explorer.app.shader_run import CHILD_ENTRY, CHILD_HELPER, SiteSender
 from pipeline import render
 
 from . import assignments as A
 from . import compare as C
-from .grade import Report, TestOutcome, _artifacts, _error_text, _failed_report
+from . import student
+from .images import buffer_pictures, inline, where_words
+from .mistakes import first_explained
+from .report import (Report, TestOutcome, error_text, failed_report, finish_report,
+                     printed_text, test_entry)
+from .shader_spec import (EDGE, ROWWISE, ROWWISE_ENTRY, ROWWISE_HELPER, TERM_MISTAKES,
+                          away_fragment, edge_fragment, over_fragment, spec_fragment,
+                          term_kind, term_sites, term_value)
+from .text import code_block, md
 
-BANDS = 3
-RIM_POWER = 2.0
-#: Distance of 3 n·l to a band edge within which a site is not graded (see the docstring).
-EDGE = 1e-6
-
-
-def _dot(a, b):
-    return np.einsum("ij,ij->i", a, b)
-
-
-def spec_fragment(s):
-    """The specification (trusted: runs in the grader's process only)."""
-    m = s.material
-    C_, Cs = np.asarray(m.color, float), np.asarray(m.specular_color, float)
-    rgb = np.zeros_like(s.P) + m.ka * np.asarray(s.ambient) * C_
-    for light in s.lights:
-        nl = np.maximum(_dot(s.n, light.l), 0)
-        band = np.minimum(np.floor(BANDS * nl) / (BANDS - 1), 1.0)
-        rgb += m.kd * band[:, None] * C_ * light.I
-    rim = (1 - np.maximum(_dot(s.n, s.v), 0)) ** RIM_POWER
-    return rgb + m.ks * rim[:, None] * Cs
-
-
-spec_fragment.__name__ = "specification"   # as the pixel stories in the feedback name it
-
-
-def edge_fragment(s):
-    """1 at the sites within EDGE of a band edge of any light, else 0 (as RGB)."""
-    near = np.zeros(len(s.P), dtype=bool)
-    for light in s.lights:
-        x = BANDS * np.maximum(_dot(s.n, light.l), 0)
-        k = np.round(x)
-        near |= (np.abs(x - k) < EDGE) & (k >= 1) & (k <= BANDS - 1)
-    return np.repeat(near[:, None].astype(float), 3, axis=1)
-
-
-# -- known mistakes: a submission whose buffers are exactly one of these gets its name ---------
-def _variant(band=None, rim=None, lights=None, intensity=True, rim_colour="specular"):
-    def fragment(s):
-        m = s.material
-        C_, Cs = np.asarray(m.color, float), np.asarray(m.specular_color, float)
-        rgb = np.zeros_like(s.P) + m.ka * np.asarray(s.ambient) * C_
-        for light in (s.lights[:1] if lights == "first" else s.lights):
-            nl = _dot(s.n, light.l)
-            b = band(nl) if band else np.minimum(np.floor(BANDS * np.maximum(nl, 0)) / 2, 1.0)
-            rgb += m.kd * b[:, None] * C_ * (light.I if intensity else 1.0)
-        nv = _dot(s.n, s.v)
-        r = rim(nv) if rim else (1 - np.maximum(nv, 0)) ** RIM_POWER
-        return rgb + m.ks * r[:, None] * (Cs if rim_colour == "specular" else C_)
-    return fragment
-
-
-MISTAKES = (
-    ("no max(0, n·l) before the bands",
-     "Without the clamp, the side turned away from the light gets negative bands "
-     "(floor of a negative number) and goes darker than the ambient. Clamp n·l at 0 first.",
-     _variant(band=lambda nl: np.minimum(np.floor(BANDS * nl) / 2, 1.0))),
-    ("round instead of floor",
-     "The bands are floor(3 n·l) / 2: np.round moves every band edge by half a band.",
-     _variant(band=lambda nl: np.minimum(np.round(BANDS * np.maximum(nl, 0)) / 2, 1.0))),
-    ("smooth diffuse (no bands)",
-     "This is Lambert's max(0, n·l), not the quantised bands floor(3 max(0, n·l)) / 2.",
-     _variant(band=lambda nl: np.maximum(nl, 0))),
-    ("rim without max(0, n·v)",
-     "Where n·v < 0 (sites facing away from the eye: vertices and faces on the silhouette) "
-     "1 - n·v exceeds 1. Clamp n·v at 0 first.",
-     _variant(rim=lambda nv: (1 - nv) ** RIM_POWER)),
-    ("rim not squared",
-     "The rim is (1 - max(0, n·v))^2; yours is the first power (a wider, brighter rim).",
-     _variant(rim=lambda nv: 1 - np.maximum(nv, 0))),
-    ("only the first light",
-     "The diffuse bands are a sum over ALL lights in s.lights.",
-     _variant(lights="first")),
-    ("the light's intensity left out",
-     "Each light's band is scaled by its colour x intensity, light.I.",
-     _variant(intensity=False)),
-    ("rim in the material colour",
-     "The rim is coloured with the specular colour C_s (s.material.specular_color), not C.",
-     _variant(rim_colour="diffuse")),
-)
-
-CHECKED = ("shader", "color")
-
-
-def build(scene_key: str):
-    """(Scene, Camera) of a test scene: ``assignments.build``, with every mesh wound so that its
-    face normals point the way its vertex normals do (the grader's UV spheres are wound inward,
-    which the other assignments keep; flat shading lights with the face normal, and a shader
-    per face should see the outward one)."""
-    scene, camera = A.build(scene_key)
-    for m in scene.meshes:
-        tri = m.vertices[m.faces]                                   # (F, 3, 3) model space
-        face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        if np.einsum("ij,ij->", face_n, m.vertex_normals[m.faces].sum(axis=1)) < 0:
-            m.faces = m.faces[:, ::-1]
-    return scene, camera
+#: The student's function (the two helpers appended to the file are called by name; their
+#: dunder names are not listed among the module's functions).
+STAGES = ("fragment",)
+#: What each term's probe is, for the feedback.
+TERM_TEXT = {"ambient": "your function with every light dark and n·v = n·l = 1 (no rim)",
+             "band": "your function with this light alone lit, minus every light dark",
+             "rim": "your function with every light dark, minus the ambient",
+             "sum": "your whole output, where every term is right"}
+#: A term that is the specification's times a constant colour earns at least this share.
+SCALED_SHARE = 0.75
+CREDIT = ("Credit: each term is read from your own function on inputs that leave only that "
+          "term (the table says which); a check earns its points times the share of graded "
+          "pixels within 1e-5 of the specification, and at least 3/4 of them when the term is "
+          "the specification's times a constant colour (right in shape, a factor wrong). The "
+          "sum is graded where every term is right (a wrong term is not counted twice). Values "
+          "above 1 count as 1 (the output stage clamps them), so clamping your result is "
+          "allowed.")
 
 
 def _render(test: A.GradingTest, shader):
-    scene, camera = build(test.scene)
+    scene, camera = A.build(test.scene)
     return render(scene, camera, cache=False, shader=shader, **test.render_kwargs())
 
 
-def _buffers(frame) -> dict:
-    return {"shader": np.asarray(frame.terms["shader"], dtype=np.float64),
-            "color": frame.rgb8(), "face": np.asarray(frame.face)}
+def _buffer(frame) -> np.ndarray:
+    return np.asarray(frame.terms["shader"], dtype=np.float64)
 
 
-def evaluate(test: A.GradingTest, got: dict, expected: dict, ungraded: np.ndarray) -> TestOutcome:
-    """The checks of ``test`` (shader output, then the final image) over the covered pixels
-    that do not depend on a site at a band edge (``ungraded``)."""
-    relevant = ((expected["face"] >= 0) | (got["face"] >= 0)) & ~ungraded
-    out = TestOutcome(test, "ok", expected=expected, got=got)
-    for check in test.checks:
-        res, wrong = C.compare(check.buffer, check.points, expected[check.buffer],
-                               got[check.buffer], relevant)
-        if not res.passed:
-            res.symptom = _symptom(check.buffer, expected, got, wrong)
-            out.wrong[check.buffer] = wrong
-            if out.first_failure is None:
-                out.first_failure, out.worst = res, res.worst
-        out.checks.append(res)
+# -- the student's side --------------------------------------------------------------------
+def _named(fn):
+    fn.__name__ = "fragment"          # as the engine's messages name the shader
+    return fn
+
+
+def student_draw(test, term: str, undo=None):
+    """A ``StudentCode.run`` draw: ``test`` rendered with the student's ``fragment`` read for
+    ``term`` (``shader_spec.term_value``); ``undo``: a mistake's undo (``{"fragment":
+    wrapper}``, ``{"fragment": name of a helper in the sandbox}`` or ``{"term": fix}``)."""
+    undo = undo or {}
+    how = undo.get("fragment")
+
+    def draw(stage):
+        entry = stage(how if isinstance(how, str) else CHILD_ENTRY)
+
+        def f(s):  # every array sent, read-only in the child, as the app's editor sends them
+            return entry(SiteSender().pack(s))
+
+        g = how(f) if callable(how) else f
+
+        def shader(s):
+            value = term_value(term, g, s)
+            return undo["term"](np.asarray(value, float), term_sites(term, s)) \
+                if "term" in undo else value
+        return _render(test, _named(shader))
+    return draw
+
+
+def _tidy(run):
+    """The run's error in the student's words (the helper's name and frame left out); its call
+    records dropped (the sites of every call: no story needs them)."""
+    run.calls.clear()
+    e = run.error
+    if e:
+        e["message"] = str(e.get("message", "")).replace(CHILD_ENTRY, "fragment").replace(
+            ROWWISE_ENTRY, "fragment")
+        if e.get("stage") in (CHILD_ENTRY, ROWWISE_ENTRY):
+            e["stage"] = "fragment"
+        tb = [line for line in str(e.get("traceback", "")).splitlines(keepends=True)]
+        keep, skip = [], 0
+        for line in tb:
+            if skip:
+                skip -= 1
+                continue
+            if CHILD_ENTRY in line or ROWWISE_ENTRY in line:
+                skip = 1          # that frame's source line too
+                continue
+            keep.append(line)
+        e["traceback"] = "".join(keep)
+    return run
+
+
+def student_terms(code, test, seconds) -> dict:
+    """{term: TestRun} of ``test``: the whole output first; the terms only if it rendered."""
+    runs = {"sum": _tidy(code.run(test, student_draw(test, "sum"), seconds))}
+    if runs["sum"].status == "ok":
+        for c in test.checks:
+            if c.buffer not in runs:
+                runs[c.buffer] = _tidy(code.run(test, student_draw(test, c.buffer), seconds))
+    return runs
+
+
+# -- the expected side ---------------------------------------------------------------------
+def expected_terms(test) -> dict:
+    """The specification's buffers per term, the covered pixels and the masks of the test."""
+    frame = _render(test, spec_fragment)
+    out = {"frame": frame, "face": np.asarray(frame.face),
+           "ungraded": _buffer(_render(test, edge_fragment))[..., 0] > 0,
+           "away": _buffer(_render(test, away_fragment))[..., 0] > 0,
+           "over": _buffer(_render(test, over_fragment))[..., 0] > 0}
+    for name in {c.buffer for c in test.checks} | {"sum"}:
+        out[name] = _buffer(_render(test, _spec_reading(name)))
     return out
 
 
-def _symptom(name, expected, got, wrong) -> str:
-    e, g = expected[name][wrong].astype(float), got[name][wrong].astype(float)
-    if name == "color":
-        return (f"{int(wrong.sum())} pixels differ by more than 1 level in the final image "
-                f"(it is your output clamped to [0, 1]: see the `shader` check first).")
-    lum_e, lum_g = e.sum(axis=-1), g.sum(axis=-1)
-    brighter = float(np.mean(lum_g > lum_e))
-    parts = [f"{int(wrong.sum())} pixels differ; yours is brighter at {100 * brighter:.0f}% of "
-             f"them and darker at {100 * (1 - brighter):.0f}%."]
-    if (g < 0).any():
-        parts.append("Some of your values are negative (a missing max(0, ·)?).")
-    return " ".join(parts)
+def _spec_reading(term, fragment=spec_fragment):
+    """A trusted shader: ``fragment`` (the specification) read for ``term``."""
+    return lambda s: term_value(term, fragment, s)
 
 
-def _mistake(test, got, ungraded):
-    for name, text, fn in MISTAKES:
-        try:
-            b = _buffers(_render(test, fn))
-        except Exception:
+def _mask(check, exp) -> np.ndarray:
+    """The graded pixels of a check: covered, no site at a band edge; for a term, no site whose
+    specified colour the output stage clamps; for ``where="away"``, a site with n·v < 0."""
+    mask = (exp["face"] >= 0) & ~exp["ungraded"]
+    if term_kind(check.buffer) != "sum":
+        mask &= ~exp["over"]
+    return mask & exp["away"] if check.where == "away" else mask
+
+
+def evaluate(test, runs: dict, exp: dict) -> TestOutcome:
+    """The checks of ``test``: each term of the student's against the specification's over
+    the graded pixels (``_mask``); the sum only where every term is right (a wrong term is not
+    counted twice); a term that is the specification's times a constant colour earns at least
+    ``SCALED_SHARE`` of its points."""
+    first = runs["sum"]
+    if first.status != "ok":
+        return TestOutcome(test, first.status, error=first.error, run=first)
+    oc = TestOutcome(test, "ok", run=first)
+    oc.extra["sum"] = _buffer(first.frame)       # the whole output, whatever the checks
+    terms_right = exp["face"] >= 0
+    for check in test.checks:
+        name, mask = check.buffer, _mask(check, exp)
+        if term_kind(name) == "sum":
+            mask = mask & terms_right
+        run = runs[name]
+        oc.expected[name] = exp[name]
+        if run.status != "ok":
+            n = int(mask.sum())
+            res = C.CheckResult(name, check.points, 0.0, False, n, n, float("nan"), None)
+            res.symptom = (f"{TERM_TEXT[term_kind(name)]}, your `fragment` failed: "
+                           f"{md(run.error.get('message', ''))}")
+            oc.checks.append(res)
+            oc.first_failure = oc.first_failure or res
+            terms_right = terms_right & False
             continue
-        relevant = ((b["face"] >= 0) | (got["face"] >= 0)) & ~ungraded
-        if all(C.compare(n, 1.0, b[n], got[n], relevant)[0].passed for n in CHECKED):
-            return name, text
-    return None
+        if term_kind(name) != "sum":
+            terms_right = terms_right & mask       # known right only where it was graded
+        oc.got[name] = _buffer(run.frame)
+        res, wrong = C.compare(name, check.points, exp[name], oc.got[name], mask,
+                               credit="share")
+        if not res.passed:
+            res.symptom = _symptom(name, exp[name], oc.got[name], wrong, mask)
+            factor = None if term_kind(name) == "sum" else scale_factor(exp[name],
+                                                                        oc.got[name], mask)
+            if factor is not None:
+                res.score = max(res.score, round(SCALED_SHARE * check.points, 4))
+                res.symptom = (f"Your {name} is the specification's times a constant colour "
+                               f"{C.fmt(factor)}: its shape is right, a factor is wrong or "
+                               f"missing (k, I or a colour). " + res.symptom)
+            oc.wrong[name] = wrong
+            terms_right = terms_right & ~wrong
+            if oc.first_failure is None or oc.first_failure.worst is None:
+                oc.first_failure, oc.worst = res, res.worst
+        oc.checks.append(res)
+    return oc
+
+
+def scale_factor(exp, got, mask):
+    """The constant RGB factor c with got = c * exp (within the tolerance) on every graded
+    pixel, or None — also None for a term that is constant there (a factor then says nothing
+    about its shape) or that is zero."""
+    tol = A.tolerance("shader")
+    e, g = np.asarray(exp)[mask], np.asarray(got)[mask]
+    if len(e) < 2 or float(np.ptp(e, axis=0).max()) <= tol:
+        return None
+    den = (e * e).sum(axis=0)
+    c = np.where(den > 0, (g * e).sum(axis=0) / np.where(den > 0, den, 1.0), 1.0)
+    if np.any((den > 0) & (c <= 1e-3)) or float(np.abs(g - c * e).max()) > tol:
+        return None
+    return c
+
+
+def _symptom(name, exp, got, wrong, mask) -> str:
+    kind = term_kind(name)
+    if kind == "rim":
+        return C.term_symptom(name, exp, got, wrong, mask, opposite="the rim lights the wrong "
+                              "part: it must be 0 facing the eye and 1 at the silhouette")
+    text = C.term_symptom(name, exp, got, wrong, mask)
+    return f"Your whole output differs at {int(wrong.sum())} pixels. {text}" if kind == "sum" \
+        else text
+
+
+# -- diagnosis ------------------------------------------------------------------------------
+def _same(name, a, b, mask) -> bool:
+    return C.compare(name, 1.0, a, b, mask)[0].passed
+
+
+def _row_dependent(code, test, oc, mask) -> bool:
+    """Does the student's output at a site change when the other half of the sites is left
+    out? (Cheap: two calls per mesh; the one-site-at-a-time evaluation is tried only then.)"""
+    def halves(f):
+        def fragment(s):
+            k = len(s.P) // 2
+            if k == 0:
+                return f(s)
+            return np.concatenate([np.asarray(f(_rows(s, 0, k)), float),
+                                   np.asarray(f(_rows(s, k, len(s.P))), float)])
+        return fragment
+    run = _tidy(code.run(oc.test, student_draw(test, "sum", undo={"fragment": halves})))
+    return run.status != "ok" or not _same("sum", _buffer(run.frame), oc.extra["sum"], mask)
+
+
+def _rows(s, a, b):
+    def cut(x):
+        x = np.asarray(x)
+        return x[a:b] if x.ndim == 2 else x
+    return replace(s, P=s.P[a:b], n=s.n[a:b], v=s.v[a:b],
+                   lights=tuple(replace(L, l=cut(L.l), h=cut(L.h), r=cut(L.r), I=cut(L.I))
+                                for L in s.lights))
+
+
+def diagnose(code, test, oc: TestOutcome, exp: dict) -> dict:
+    """{check name: Mistake} for the failing checks that a catalogued mistake explains. The sum
+    is diagnosed only when every term is right (else the terms explain it)."""
+    found = {}
+    failing = [c for c in test.checks
+               if c.buffer in oc.wrong and not next(r for r in oc.checks
+                                                    if r.buffer == c.buffer).passed]
+    terms_right = all(r.passed for r in oc.checks if term_kind(r.buffer) != "sum")
+    rowwise_tried = False
+    for check in failing:
+        name, kind = check.buffer, term_kind(check.buffer)
+        if kind == "sum" and not terms_right:
+            continue
+        mask = _mask(check, exp)
+        mistakes = list(TERM_MISTAKES[kind])
+        if float(np.ptp(exp[name][mask], axis=0).max(initial=0.0)) <= A.tolerance(name):
+            # a term that is the same at every pixel: any factor "fixes" it, which shows
+            # nothing; only undoing a mistake on the inputs is evidence there
+            mistakes = [m for m in mistakes if "term" not in m.undo]
+        if not rowwise_tried and _row_dependent(code, test, oc, mask):
+            mistakes.append(ROWWISE)
+        rowwise_tried = True
+
+        def undone(m, name=name):
+            run = _tidy(code.run(test, student_draw(test, name, undo=m.undo)))
+            return _buffer(run.frame) if run.status == "ok" else None
+
+        def reproduce(m, name=name):
+            return _buffer(_render(test, _spec_reading(name, m.overrides["fragment"])))
+
+        m = first_explained(
+            mistakes, reproduce=reproduce,
+            like_got=lambda b, name=name, mask=mask: _same(name, b, oc.got[name], mask),
+            changes_nothing=lambda b, name=name, mask=mask: _same(name, b, exp[name], mask),
+            degenerate=lambda b: True,  # one function: only undoing it on the student's own
+            undone=undone,              # function tells its mistakes apart
+            fixed=lambda u, name=name, mask=mask: _same(name, u, exp[name], mask))
+        if m is not None:
+            found[name] = m
+    return found
+
+
+# -- feedback -------------------------------------------------------------------------------
+def _check_label(name: str, where) -> str:
+    kind = term_kind(name)
+    label = {"ambient": "ambient", "rim": "rim", "sum": "sum"}.get(kind) or \
+        f"band of light {name[5:-1]}"
+    scope = " (pixels of sites with n·v < 0)" if where == "away" else ""
+    return f"`{name}` — {label}: {TERM_TEXT[kind]}{scope}"
+
+
+def _term_table(oc, x, y) -> str:
+    rows = ["| term at this pixel | expected | yours |", "|---|---|---|"]
+    for c in oc.checks:
+        e = oc.expected[c.buffer][y, x]
+        g = oc.got.get(c.buffer)
+        mark = "" if c.buffer not in oc.wrong or not oc.wrong[c.buffer][y, x] else " ✗"
+        yours = C.fmt(g[y, x]) + mark if g is not None else "— (failed)"
+        rows.append(f"| {c.buffer} | {C.fmt(e)} | {yours} |")
+    return "\n".join(rows)
 
 
 def _site_story(exp_frame, x, y) -> str:
@@ -201,145 +338,117 @@ def _site_story(exp_frame, x, y) -> str:
         return f"(the story of this pixel is not available: {exc})"
 
 
-def test_markdown(oc: TestOutcome, exp_frame, n_ungraded: int, mistake, artifact_paths,
-                  limits) -> str:
+def test_markdown(oc: TestOutcome, exp: dict, n_ungraded: int, limits) -> str:
     t = oc.test
     W, H = t.size
-    head = [f"*{t.about}*",
-            f"Scene `{t.scene}`, mode `{t.mode}` (your `fragment` runs "
-            f"{ {'flat': 'per face', 'gouraud': 'per vertex', 'phong': 'per pixel'}[t.mode]}), "
-            f"{W}x{H}."]
+    runs_at = {"flat": "per face", "gouraud": "per vertex", "phong": "per pixel"}[t.mode]
+    head = [f"*{t.about}*", f"Scene `{t.scene}`, mode `{t.mode}` (your `fragment` runs "
+                            f"{runs_at}), {W}x{H}."]
+    if oc.integrity:
+        head.append("**Integrity:** during this test the sandbox refused: "
+                    + "; ".join(md(x, 300) for x in oc.integrity[:5]) + ".")
+    hidden = [printed_text(oc)] if oc.printed and t.visibility != "visible" else []
     if oc.status != "ok":
-        return "\n\n".join(head + [_error_text(oc, limits)])
+        return "\n\n".join(head + [error_text(oc, limits)] + hidden)
     rows = ["| check | result | points |", "|---|---|---|"]
-    for c in oc.checks:
-        res = (f"✓ all {c.n_relevant} pixels within tolerance" if c.passed else
-               f"✗ {c.n_wrong} of {c.n_relevant} pixels wrong ({100 * c.share_right:.1f}% "
-               f"right; max error {c.max_error:.4g})")
-        rows.append(f"| `{c.buffer}` | {res} | {c.score:g} / {c.points:g} |")
+    for c, check in zip(oc.checks, t.checks):
+        res = (f"✓ all {c.n_relevant} graded pixels within tolerance" if c.passed else
+               f"✗ {c.n_wrong} of {c.n_relevant} graded pixels wrong "
+               f"({100 * c.share_right:.1f}% right)")
+        rows.append(f"| {_check_label(c.buffer, check.where)} | {res} | {c.score:g} / "
+                    f"{c.points:g} |")
     parts = head + ["\n".join(rows)]
     if n_ungraded:
         parts.append(f"({n_ungraded} pixels depend on a site within {EDGE:g} of a band edge, "
                      f"where either band is right: they are not graded.)")
     if oc.passed:
-        parts.append("**Passed.**")
-    else:
-        ff = oc.first_failure
-        parts.append(f"**First wrong buffer: `{ff.buffer}`** — `shader` is what your "
-                     f"`fragment` returned, brought to the pixels; `color` is it clamped and "
-                     f"rounded.")
-        parts.append("**Symptom:** " + ff.symptom)
-        if mistake is not None:
-            parts.append(f"**Diagnosis — {mistake[0]}:** your output is exactly what this "
-                         f"mistake produces. {mistake[1]}")
-        if oc.worst is not None and exp_frame is not None:
-            x, y = oc.worst
-            parts.append(f"**Worst pixel: ({x}, {y})** (column, row from the top): expected "
-                         f"{C.fmt(oc.expected[ff.buffer][y, x])}, yours "
-                         f"{C.fmt(oc.got[ff.buffer][y, x])}. The sites that made it, with the "
-                         f"inputs your `fragment` received and the EXPECTED output:\n\n```\n"
-                         + _site_story(exp_frame, x, y) + "\n```")
-        parts.append("Credit: a check earns full points when every graded pixel is within "
-                     "tolerance, otherwise half its points times the share of right pixels.")
-    if artifact_paths:
-        parts.append("Pictures: " + ", ".join(f"`{p}`" for p in artifact_paths)
-                     + " (student = yours, expected = the specification's, diff = heatmap: "
-                       "black equal, red → white growing error).")
-    return "\n\n".join(parts)
+        return "\n\n".join(parts + ["**Passed.**"] + hidden)
+    for c in oc.checks:
+        if c.passed:
+            continue
+        parts.append(f"**`{c.buffer}`:** {c.symptom}")
+        m = oc.extra.get("diagnoses", {}).get(c.buffer)
+        if m is not None:
+            parts.append(f"**Diagnosis — {m.name}:** undoing this mistake on your own function "
+                         f"gives the expected `{c.buffer}`. {m.explanation}")
+    if oc.worst is not None:
+        ff, (x, y) = oc.first_failure, oc.worst
+        parts.append(f"**Worst pixel of `{ff.buffer}`: ({x}, {y})** (column, row from the top): "
+                     f"every term there, the specification's and yours (values above 1 shown "
+                     f"as 1):\n\n" + _term_table(oc, x, y))
+        parts.append("The sites that made this pixel, with the inputs your `fragment` received "
+                     "and the EXPECTED output:\n\n" + code_block(
+                         _site_story(exp["frame"], x, y), 6000))
+        parts.append(_picture_text(oc, exp))
+    parts.append(CREDIT)
+    return "\n\n".join(parts + hidden)
 
 
-def student_render(code, test: A.GradingTest, seconds: float):
-    """``test`` rendered with the student's ``fragment`` (``code``: the grader's
-    ``StudentCode``, the submission imported in its sandbox) as the shader: a ``TestRun``, never
-    an exception. The proxy is the grader's own (``StudentCode._proxy``: the sites cross as
-    plain arrays, every call is recorded, the test's deadline holds); its errors are sorted out
-    the grader's way (``StudentCode._describe``)."""
-    from .sandbox import TestRun
-
-    run = TestRun(test.number, "ok")
-    if code.box is None:
-        e = code.import_error or {}
-        run.status, run.error = "error", {
-            "kind": "import", "message": "the submission could not be imported: "
-            + str(e.get("message", "")), "traceback": e.get("traceback", ""),
-            "lineno": e.get("lineno")}
-        return run
-    if "fragment" not in code.found:
-        run.status, run.error = "error", {"kind": "missing", "stage": "fragment",
-                                          "traceback": "", "message": "your submission does "
-                                          "not define `fragment`"}
-        return run
-    if time.monotonic() >= code.deadline:
-        run.status, run.error = "not_run", {"kind": "not_run", "message": "not run: the "
-                                            "submission used up the total time budget of "
-                                            f"{code.limits.total_seconds:g} s"}
-        return run
-    code.test_of_call.append((code.box.calls + 1, test.number))
-    shader = code._proxy("fragment", run.calls, time.monotonic() + seconds)
-    t0 = time.perf_counter()
-    try:
-        run.frame = _render(test, shader)
-    except Exception as exc:  # noqa: BLE001 — the student's error or the engine's check of it
-        run.status, run.error = code._describe(exc, seconds)
-    run.ms = (time.perf_counter() - t0) * 1e3
-    return run
+def _picture_text(oc, exp) -> str:
+    ff = oc.first_failure
+    covered = exp["face"] >= 0
+    pics = buffer_pictures(ff.buffer, oc.expected[ff.buffer],
+                           oc.got[ff.buffer], covered, covered)
+    wrong = oc.wrong[ff.buffer]
+    return inline(pics, f"`{ff.buffer}`: yours | expected | difference (black = equal, red → "
+                        f"white = growing error). It differs at {int(wrong.sum())} pixels, "
+                        f"{where_words(wrong, covered)}.")
 
 
-def grade_shader(submission, *, limits=None, visible_only=False, artifacts_dir="artifacts",
-                 only=None) -> Report:
-    """Grade the shader file ``submission`` (see the module docstring); nothing is written."""
-    from .grade import finish_report, integrity_verdict, read_source
-    from .sandbox import Limits, StudentCode
-    from .text import md
+def _pictures(oc, exp) -> dict:
+    """A local grading's PNG files: the final image, yours and expected, and the first wrong
+    term's pictures."""
+    if "sum" not in oc.extra:
+        return {}
+    covered = exp["face"] >= 0
+    out = dict(buffer_pictures("sum", exp["sum"], oc.extra["sum"], covered, covered))
+    ff = oc.first_failure
+    if ff is not None and ff.buffer != "sum" and ff.buffer in oc.got:
+        safe = ff.buffer.replace("[", "").replace("]", "")
+        pics = buffer_pictures(ff.buffer, oc.expected[ff.buffer],
+                               oc.got[ff.buffer], covered, covered)
+        out.update({f"{safe}-{k}": img for k, img in pics.items()})
+    return out
+
+
+def grade_shader(submission, tests, *, limits, artifacts_dir="artifacts") -> Report:
+    """Grade the shader file ``submission`` on ``tests`` (see the module docstring); nothing
+    is written. ``SandboxUnavailable``: this machine cannot run the sandbox."""
+    from .student import integrity_verdict, read_source
 
     t0 = time.monotonic()
-    limits = limits or Limits()
     a = A.get("shader")
     submission = Path(submission)
-    tests = [t for t in a.tests if (not visible_only or t.visibility == "visible")
-             and (only is None or t.number in only)]
     try:
         source = read_source(submission)
     except (OSError, ValueError) as exc:
-        return _failed_report(a, tests, f"The submission could not be read: {md(exc)}.", t0)
-    code = None
+        return failed_report(a, tests, f"The submission could not be read: {md(exc)}.", t0)
+    code = student.start(source + CHILD_HELPER + ROWWISE_HELPER, submission.name, STAGES,
+                         limits)
     try:
-        code = StudentCode(source, submission.name, a.stages, limits)
-        runs = {t.number: student_render(code, t, limits.test_seconds) for t in tests}
-    except Exception as exc:  # noqa: BLE001 — the grader itself failed: still valid results
-        if code is not None:
-            code.close()
-        return _failed_report(a, tests, f"The grader failed: {md(type(exc).__name__)}: "
-                                        f"{md(exc)}", t0)
-    facts = code.close()   # the student's process tree is gone before anything is graded
+        printed = student.Printed(code)
+        runs = {}
+        for t in tests:
+            runs[t.number] = student_terms(code, t, limits.test_seconds)
+            printed.mark(t.number)
+        outcomes, expected = [], {}
+        for t in tests:        # the student's renders are all done: now the expected side
+            expected[t.number] = exp = expected_terms(t)
+            oc = evaluate(t, runs[t.number], exp)
+            if oc.status == "ok" and not oc.passed:
+                oc.extra["diagnoses"] = diagnose(code, t, oc, exp)
+            outcomes.append(oc)
+    finally:
+        facts = code.close()   # the student's process tree is gone before anything is reported
     integrity = integrity_verdict(facts, source)
-
-    outcomes, artifacts, entries = [], {}, []
-    for t in tests:        # only now the expected side
-        exp_frame = _render(t, spec_fragment)
-        expected = _buffers(exp_frame)
-        ungraded = np.asarray(_render(t, edge_fragment).terms["shader"])[..., 0] > 0
-        n_ungraded = int((ungraded & (expected["face"] >= 0)).sum())
-        run, mistake = runs[t.number], None
-        if run.status == "ok":
-            oc = evaluate(t, _buffers(run.frame), expected, ungraded)
-            if oc.first_failure is not None:
-                mistake = _mistake(t, oc.got, ungraded)
-        else:
-            oc = TestOutcome(t, run.status, error=run.error)
-        oc.run = run
-        oc.integrity = [text for where, text in facts.get("refusals", []) if where == t.number]
-        outcomes.append(oc)
-        arts = _artifacts(oc, exp_frame, artifacts_dir)
-        artifacts.update(arts)
-        entry = {"number": t.number, "name": f"{t.number} {t.name}", "score": oc.score,
-                 "max_score": t.max_score, "status": "passed" if oc.passed else "failed",
-                 "output": test_markdown(oc, exp_frame, n_ungraded, mistake, list(arts),
-                                         limits),
-                 "output_format": "md", "visibility": t.visibility,
-                 "extra_data": {"sandbox_status": oc.status}}
-        if oc.integrity:
-            entry["extra_data"].update(integrity="flagged", refused=oc.integrity[:10])
-        entries.append(entry)
-    return finish_report(a, submission, tests, entries, outcomes, code, integrity, limits,
-                         artifacts, t0)
+    artifacts, entries = {}, []
+    for oc in outcomes:
+        exp = expected[oc.test.number]
+        oc.integrity = [text for w, text in facts["refusals"] if w == oc.test.number]
+        oc.printed = printed.of({oc.test.number})
+        artifacts.update({f"{artifacts_dir}/{oc.test.number}/{k}.png": img
+                          for k, img in _pictures(oc, exp).items()})
+        n_ungraded = int((exp["ungraded"] & (exp["face"] >= 0)).sum())
+        entries.append(test_entry(oc, test_markdown(oc, exp, n_ungraded, limits)))
+    return finish_report(a, submission, entries, outcomes, code, integrity, limits, artifacts,
+                         t0, printed)
