@@ -26,6 +26,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
+from .report import UNAVAILABLE_EXIT, unavailable_results
 from .sandbox import Limits
 
 
@@ -122,6 +123,8 @@ def _grade_process(snapshot: Path, out_json: Path, assignment, limits: Limits, v
                       f"{budget:g} s and was stopped")
     if proc.returncode != 0:
         tail = proc.stderr.decode("utf-8", "replace").strip().splitlines()[-1:] or [""]
+        if proc.returncode == UNAVAILABLE_EXIT:  # not graded (the machine or the grader)
+            return unavailable_results(tail[0][:600]), f"NOT GRADED: {tail[0][:300]}"
         return None, (f"the grader's process for this submission ended with code "
                       f"{proc.returncode}: {tail[0][:300]}")
     try:
@@ -216,13 +219,14 @@ def _publish(a, done, private, out_dir, visible_only, orphans, write_atomic):
             status = (t.get("extra_data") or {}).get("sandbox_status")
             if status and status != "ok":
                 problems.append(f"{t.get('number')} {status}")
-        row = {"student": student, "score": results.get("score", 0.0),
-               "max_score": results.get("max_score", 0.0),
-               "percent": round(100 * results.get("score", 0.0)
-                                / (results.get("max_score") or 1), 1),
-               "seconds": round(seconds, 2)}
+        graded = "score" in results          # a submission not graded has no score: ""
+        row = {"student": student, "score": results["score"] if graded else "",
+               "max_score": results.get("max_score", "") if graded else "",
+               "percent": round(100 * results["score"] / (results.get("max_score") or 1), 1)
+               if graded else "", "seconds": round(seconds, 2)}
         for t in tests:
-            row[f"test {t.number}"] = by_number.get(t.number, {}).get("score", 0.0)
+            row[f"test {t.number}"] = by_number.get(t.number, {}).get("score",
+                                                                      0.0 if graded else "")
         row["integrity"] = verdict + (": " + "; ".join(integrity.get("reasons", []))
                                       if verdict == "flagged" else "")
         row["problems"] = "; ".join(problems)
