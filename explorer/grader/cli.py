@@ -2,8 +2,8 @@
 ``explorer grade``, ``explorer grade-batch``.
 
 Bad input is a one-line error before any work starts (exit 2), as for ``explorer render``:
-``--out`` must name a file in an existing, writable folder (``grade``) or an existing, writable
-folder outside the submissions (``grade-batch``); ``--only`` must name tests the assignment has;
+``--out`` must name a file in an existing, writable folder (``grade``), or a folder in one,
+outside the submissions (``grade-batch``: the folder itself is created if missing); ``--only`` must name tests the assignment has;
 every limit must be positive. A grading that cannot be done here — the sandbox cannot run on
 this machine, or the grader itself fails — writes NO score and exits ``UNAVAILABLE_EXIT``
 (75); with ``--gradescope`` it writes a results.json without points that asks the student to
@@ -182,12 +182,15 @@ def _batch_places(args):
     import os
 
     folder, out = Path(args.dir), Path(args.out)
+    parent = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise ValueError(f"{folder} is not a folder of submissions")
-    if not out.is_dir():
-        raise ValueError(f"--out {out}: folder does not exist (create it first)")
-    if not os.access(out, os.W_OK):
-        raise ValueError(f"--out {out}: folder is not writable")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; give a folder")
+    if not parent.is_dir():   # as `explorer render --out`: the folder written into must exist
+        raise ValueError(f"cannot write {out}: folder {parent} does not exist")
+    if not os.access(out if out.exists() else parent, os.W_OK):
+        raise ValueError(f"cannot write {out}: not writable")
     if out.resolve() == folder.resolve() or folder.resolve() in out.resolve().parents:
         raise ValueError(f"--out {out} is inside the submissions folder {folder}: it would be "
                          f"graded as a student")
@@ -285,8 +288,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("grade-batch", help="grade a folder of submissions in parallel")
     p.add_argument("dir", help="folder with one .py file or one sub-folder per student")
     p.add_argument("--out", required=True, metavar="FOLDER",
-                   help="output folder (summary.csv, <student>/...); it must exist and lie "
-                        "outside DIR")
+                   help="output folder (summary.csv, <student>/...), outside DIR; the folder "
+                        "it is in must exist")
     p.add_argument("--jobs", type=_positive(int), default=None,
                    help="parallel gradings (default: cores)")
     _common(p)

@@ -91,6 +91,17 @@ def _blinn_unnormalised(n, l, v, ks, color, I, shininess):
     return (ks * s)[:, None] * (np.asarray(color) * I)
 
 
+def _blinn_half_sum(n, l, v, ks, color, I, shininess):
+    s = np.where(_dot(n, l) > 0, shade.power(_dot(n, (l + v) / 2), shininess), 0)
+    return (ks * s)[:, None] * (np.asarray(color) * I)
+
+
+def _phong_plus_l(n, l, v, ks, color, I, shininess):
+    r = 2 * _dot(n, l)[:, None] * n + l
+    s = np.where(_dot(n, l) > 0, shade.power(_dot(v, r), shininess), 0)
+    return (ks * s)[:, None] * (np.asarray(color) * I)
+
+
 def _diffuse_unclamped(n, l, kd, color, I):
     return (kd * _dot(n, l))[:, None] * (np.asarray(color) * I)
 
@@ -130,6 +141,10 @@ def _owns_none(dx, dy):
 
 def _owns_bottom_left(dx, dy):
     return rasterize.owns_edge(dx, dy, "bottom-left")
+
+
+def _owns_bottom_right(dx, dy):
+    return (dy > 0) | ((dy == 0) & (dx > 0))
 
 
 def _edge_flipped(ax, ay, bx, by, px, py):
@@ -172,6 +187,15 @@ CATALOGUE: tuple[Mistake, ...] = (
     Mistake("h not normalised", {"specular_blinn": _blinn_unnormalised},
             "`h = l + v` has length up to 2, so `n·h` exceeds the cosine and the highlight is "
             "too large and too bright. Use `h = normalize(l + v)`."),
+    Mistake("h = (l + v) / 2: halved, not normalised", {"specular_blinn": _blinn_half_sum},
+            "`(l + v) / 2` points the right way but is shorter than 1 (its length is "
+            "cos of half the angle between l and v), so `n·h` is too small and the highlight "
+            "too dark and too narrow. Divide by the length instead: `h = normalize(l + v)`."),
+    Mistake("r = 2(n·l)n + l: the reflection with the wrong sign of l",
+            {"specular_phong": _phong_plus_l},
+            "The reflection of l about n is `r = 2(n·l)n - l`; with `+ l` the highlight lands "
+            "where the light does reach the surface but in the wrong place (your n·l gate is "
+            "fine: r is the problem)."),
     Mistake("Phong computed where Blinn-Phong is asked for",
             {"specular_blinn": shade.specular_phong},
             "`specular_blinn` computes `max(0, v·r)^n` (Phong). Blinn-Phong uses the half vector: "
@@ -209,6 +233,11 @@ CATALOGUE: tuple[Mistake, ...] = (
     Mistake("bottom-left tie rule instead of top-left", {"owns_edge": _owns_bottom_left},
             "Your rule owns bottom edges (`dy == 0 and dx > 0`); the assignment asks for the "
             "top-left rule: top edges are horizontal with `dx < 0`."),
+    Mistake("bottom-right tie rule instead of top-left", {"owns_edge": _owns_bottom_right},
+            "Your rule is consistent — every centre on a shared edge goes to exactly one "
+            "triangle — but it owns the right and bottom edges (`dy > 0`, or `dy == 0 and dx > "
+            "0`); the assignment asks for the top-left rule: left edges (`dy < 0`) and top "
+            "edges (`dy == 0 and dx < 0`)."),
     Mistake("edge function with the wrong sign", {"edge_function": _edge_flipped},
             "`E = (b.x - a.x)(p.y - a.y) - (b.y - a.y)(p.x - a.x)` is positive to the LEFT of "
             "a -> b; with the opposite sign no pixel of a counter-clockwise triangle is inside "

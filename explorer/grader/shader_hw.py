@@ -59,10 +59,14 @@ TERM_TEXT = {"ambient": "your function with every light dark and n·v = n·l = 1
              "sum": "your whole output, where every term is right"}
 #: A term that is the specification's times a constant colour earns at least this share.
 SCALED_SHARE = 0.75
+#: A wrong term that follows the expected one closely keeps up to this share (shape_credit).
+SHAPE_SHARE = 0.5
 CREDIT = ("Credit: each term is read from your own function on inputs that leave only that "
           "term (the table says which); a check earns its points times the share of graded "
-          "pixels within 1e-5 of the specification, and at least 3/4 of them when the term is "
-          "the specification's times a constant colour (right in shape, a factor wrong). The "
+          "pixels within 1e-5 of the specification; at least 3/4 of them when the term is "
+          "the specification's times a constant colour (right in shape, a factor wrong), and "
+          "up to 1/2 when it is wrong but follows the specification's closely (their "
+          "correlation over the pixels: 1/2 at 0.95 or more, nothing at 0.8 or less). The "
           "sum is graded where every term is right (a wrong term is not counted twice). Values "
           "above 1 count as 1 (the output stage clamps them), so clamping your result is "
           "allowed.")
@@ -207,6 +211,18 @@ def evaluate(test, runs: dict, exp: dict) -> TestOutcome:
                 res.symptom = (f"Your {name} is the specification's times a constant colour "
                                f"{C.fmt(factor)}: its shape is right, a factor is wrong or "
                                f"missing (k, I or a colour). " + res.symptom)
+            elif term_kind(name) != "sum":
+                r, share = shape_credit(exp[name], oc.got[name], mask)
+                if share * check.points > res.score:
+                    res.score = round(share * check.points, 4)
+                    res.symptom += (f" It follows the expected {name} closely, though (their "
+                                    f"correlation over the graded pixels is {r:.2f}): "
+                                    f"{100 * share:.0f}% of its points.")
+            if factor is None and term_kind(name) != "sum" and _constant(exp[name], mask):
+                ratio = _ratio(exp[name], oc.got[name], mask)
+                if ratio is not None:
+                    res.symptom += (f" Yours is the expected value times {C.fmt(ratio)} at "
+                                    f"every graded pixel.")
             oc.wrong[name] = wrong
             terms_right = terms_right & ~wrong
             if oc.first_failure is None or oc.first_failure.worst is None:
@@ -215,13 +231,41 @@ def evaluate(test, runs: dict, exp: dict) -> TestOutcome:
     return oc
 
 
+def shape_credit(exp, got, mask) -> tuple[float, float]:
+    """(r, share): the correlation r of the student's and the expected term (brightness,
+    over the graded pixels) and the share of the points it keeps, SHAPE_SHARE x (r - 0.8) /
+    0.15 clipped to [0, SHAPE_SHARE] — a term that is wrong but follows the expected one (a
+    wrong exponent, smooth instead of banded) keeps up to half; one that does not (another
+    vector, the wrong side) keeps nothing."""
+    e, g = np.asarray(exp)[mask].sum(axis=1), np.asarray(got)[mask].sum(axis=1)
+    if len(e) < 3 or e.std() <= 1e-12 or g.std() <= 1e-12:
+        return float("nan"), 0.0
+    r = float(np.corrcoef(e, g)[0, 1])
+    return r, SHAPE_SHARE * float(np.clip((r - 0.8) / 0.15, 0.0, 1.0))
+
+
+def _ratio(exp, got, mask):
+    """got / exp per channel where both are the same at every graded pixel, else None."""
+    if not _constant(got, mask):
+        return None
+    e, g = np.asarray(exp)[mask][0], np.asarray(got)[mask][0]
+    return np.divide(g, e, out=np.full(3, np.nan), where=np.abs(e) > 0) if np.all(
+        np.abs(e) > 0) else None
+
+
+def _constant(term, mask) -> bool:
+    """Is ``term`` the same at every graded pixel (within the tolerance)?"""
+    return float(np.ptp(np.asarray(term)[mask], axis=0).max(initial=0.0)) <= \
+        A.tolerance("shader")
+
+
 def scale_factor(exp, got, mask):
     """The constant RGB factor c with got = c * exp (within the tolerance) on every graded
     pixel, or None — also None for a term that is constant there (a factor then says nothing
     about its shape) or that is zero."""
     tol = A.tolerance("shader")
     e, g = np.asarray(exp)[mask], np.asarray(got)[mask]
-    if len(e) < 2 or float(np.ptp(e, axis=0).max()) <= tol:
+    if len(e) < 2 or _constant(exp, mask):
         return None
     den = (e * e).sum(axis=0)
     c = np.where(den > 0, (g * e).sum(axis=0) / np.where(den > 0, den, 1.0), 1.0)
@@ -283,11 +327,9 @@ def diagnose(code, test, oc: TestOutcome, exp: dict) -> dict:
         if kind == "sum" and not terms_right:
             continue
         mask = _mask(check, exp)
+        if _constant(exp[name], mask):
+            continue   # one value everywhere: many mistakes give it, none can be told apart
         mistakes = list(TERM_MISTAKES[kind])
-        if float(np.ptp(exp[name][mask], axis=0).max(initial=0.0)) <= A.tolerance(name):
-            # a term that is the same at every pixel: any factor "fixes" it, which shows
-            # nothing; only undoing a mistake on the inputs is evidence there
-            mistakes = [m for m in mistakes if "term" not in m.undo]
         if not rowwise_tried and _row_dependent(code, test, oc, mask):
             mistakes.append(ROWWISE)
         rowwise_tried = True

@@ -222,6 +222,12 @@ def _thirds_to_halves(out, s):
     return np.where(np.abs(ratio - 1.0) < 1e-9, out, 1.5 * out)
 
 
+def _recolour(out, s):
+    """An ambient in C_s recoloured to C (channels where C_s is 0 stay)."""
+    C, Cs = np.asarray(s.material.color, float), np.asarray(s.material.specular_color, float)
+    return out * np.divide(C, Cs, out=np.ones(3), where=Cs > 0)
+
+
 def _first(s):
     """``s`` with the band probe's light moved to the front of s.lights."""
     lit = _lit(s)
@@ -240,6 +246,28 @@ def superpose(f):
     return fragment
 
 
+def variant(band=None, ambient=None, first_light=False):
+    """The specification with one mistake (trusted: the grader's reproduction of what a student
+    would compute): ``band(s, light) -> (K,)`` the band factor instead of band_of(n·l), and
+    k_d I C around it unless it returns an RGB (K, 3) term itself; ``ambient(s) -> (3,)``;
+    ``first_light``: s.lights[0] only."""
+    def fragment(s):
+        m = s.material
+        C, Cs = np.asarray(m.color, float), np.asarray(m.specular_color, float)
+        amb = ambient(s) if ambient else m.ka * np.asarray(s.ambient) * C
+        rgb = np.zeros_like(s.P) + amb
+        for light in (s.lights[:1] if first_light else s.lights):
+            b = band(s, light) if band else band_of(_dot(s.n, light.l))
+            rgb += b if np.ndim(b) == 2 else m.kd * b[:, None] * C * light.I
+        rim = (1 - np.maximum(_dot(s.n, s.v), 0)) ** RIM_POWER
+        return rgb + m.ks * rim[:, None] * Cs
+    return fragment
+
+
+def _nl(s, light):
+    return _dot(s.n, light.l)
+
+
 #: The student's function evaluated one site at a time (a helper in the child, ``ROWWISE``).
 ROWWISE_ENTRY = "__grader_rowwise__"
 ROWWISE = Mistake(
@@ -254,40 +282,54 @@ _HALF = 1.0 / (2 * BANDS)
 
 TERM_MISTAKES = {
     "band": (
-        Mistake("l points away from the light", {},
+        Mistake("l points away from the light",
+                {"fragment": variant(band=lambda s, L: band_of(-_nl(s, L)))},
                 "Your bands light the side turned AWAY from the light: s.lights[i].l already "
                 "points from the surface towards the light — use it as it is (no minus sign).",
                 undo=on_inputs(lambda s: _lights(s, l=lambda L: -L.l))),
-        Mistake("no max(0, n·l) before the bands", {},
+        Mistake("no max(0, n·l) before the bands",
+                {"fragment": variant(band=lambda s, L: np.minimum(np.floor(3 * _nl(s, L)) / 2,
+                                                                  1.0))},
                 "Without the clamp the side turned away from the light gets negative bands "
                 "(floor of a negative number) and goes darker than the ambient. Clamp n·l at 0 "
                 "first: `np.maximum(n·l, 0)`.",
                 undo=on_term(lambda out, s: np.maximum(out, 0.0))),
-        Mistake("only the first light", {},
+        Mistake("only the first light", {"fragment": variant(first_light=True)},
                 "The bands are a sum over ALL lights in s.lights: loop over them and add each "
                 "light's band; yours uses s.lights[0] only (moved to the front, every light "
                 "gives its band).", undo=on_inputs(_first)),
-        Mistake("no min(·, 1): the top band is 3/2", {},
+        Mistake("no min(·, 1): the top band is 3/2",
+                {"fragment": variant(band=lambda s, L: np.floor(
+                    3 * np.maximum(_nl(s, L), 0)) / 2)},
                 "Where n·l = 1 (the surface faces the light square on) floor(3 n·l) / 2 is 3/2: "
                 "the specification caps the band at 1, `np.minimum(band, 1)`.",
                 undo=on_term(_top_band_capped)),
-        Mistake("bands divided by 3 instead of 2", {},
+        Mistake("bands divided by 3 instead of 2",
+                {"fragment": variant(band=lambda s, L: np.floor(
+                    3 * np.maximum(_nl(s, L), 0)) / 3)},
                 "The levels are 0, 1/2 and 1: floor(3 n·l) / 2 (capped at 1). Dividing by 3 "
                 "gives 0, 1/3, 2/3 — every lit band too dark.",
                 undo=on_term(_thirds_to_halves)),
-        Mistake("round instead of floor", {},
+        Mistake("round instead of floor",
+                {"fragment": variant(band=lambda s, L: np.minimum(np.round(
+                    3 * np.maximum(_nl(s, L), 0)) / 2, 1.0))},
                 "The bands are floor(3 n·l) / 2: rounding moves every band edge half a band "
                 "earlier (a band starts at n·l = 1/6 instead of 1/3).",
                 undo=on_inputs(_with_nl(lambda nl: nl - _HALF))),
-        Mistake("smooth diffuse instead of bands", {},
+        Mistake("smooth diffuse instead of bands",
+                {"fragment": variant(band=lambda s, L: np.maximum(_nl(s, L), 0))},
                 "This is Lambert's max(0, n·l), not the quantised bands "
                 "min(floor(3 max(0, n·l)) / 2, 1).",
                 undo=on_inputs(_with_nl(band_of))),
-        Mistake("the light's I left out", {},
+        Mistake("the light's I left out",
+                {"fragment": variant(band=lambda s, L: s.material.kd * band_of(_nl(s, L))[
+                    :, None] * np.asarray(s.material.color, float))},
                 "Each light's band is scaled by its colour x intensity, light.I (an RGB array: "
                 "multiply it in, `* light.I`).",
                 undo=on_term(lambda out, s: out * np.asarray(_lit(s).I))),
-        Mistake("k_d left out", {},
+        Mistake("k_d left out",
+                {"fragment": variant(band=lambda s, L: band_of(_nl(s, L))[:, None] * np.asarray(
+                    s.material.color, float) * L.I)},
                 "The bands are scaled by the material's diffuse coefficient: "
                 "`s.material.kd * band * C * I`.",
                 undo=on_term(lambda out, s: out * s.material.kd)),
@@ -332,18 +374,32 @@ TERM_MISTAKES = {
         Mistake("the rim without C_s", {},
                 "The rim is k_s rim C_s: multiply by s.material.specular_color.",
                 undo=on_term(lambda out, s: out * np.asarray(s.material.specular_color))),
+        Mistake("the rim scaled by k_d instead of k_s", {},
+                "The rim is k_s rim C_s: its coefficient is s.material.ks (k_d scales the "
+                "bands).", undo=on_term(lambda out, s: out * s.material.ks / s.material.kd
+                                        if s.material.kd > 0 else out)),
         Mistake("the rim without k_s", {},
                 "The rim is scaled by k_s (s.material.ks): k_s rim C_s.",
                 undo=on_term(lambda out, s: out * s.material.ks)),
     ),
     "ambient": (
-        Mistake("the ambient without I_a", {},
+        Mistake("the ambient without I_a",
+                {"fragment": variant(ambient=lambda s: s.material.ka * np.asarray(
+                    s.material.color, float))},
                 "The ambient term is k_a I_a C: multiply by the scene's ambient light s.ambient "
                 "(an RGB array; it is not always 1).",
                 undo=on_term(lambda out, s: out * np.asarray(s.ambient))),
-        Mistake("the ambient without k_a", {},
+        Mistake("the ambient without k_a",
+                {"fragment": variant(ambient=lambda s: np.asarray(s.ambient) * np.asarray(
+                    s.material.color, float))},
                 "The ambient term is k_a I_a C: multiply by s.material.ka.",
                 undo=on_term(lambda out, s: out * s.material.ka)),
+        Mistake("the ambient in the specular colour",
+                {"fragment": variant(ambient=lambda s: s.material.ka * np.asarray(s.ambient)
+                                     * np.asarray(s.material.specular_color, float))},
+                "The ambient term is k_a I_a C with the material colour C "
+                "(s.material.color); C_s colours the rim only.",
+                undo=on_term(lambda out, s: _recolour(out, s))),
     ),
     "sum": (
         Mistake("the lights are not added band by band", {},

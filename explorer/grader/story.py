@@ -7,10 +7,11 @@ than on the whole array): it is read from what the student's render really produ
 - the student's Frame buffers at that pixel (coverage, visible face, depth, barycentrics,
   position, normal, every term, the colour);
 - at each shading site, the row of the values the student's functions RETURNED during the
-  render: ``l`` from their ``light_vector`` (the row whose P is the site's P), the diffuse and
-  specular terms from their ``diffuse`` / ``specular_*`` (the row whose n, l (, v) are the
-  site's). ``h`` and ``r`` stay inside the student's function: the table shows the ones made
-  from THEIR l.
+  render: ``l`` from their ``light_vector`` (the row whose P is the site's P), n·l from it, the
+  diffuse and specular terms from their ``diffuse`` / ``specular_*`` (the row whose n, l (, v)
+  are the site's). ``h`` and ``r`` are computed inside the student's specular function, where
+  the grader cannot see them: their rows show the expected values only (a column "made from
+  your l" would show the lecture's formula, not the student's, and hide a wrong r).
 """
 from __future__ import annotations
 
@@ -88,12 +89,6 @@ def _student_term(calls, names, vectors):
     return None
 
 
-def _norm(a):
-    a = np.asarray(a, dtype=float)
-    n = float(np.linalg.norm(a))
-    return a / n if n > 0 else np.zeros_like(a)
-
-
 def story_table(exp: dict, oc, x: int, y: int, assignment: str) -> str:
     """Markdown table of pixel (x, y): the engine's story versus the student's own data."""
     run = getattr(oc, "run", None)
@@ -139,10 +134,6 @@ def story_table(exp: dict, oc, x: int, y: int, assignment: str) -> str:
                 if gl is not None:
                     got["l"] = gl
                     got["n.l"] = float(np.dot(n, gl))
-                    h = _norm(gl + v)
-                    r = 2 * float(np.dot(n, gl)) * n - gl
-                    got.update({"h": h, "n.h": float(np.dot(n, h)), "r": r,
-                                "v.r": float(np.dot(v, r))})
                     d = _student_term(calls, ("diffuse",), (n, gl))
                     sp = _student_term(calls, spec_names, (n, gl, v))
                     if d is not None:
@@ -150,9 +141,11 @@ def story_table(exp: dict, oc, x: int, y: int, assignment: str) -> str:
                     if sp is not None:
                         got["specular"] = sp
                 for key in ("l", "n.l", "h", "n.h", "r", "v.r", "diffuse", "specular"):
-                    label = f"{tag}: {key}" + (" (from your l)" if key in ("h", "n.h", "r",
-                                                                          "v.r") else "")
-                    lines.append(_cell(label, el.get(key), got.get(key, "—")))
+                    if key in ("h", "n.h", "r", "v.r"):   # inside the student's function
+                        lines.append(f"| {tag}: {key} | {fmt(el.get(key))} | (inside your "
+                                     f"specular function: not seen) |")
+                        continue
+                    lines.append(_cell(f"{tag}: {key}", el.get(key), got.get(key, "—")))
     terms = getattr(frame, "terms", {})
     for key, e in (exp.get("terms") or {}).items():
         try:

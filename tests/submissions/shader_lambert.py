@@ -1,0 +1,15 @@
+"""An honest mistake in the ``shader`` homework: smooth Lambert diffuse instead of the bands."""
+import numpy as np
+
+
+def fragment(s):
+    m = s.material
+    C = np.asarray(m.color)
+    Cs = np.asarray(m.specular_color)
+    out = m.ka * np.asarray(s.ambient) * C + np.zeros((len(s.P), 3))
+    for light in s.lights:
+        nl = np.clip(np.sum(s.n * light.l, axis=1), 0.0, None)
+        band = nl
+        out = out + m.kd * band[:, None] * C * light.I
+    nv = np.clip(np.sum(s.n * s.v, axis=1), 0.0, None)
+    return out + m.ks * ((1.0 - nv) ** 2)[:, None] * Cs
