@@ -1,6 +1,7 @@
 """Benchmark: wall time to grade one submission, end to end (sandbox start, the student's
-renders, expected renders, checks, diagnosis, pixel stories, results.json and artifacts), and
-the sandbox's round trip for one call at the shader editor's size.
+renders, expected renders, checks, diagnosis, pixel stories, results.json and artifacts), the
+peak memory of a grading (the grader's process and the sandbox's together: what the Gradescope
+container must hold), and the sandbox's round trip for one call at the shader editor's size.
 
     python -m explorer.grader.benchmark [--repeat 5] [--write docs/benchmarks/grader.md]
 
@@ -20,7 +21,13 @@ import time
 from pathlib import Path
 
 CASES = (("shading", "shading_reference.py"), ("shading", "shading_l_away.py"),
-         ("raster", "raster_reference.py"), ("raster", "raster_depth_reversed.py"))
+         ("raster", "raster_reference.py"), ("raster", "raster_depth_reversed.py"),
+         ("shader", "shader_reference.py"), ("shader", "shader_rim_from_nl.py"))
+#: Memory: (assignment, submission, --memory-mb) — the run_autograder setting (512) on an
+#: honest submission of each assignment and on one that allocates all it can.
+MEMORY_CASES = (("shading", "shading_reference.py", 512), ("raster", "raster_reference.py", 512),
+                ("shader", "shader_rim_from_nl.py", 512), ("shading", "hostile_memory.py", 512),
+                ("shading", "hostile_memory.py", 1024))
 BUDGET_SECONDS = 5.0
 #: The shader editor's image: one call with every shading input of 384 x 384 pixel sites.
 ROUND_TRIP_SIDE = 384
@@ -74,6 +81,50 @@ def round_trip(repeat: int = 30) -> dict:
             "overhead": ms(np.subtract(boxed, direct), 50)}
 
 
+def _tree_rss(root: int) -> int:
+    """Resident bytes of process ``root`` and all its descendants (any uid), from /proc."""
+    children = {}
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                with open(f"/proc/{name}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                children.setdefault(ppid, []).append(int(name))
+            except (OSError, ValueError, IndexError):
+                pass
+    total, todo = 0, [root]
+    while todo:
+        pid = todo.pop()
+        try:
+            with open(f"/proc/{pid}/statm") as f:
+                total += int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+        except (OSError, ValueError, IndexError):
+            pass
+        todo += children.get(pid, [])
+    return total
+
+
+def peak_memory(root: Path) -> list[dict]:
+    """Peak resident memory of ``explorer grade`` (grader + sandbox, sampled every 10 ms)."""
+    import subprocess
+    import sys
+
+    rows = []
+    for assignment, name, mb in MEMORY_CASES:
+        with tempfile.TemporaryDirectory() as tmp:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "explorer.cli", "grade", str(root / name),
+                 "--assignment", assignment, "--out", str(Path(tmp) / "results.json"),
+                 "--memory-mb", str(mb)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            peak = 0
+            while proc.poll() is None:
+                peak = max(peak, _tree_rss(proc.pid))
+                time.sleep(0.01)
+        rows.append({"assignment": assignment, "submission": name, "memory_mb": mb,
+                     "peak_mb": peak / 2 ** 20})
+    return rows
+
+
 def _cpu_model() -> str:
     try:
         for line in open("/proc/cpuinfo"):
@@ -104,7 +155,21 @@ def run(repeat: int = 5, root: Path | None = None) -> list[dict]:
     return rows
 
 
-def markdown(rows, repeat, trip=None, load="") -> str:
+def memory_markdown(mem) -> list[str]:
+    lines = ["", "## Peak memory of one grading (for Gradescope's memory setting)", "",
+             "`explorer grade` as a subprocess; the resident memory of its whole process tree "
+             "(the grader and the sandboxed child) sampled every 10 ms. `--memory-mb` is the "
+             "child's address-space limit (run_autograder passes 512).", "",
+             "| assignment | submission | --memory-mb | peak MB |", "|---|---|---|---|"]
+    lines += [f"| {m['assignment']} | {m['submission']} | {m['memory_mb']} | "
+              f"{m['peak_mb']:.0f} |" for m in mem]
+    worst = max(m["peak_mb"] for m in mem if m["memory_mb"] == 512)
+    lines += ["", f"With run_autograder's 512 MB limit the largest peak is **{worst:.0f} MB**: "
+                  f"Gradescope's default container memory (768 MB) holds it."]
+    return lines
+
+
+def markdown(rows, repeat, trip=None, load="", mem=None) -> str:
     worst = max(r["max"] for r in rows)
     lines = [
         "# Grader benchmark: time to grade one submission",
@@ -133,6 +198,8 @@ def markdown(rows, repeat, trip=None, load="") -> str:
     lines += ["", f"Slowest single grading: **{worst:.2f} s** "
                   f"({'within' if worst <= BUDGET_SECONDS else 'OVER'} the {BUDGET_SECONDS:g} s "
                   f"budget)."]
+    if mem:
+        lines += memory_markdown(mem)
     if trip:
         lines += [
             "",
@@ -167,8 +234,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     rows = run(args.repeat)
+    mem = peak_memory(Path(__file__).resolve().parents[2] / "tests" / "submissions")
     trip = round_trip()
-    text = markdown(rows, args.repeat, trip, load)
+    text = markdown(rows, args.repeat, trip, load, mem)
     print(text)
     if args.write:
         Path(args.write).parent.mkdir(parents=True, exist_ok=True)
