@@ -86,7 +86,7 @@ HONEST = [
     ("shader_v_from_P", 0.50, 0.62, "v computed from -P (an eye at the origin)"),
     ("shader_l_negated", 0.65, 0.82, "l points away from the light"),
     ("shader_levels_third", 0.82, 0.95, "bands divided by 3 instead of 2"),
-    ("shader_band_of_sum", 0.70, 0.92, None),
+    ("shader_band_of_sum", 0.70, 0.92, "one band of the summed lighting"),
     ("shader_rim_unclamped", 0.93, 0.995, "the rim without max(0, n·v)"),
     ("shader_rim_per_light", 0.85, 0.97, "the rim added once per light"),
     ("shader_no_min", 0.95, 0.995, None),

@@ -268,6 +268,25 @@ def _nl(s, light):
     return _dot(s.n, light.l)
 
 
+def band_of_summed_light(s):
+    """The specification with ONE band of the summed lighting, band(sum_i I_i max(0, n·l_i))
+    per channel, instead of the sum of the lights' bands (trusted)."""
+    m = s.material
+    C, Cs = np.asarray(m.color, float), np.asarray(m.specular_color, float)
+    light = np.zeros_like(s.P)
+    for L in s.lights:
+        light += np.maximum(_nl(s, L), 0)[:, None] * L.I
+    rim = (1 - np.maximum(_dot(s.n, s.v), 0)) ** RIM_POWER
+    return (m.ka * np.asarray(s.ambient) * C + m.kd * band_of(light) * C
+            + m.ks * rim[:, None] * Cs)
+
+
+def _white(s):
+    """The lights that are on made white (I = 1); the others stay off."""
+    return replace(s, lights=tuple(replace(L, I=np.ones_like(np.asarray(L.I)))
+                                   if np.any(np.asarray(L.I)) else L for L in s.lights))
+
+
 #: The student's function evaluated one site at a time (a helper in the child, ``ROWWISE``).
 ROWWISE_ENTRY = "__grader_rowwise__"
 ROWWISE = Mistake(
@@ -321,6 +340,12 @@ TERM_MISTAKES = {
                 "This is Lambert's max(0, n·l), not the quantised bands "
                 "min(floor(3 max(0, n·l)) / 2, 1).",
                 undo=on_inputs(_with_nl(band_of))),
+        Mistake("one band of the summed lighting", {"fragment": band_of_summed_light},
+                "Each light has its own band, computed from its own n·l, and the bands are "
+                "added, scaled by each light's I: sum_i k_d I_i C band(n·l_i). Yours takes one "
+                "band of the lighting summed over the lights (I inside the floor).",
+                undo={"fragment": lambda f: lambda s: f(_white(s)),
+                      "term": lambda out, s: out * np.asarray(_lit(s).I)}),
         Mistake("the light's I left out",
                 {"fragment": variant(band=lambda s, L: s.material.kd * band_of(_nl(s, L))[
                     :, None] * np.asarray(s.material.color, float))},
