@@ -8,15 +8,14 @@ How a submission is run (the integrity guarantees of the other assignments, docs
    lesson app's helper appended (``explorer.app.shader_run.CHILD_HELPER``): the sites cross as
    plain arrays and ``fragment(s)`` gets them READ-ONLY, as in ``explorer render --shader`` and
    in the app; the student's code never sees the specification, the expected images or grades;
-2. every test is rendered with the student's shader, once per term (``shader_spec.probe``:
-   the ambient alone, each light's band alone, the rim alone, then everything) — all of these
-   before anything expected exists; a call that raises, loops past the time limit, exhausts
-   the memory limit or kills its own process costs that test only (the next call gets a fresh
-   process);
-3. then the expected terms are rendered with the specification in this process and compared
-   term by term: each check earns its points times the share of graded pixels within 1e-5
-   (values above 1 count as 1: the output stage clamps them, so clamping is allowed); a
-   failing term is diagnosed by undoing catalogued mistakes on the student's own function
+2. every test is rendered with the student's shader once per term, each term read from the
+   student's own function on inputs where the others vanish (``shader_spec.term_value``: the
+   ambient, each light's band, the rim, then the whole output) — all of these before anything
+   expected exists; a call that raises, loops past the time limit, exhausts the memory limit or
+   kills its own process costs that test only (the next call gets a fresh process);
+3. then the expected terms are rendered with the specification in this process, read the same
+   way, and compared term by term (``evaluate``; the credit rules are ``CREDIT``); a failing
+   term is diagnosed by undoing catalogued mistakes on the student's own function
    (``mistakes.first_explained``, the rule of every assignment);
 4. the sandbox is closed (its process tree checked gone), the integrity verdict made from what
    it refused, and the report built (report.py).
@@ -53,9 +52,9 @@ from .text import code_block, md
 #: dunder names are not listed among the module's functions).
 STAGES = ("fragment",)
 #: What each term's probe is, for the feedback.
-TERM_TEXT = {"ambient": "your function with every light dark and n·v = n·l = 1 (no rim)",
-             "band": "your function with this light alone lit, minus every light dark",
-             "rim": "your function with every light dark, minus the ambient",
+TERM_TEXT = {"ambient": "your function with every light off and n·v = n·l = 1 (no rim)",
+             "band": "your function with this light alone on, minus every light off",
+             "rim": "your function with every light off, minus the ambient",
              "sum": "your whole output, where every term is right"}
 #: A term that is the specification's times a constant colour earns at least this share.
 SCALED_SHARE = 0.75
@@ -67,9 +66,8 @@ CREDIT = ("Credit: each term is read from your own function on inputs that leave
           "the specification's times a constant colour (right in shape, a factor wrong), and "
           "up to 1/2 when it is wrong but follows the specification's closely (their "
           "correlation over the pixels: 1/2 at 0.95 or more, nothing at 0.8 or less). The "
-          "sum is graded where every term is right (a wrong term is not counted twice). Values "
-          "above 1 count as 1 (the output stage clamps them), so clamping your result is "
-          "allowed.")
+          "sum is graded where every term is right (a wrong term is not counted twice), "
+          "capped at 1 as the output stage clamps it: clamping your result is allowed.")
 
 
 def _render(test: A.GradingTest, shader):
@@ -120,9 +118,8 @@ def _tidy(run):
             ROWWISE_ENTRY, "fragment")
         if e.get("stage") in (CHILD_ENTRY, ROWWISE_ENTRY):
             e["stage"] = "fragment"
-        tb = [line for line in str(e.get("traceback", "")).splitlines(keepends=True)]
         keep, skip = [], 0
-        for line in tb:
+        for line in str(e.get("traceback", "")).splitlines(keepends=True):
             if skip:
                 skip -= 1
                 continue
@@ -173,9 +170,9 @@ def _mask(check, exp) -> np.ndarray:
 
 def evaluate(test, runs: dict, exp: dict) -> TestOutcome:
     """The checks of ``test``: each term of the student's against the specification's over
-    the graded pixels (``_mask``); the sum only where every term is right (a wrong term is not
-    counted twice); a term that is the specification's times a constant colour earns at least
-    ``SCALED_SHARE`` of its points."""
+    the graded pixels (``_mask``), with partial credit beyond the right pixels
+    (``_partial_credit``); the sum only where every term is right (a wrong term is not
+    counted twice)."""
     first = runs["sum"]
     if first.status != "ok":
         return TestOutcome(test, first.status, error=first.error, run=first)
@@ -204,31 +201,37 @@ def evaluate(test, runs: dict, exp: dict) -> TestOutcome:
                                credit="share")
         if not res.passed:
             res.symptom = _symptom(name, exp[name], oc.got[name], wrong, mask)
-            factor = None if term_kind(name) == "sum" else scale_factor(exp[name],
-                                                                        oc.got[name], mask)
-            if factor is not None:
-                res.score = max(res.score, round(SCALED_SHARE * check.points, 4))
-                res.symptom = (f"Your {name} is the specification's times a constant colour "
-                               f"{C.fmt(factor)}: its shape is right, a factor is wrong or "
-                               f"missing (k, I or a colour). " + res.symptom)
-            elif term_kind(name) != "sum":
-                r, share = shape_credit(exp[name], oc.got[name], mask)
-                if share * check.points > res.score:
-                    res.score = round(share * check.points, 4)
-                    res.symptom += (f" It follows the expected {name} closely, though (their "
-                                    f"correlation over the graded pixels is {r:.2f}): "
-                                    f"{100 * share:.0f}% of its points.")
-            if factor is None and term_kind(name) != "sum" and _constant(exp[name], mask):
-                ratio = _ratio(exp[name], oc.got[name], mask)
-                if ratio is not None:
-                    res.symptom += (f" Yours is the expected value times {C.fmt(ratio)} at "
-                                    f"every graded pixel.")
+            if term_kind(name) != "sum":
+                _partial_credit(res, exp[name], oc.got[name], mask)
             oc.wrong[name] = wrong
             terms_right = terms_right & ~wrong
             if oc.first_failure is None or oc.first_failure.worst is None:
                 oc.first_failure, oc.worst = res, res.worst
         oc.checks.append(res)
     return oc
+
+
+def _partial_credit(res, exp, got, mask) -> None:
+    """A wrong term's credit beyond its right pixels (and the words for it): at least
+    SCALED_SHARE when it is the specification's times a constant colour, else up to
+    SHAPE_SHARE when it follows the specification's closely; for a term that is one value
+    everywhere, the factor between the two."""
+    factor = scale_factor(exp, got, mask)
+    if factor is not None:
+        res.score = max(res.score, round(SCALED_SHARE * res.points, 4))
+        res.symptom = (f"Your {res.buffer} is the specification's times a constant colour "
+                       f"{C.fmt(factor)}: its shape is right, a factor is wrong or missing (k, "
+                       f"I or a colour). " + res.symptom)
+        return
+    r, share = shape_credit(exp, got, mask)
+    if share * res.points > res.score:
+        res.score = round(share * res.points, 4)
+        res.symptom += (f" It follows the expected {res.buffer} closely, though (their "
+                        f"correlation over the graded pixels is {r:.2f}): {100 * share:.0f}% "
+                        f"of its points.")
+    ratio = _ratio(exp, got, mask) if _constant(exp, mask) else None
+    if ratio is not None:
+        res.symptom += f" Yours is the expected value times {C.fmt(ratio)} at every pixel."
 
 
 def shape_credit(exp, got, mask) -> tuple[float, float]:
