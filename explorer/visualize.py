@@ -1,28 +1,18 @@
 """Turn any Frame buffer into an 8-bit RGB picture (for the CLI, the app and the pictures).
 
-``buffer_image(frame, name, vrange=None) -> (H, W, 3) uint8``, top-down like the buffers.
-- ``color``: the final image (rounded half up, like ``Frame.rgb8``).
-- ``depth``: window depth through the magma colormap over ``vrange`` (default: the covered
-  pixels' min..max, so the shape shows even when depth crowds near 1); background black.
-- ``coverage``: overdraw count 0..max through viridis (0 = black).
-- ``normal``: world-space normal n mapped (n + 1) / 2 to RGB; background black.
-- ``position``: world position mapped over ``vrange`` (default: its bounding box) to RGB.
-- ``bary``: the barycentrics as RGB.
-- ``face`` / ``mesh``: a distinct colour per id (golden-ratio hues); background black.
-- ``front``: front-facing green, back-facing red.
-- a term (``ambient``, ``diffuse``, ``specular``, ``diffuse[i]``, ``specular[i]``): its RGB
-  value scaled by 1 / vrange[1] (default 1), clamped.
-- ``invalid``: the colour image with NaN/inf pixels magenta, negative values cyan (what a
-  RenderDoc overlay shows; the engine itself never produces either).
+``buffer_image(frame, name, vrange=None) -> (H, W, 3) uint8``, top-down like the buffers. The
+mapping itself lives in the engine (``pipeline.view``: pure NumPy, so ``Frame.show`` draws the
+same pictures without this package); this module re-exports it, adds ``colormap`` (any
+matplotlib colour map as a float table) and ``save_png`` (Pillow).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from pipeline.output import face_palette, to_rgb8
+from pipeline import colormaps
+from pipeline.view import BUFFERS, buffer_image, buffer_names
 
-BUFFERS = ("color", "depth", "coverage", "normal", "position", "bary", "face", "mesh", "front",
-           "ambient", "diffuse", "specular", "invalid")
+__all__ = ["BUFFERS", "buffer_image", "buffer_names", "colormap", "apply_colormap", "save_png"]
 
 
 def colormap(name: str) -> np.ndarray:
@@ -34,72 +24,10 @@ def colormap(name: str) -> np.ndarray:
 
 def apply_colormap(values: np.ndarray, lo: float, hi: float, name: str = "viridis",
                    mask: np.ndarray | None = None) -> np.ndarray:
-    """Scalars (H, W) -> (H, W, 3) uint8 through a colormap over [lo, hi]; ~mask -> black."""
-    lut = colormap(name)
-    span = hi - lo if hi > lo else 1.0
-    idx = np.clip(np.nan_to_num((values - lo) / span) * 255, 0, 255).astype(np.int64)
-    img = lut[idx]
-    if mask is not None:
-        img[~mask] = 0
-    return to_rgb8(img)
-
-
-def buffer_names(frame) -> list[str]:
-    """Every buffer name ``buffer_image`` accepts for this frame (per-light terms included)."""
-    return list(BUFFERS[:9]) + list(frame.terms.keys()) + ["invalid"]
-
-
-def buffer_image(frame, name: str, vrange=None) -> np.ndarray:
-    covered = frame.face >= 0
-    if name == "color":
-        return frame.rgb8()
-    if name == "depth":
-        d = frame.depth
-        if vrange is None:
-            vrange = (float(d[covered].min()), float(d[covered].max())) if covered.any() else (0, 1)
-        return apply_colormap(d, *vrange, "magma", covered)
-    if name == "coverage":
-        c = frame.coverage
-        hi = vrange[1] if vrange else max(int(c.max()), 1)
-        return apply_colormap(c.astype(float), 0, hi, "viridis", c > 0)
-    if name == "normal":
-        img = (frame.normal + 1) / 2
-        img[~covered] = 0
-        return to_rgb8(img)
-    if name == "position":
-        p = frame.position
-        if vrange is None:
-            lo = p[covered].min(axis=0) if covered.any() else np.zeros(3)
-            hi = p[covered].max(axis=0) if covered.any() else np.ones(3)
-        else:
-            lo, hi = np.full(3, vrange[0]), np.full(3, vrange[1])
-        img = (p - lo) / np.where(hi > lo, hi - lo, 1)
-        img[~covered] = 0
-        return to_rgb8(img)
-    if name == "bary":
-        return to_rgb8(frame.bary)
-    if name in ("face", "mesh"):
-        ids = frame.face if name == "face" else frame.mesh
-        img = np.zeros(ids.shape + (3,))
-        img[covered] = face_palette(ids[covered])
-        return to_rgb8(img)
-    if name == "front":
-        img = np.zeros(covered.shape + (3,))
-        img[covered & frame.front] = (0.2, 0.8, 0.3)
-        img[covered & ~frame.front] = (0.9, 0.2, 0.2)
-        return to_rgb8(img)
-    if name == "invalid":
-        img = frame.color.copy()
-        bad = ~np.isfinite(img).all(axis=-1)
-        neg = (np.nan_to_num(img) < 0).any(axis=-1)
-        out = to_rgb8(np.nan_to_num(img))
-        out[neg] = (0, 255, 255)
-        out[bad] = (255, 0, 255)
-        return out
-    if name in frame.terms:
-        scale = vrange[1] if vrange else 1.0
-        return to_rgb8(frame.terms[name] / (scale or 1.0))
-    raise ValueError(f"unknown buffer {name!r}; choose one of {', '.join(buffer_names(frame))}")
+    """Scalars (H, W) -> (H, W, 3) uint8 through a colormap over [lo, hi]; ~mask -> black.
+    ``magma`` and ``viridis`` come from the engine's tables; any other matplotlib name works."""
+    table = name if name in colormaps.COLORMAPS else colormap(name)
+    return colormaps.apply_colormap(values, lo, hi, table, mask)
 
 
 def save_png(img: np.ndarray, path, compress_level: int = 6) -> None:

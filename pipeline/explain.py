@@ -44,6 +44,9 @@ class PixelStory:
         return {k: getattr(self, k) for k in ("x", "y", "mode", "fragments", "visible", "sites",
                                               "terms", "color", "rgb8", "note")}
 
+    def _repr_pretty_(self, p, cycle):  # IPython / Jupyter show the story as text
+        p.text(f"PixelStory({self.x}, {self.y})" if cycle else str(self))
+
     def __str__(self):
         out = [f"pixel ({self.x}, {self.y}) — mode {self.mode}"]
         if not self.fragments:

@@ -272,6 +272,22 @@ class Frame:
         return (f"Frame({self.mode}, {self.width}x{self.height}, "
                 f"{len(self.gbuffer.pix)} visible pixels)")
 
+    # -- in a notebook -------------------------------------------------------------------------
+    def show(self, *buffers: str, vrange=None, zoom: int = 1):
+        """A buffer as a picture, drawn as the lesson app draws it: ``frame.show("depth")``
+        (default "color"; any name of ``pipeline.view.buffer_names(frame)``). Jupyter shows it
+        with a caption: what the colours mean and the range in use (default: the buffer's own,
+        e.g. depth min..max; ``vrange=(lo, hi)`` fixes it). Several names give a row of pictures.
+        ``zoom`` enlarges the view (nearest neighbour); ``.array`` and ``.save(path)`` are the
+        picture's exact pixels. See ``pipeline.picture``."""
+        from .picture import show
+        return show(self, *buffers, vrange=vrange, zoom=zoom)
+
+    def _repr_png_(self) -> bytes:
+        """Jupyter shows a Frame as its final image (``rgb8()``, pixel for pixel)."""
+        from .picture import png_bytes
+        return png_bytes(self.rgb8())
+
 
 def _scatter(size, pix, values, background=0.0):
     """``Frame._image``: ``values`` (P, ...) at the visible pixels ``pix`` of a (W, H) image."""

@@ -52,6 +52,17 @@ def _readonly(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
+def _g(v, digits: int = 6) -> str:
+    """A number or a vector as short text for reprs: ``0.5``, ``(1, -1, 0.57735)``."""
+    if np.ndim(v) == 0:
+        return f"{float(v):.{digits}g}"
+    return "(" + ", ".join(f"{float(c):.{digits}g}" for c in v) + ")"
+
+
+def _fields_repr(obj, names) -> str:
+    return f"{type(obj).__name__}(" + ", ".join(f"{k}={_g(getattr(obj, k))}" for k in names) + ")"
+
+
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Material:
@@ -73,6 +84,9 @@ class Material:
         for name in ("ka", "kd", "ks", "n"):
             object.__setattr__(self, name, _nonneg(getattr(self, name), f"Material.{name}"))
 
+    def __repr__(self):
+        return _fields_repr(self, ("color", "ka", "kd", "ks", "n", "specular_color"))
+
 
 @dataclass(frozen=True)
 class DirectionalLight:
@@ -92,6 +106,9 @@ class DirectionalLight:
         object.__setattr__(self, "direction", tuple(float(c) for c in d / norm))
         object.__setattr__(self, "color", _color(self.color, "DirectionalLight.color"))
         object.__setattr__(self, "intensity", _nonneg(self.intensity, "DirectionalLight.intensity"))
+
+    def __repr__(self):
+        return _fields_repr(self, ("direction", "color", "intensity"))
 
     @property
     def rgb(self) -> np.ndarray:
@@ -118,6 +135,11 @@ class PointLight:
         if att == (0.0, 0.0, 0.0):
             raise ValueError("PointLight.attenuation must not be all zero")
         object.__setattr__(self, "attenuation", att)
+
+    def __repr__(self):
+        names = ("position", "color", "intensity")
+        return _fields_repr(self, names + (("attenuation",) if self.attenuation != (1, 0, 0)
+                                           else ()))
 
     @property
     def rgb(self) -> np.ndarray:
@@ -262,8 +284,11 @@ class Mesh:
             raise ValueError(f"mesh file {p.name}: {exc}") from exc
 
     def __repr__(self):
-        return (f"Mesh({self.name!r}, V={len(self.vertices)}, F={len(self.faces)}, "
-                f"material={self.material})")
+        lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        moved = "" if np.array_equal(self.transform, np.eye(4)) else ", transformed"
+        return (f"Mesh({self.name!r}: {len(self.vertices)} vertices, {len(self.faces)} "
+                f"triangles, normals {'given' if self.normals is not None else 'from faces'}, "
+                f"model box {_g(lo, 3)}..{_g(hi, 3)}{moved}; {self.material!r})")
 
 
 # --------------------------------------------------------------------------------------------
@@ -373,6 +398,25 @@ class Scene:
     lights: list = field(default_factory=list)
     ambient: tuple = (1.0, 1.0, 1.0)
     background: tuple = (0.0, 0.0, 0.0)
+
+    def __repr__(self):
+        tris = sum(len(m.faces) for m in self.meshes if isinstance(m, Mesh))
+        return (f"Scene({len(self.meshes)} mesh{'es' if len(self.meshes) != 1 else ''}, {tris} "
+                f"triangles, {len(self.lights)} light{'s' if len(self.lights) != 1 else ''}, "
+                f"ambient {_g(self.ambient)}, background {_g(self.background)})")
+
+    def __str__(self):
+        """One line per mesh (with its face ids, as ``Frame.face`` numbers them) and light."""
+        first = self.face_offsets if all(isinstance(m, Mesh) for m in self.meshes) else None
+        out = [repr(self)]
+        for i, m in enumerate(self.meshes):
+            ids = f" faces {first[i]}..{first[i + 1] - 1}:" if first is not None else ""
+            out.append(f"  meshes[{i}]{ids} {m!r}")
+        out += [f"  lights[{i}] {light!r}" for i, light in enumerate(self.lights)]
+        return "\n".join(out)
+
+    def _repr_pretty_(self, p, cycle):  # IPython / Jupyter: the long form
+        p.text(repr(self) if cycle else str(self))
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad item (called by ``render``)."""

@@ -1,63 +1,13 @@
 """What the buffer view shows: ``buffer_view(frame, name, vrange) -> (image, range in use)``.
 
-The page's range boxes always show the range the picture was made with. With "auto range" on,
-the range comes from the buffer itself (``auto_range``) and is passed to
-``explorer.visualize.buffer_image`` explicitly, so the numbers in the boxes are exactly the ones
-used:
-- ``depth``: min..max window depth over the covered pixels (the shape shows even when depth
-  crowds near 1);
-- ``coverage``: 0..max overdraw;
-- ``position``: the smallest and largest world coordinate of any covered pixel (one range for
-  x, y and z, so the colours compare across channels);
-- a term (``ambient``, ``diffuse[1]``, ...): 0..its largest value, so a dim term (k_a I_a C is
-  ~0.1) fills the picture instead of looking black.
-Buffers with a fixed mapping (colour, normal, barycentrics, ids, front/back, invalid) have no
-range: ``auto_range`` returns None.
+The page's range boxes always show the range the picture was made with: with "auto range" on,
+the range comes from the buffer itself (``auto_range``: depth min..max over the covered pixels,
+coverage 0..max, position over its bounding box, a term 0..its largest value). The mapping lives
+in the engine (``pipeline.view``, NumPy only) so that ``Frame.show`` in a notebook draws exactly
+the pictures this view shows; this module is its name for the app.
 """
 from __future__ import annotations
 
-import numpy as np
+from pipeline.view import RANGED, auto_range, buffer_view, has_range
 
-from explorer.visualize import apply_colormap, buffer_image
-
-#: Buffers whose picture depends on a value range.
-RANGED = ("depth", "coverage", "position")
-
-
-def has_range(frame, name: str) -> bool:
-    return name in RANGED or name in frame.terms
-
-
-def auto_range(frame, name: str):
-    """(lo, hi) floats of the buffer's own values (see the module docstring), or None."""
-    covered = frame.face >= 0
-    if name == "depth":
-        d = frame.depth[covered]
-        return (float(d.min()), float(d.max())) if d.size else (0.0, 1.0)
-    if name == "coverage":
-        return 0.0, float(max(int(frame.coverage.max()), 1))
-    if name == "position":
-        p = frame.position[covered]
-        return (float(p.min()), float(p.max())) if p.size else (0.0, 1.0)
-    if name in frame.terms:
-        t = frame.terms[name][covered]
-        hi = float(t.max()) if t.size else 0.0
-        return 0.0, (hi if hi > 0 else 1.0)
-    return None
-
-
-def buffer_view(frame, name: str, vrange=None):
-    """(H, W, 3) uint8 picture of buffer ``name`` and the (lo, hi) range it was made with (None
-    for buffers without a range). ``vrange`` None: the auto range."""
-    if not has_range(frame, name):
-        return buffer_image(frame, name), None
-    used = auto_range(frame, name) if vrange is None else (float(vrange[0]), float(vrange[1]))
-    lo, hi = used
-    if name == "coverage":  # both ends of the range apply (buffer_image maps 0..hi)
-        c = frame.coverage
-        return apply_colormap(c.astype(float), lo, hi, "viridis", c > 0), used
-    if name in frame.terms:  # (term - lo) / (hi - lo), rounded half up like the output stage
-        span = hi - lo if hi > lo else 1.0
-        x = np.clip(np.nan_to_num((frame.terms[name] - lo) / span), 0.0, 1.0)
-        return np.floor(x * 255.0 + 0.5).astype(np.uint8), used
-    return np.asarray(buffer_image(frame, name, used)), used
+__all__ = ["RANGED", "auto_range", "buffer_view", "has_range"]

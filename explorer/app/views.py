@@ -38,6 +38,7 @@ import panel as pn
 
 from explorer.scenes import SCENES
 from explorer.visualize import buffer_names
+from pipeline.view import NOTES
 
 from . import checks as checks_mod
 from . import urlstate
@@ -1032,22 +1033,8 @@ def buffer_names_for(state: LessonState) -> list[str]:
     return buffer_names(frame)
 
 
-BUFFER_NOTES = {
-    "color": "final colour: clamped and rounded to 8 bits",
-    "depth": "window depth in [0, 1] (0 = near plane) through magma over the range; "
-             "background black",
-    "coverage": "overdraw: fragments per pixel before the depth test (viridis, 0 = black)",
-    "normal": "world-space normal n as (n + 1) / 2",
-    "position": "world-space position over its bounding box (or the range)",
-    "bary": "perspective-correct barycentrics of the visible fragment as RGB",
-    "face": "a distinct colour per visible triangle (face id)",
-    "mesh": "a distinct colour per mesh",
-    "front": "front-facing green, back-facing red",
-    "ambient": "k_a I_a C, scaled by 1 / range max",
-    "diffuse": "sum over lights of k_d I_i C max(0, n·l), scaled by 1 / range max",
-    "specular": "sum over lights of k_s I_i C_s spec^n, scaled by 1 / range max",
-    "invalid": "NaN/inf magenta, negative cyan, else the colour",
-}
+#: One line per buffer under its picture (the engine's, so a notebook's caption says the same).
+BUFFER_NOTES = NOTES
 
 
 def timings_html(frame) -> str:

@@ -10,33 +10,14 @@ from __future__ import annotations
 import base64
 import io
 import os
-import struct
-import zlib
 
 import numpy as np
 import param
 from panel.reactive import ReactiveHTML
 
+from pipeline.picture import png_bytes  # (the app's pictures are the engine's PNGs)
 
-def png_bytes(img: np.ndarray, level: int = 1) -> bytes:
-    """PNG bytes of an (H, W, 3) uint8 RGB image (top-down), written directly: every row with
-    filter type 0 (none) and one zlib stream at ``level``. Lossless like any PNG, and about twice
-    as fast as Pillow's ``compress_level=1`` (which tries the adaptive row filters): ~8 ms for
-    512x512 instead of ~17 ms — the largest part of a shading-only update after the render."""
-    img = np.ascontiguousarray(img, dtype=np.uint8)
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise ValueError(f"png_bytes needs an (H, W, 3) uint8 image, got {img.shape}")
-    h, w, _ = img.shape
-    raw = np.zeros((h, w * 3 + 1), dtype=np.uint8)  # column 0: the filter byte (0 = none)
-    raw[:, 1:] = img.reshape(h, w * 3)
-    data = zlib.compress(raw.tobytes(), level)
-
-    def chunk(kind: bytes, body: bytes) -> bytes:
-        return (struct.pack(">I", len(body)) + kind + body
-                + struct.pack(">I", zlib.crc32(kind + body)))
-
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", data) + chunk(b"IEND", b""))
+__all__ = ["png_bytes", "bmp_bytes", "data_url", "ClickImage", "IMAGE_FORMAT"]
 
 
 def bmp_bytes(img: np.ndarray) -> bytes:
