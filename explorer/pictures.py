@@ -519,7 +519,10 @@ def grid_picture(scene, cam, size=(200, 200), ks=DEFAULT_KS, n=DEFAULT_N, mode: 
     label_w = max(_text_w(t, fh) for t in row_labels)
     axis_h = _line_h(fh)        # height of the rotated "specular coefficient" axis title
     left = st.margin + axis_h + st.gap + label_w + st.gap
-    width = left + len(n) * pw + (len(n) - 1) * st.gap // 2 + st.margin
+    title = title or "Specular highlight: k_s against the shininess n"
+    # (as wide as the title and the scene line too: a grid of few small panels is narrower)
+    width = max(left + len(n) * pw + (len(n) - 1) * st.gap // 2 + st.margin,
+                2 * st.margin + max(_text_w(title, ft), _text_w(_scene_desc(scene, cam, size), fs)))
     spec = specular or ("phong" if conventions == "vtk" else "blinn")
     mat0 = original[0]
     text_w = width - 2 * st.margin
@@ -528,7 +531,6 @@ def grid_picture(scene, cam, size=(200, 200), ks=DEFAULT_KS, n=DEFAULT_N, mode: 
                    f"material parameters as in the scene (first mesh: k_a = {mat0.ka:g}, "
                    f"k_d = {mat0.kd:g}). Larger n: a smaller, sharper highlight; larger k_s: a "
                    "brighter one.", fb, text_w)
-    title = title or "Specular highlight: k_s against the shininess n"
     top = st.margin + _line_h(ft) + 4 + _line_h(fs) + st.gap + _line_h(fb) + 6 + _line_h(fh) + 8
     grid_h = len(ks) * ph + (len(ks) - 1) * st.gap // 2
     height = top + grid_h + st.gap + _block_h(caption, fb) + st.margin

@@ -134,7 +134,8 @@ class _Window:
                    else ["vtkEGLRenderWindow", "vtkOSOpenGLRenderWindow"])
         for choice in choices:
             with environment("VTK_DEFAULT_OPENGL_WINDOW", choice):
-                pl = pv.Plotter(off_screen=True, window_size=(w, h), lighting="none")
+                pl = pv.Plotter(off_screen=True, window_size=(w, h), lighting="none",
+                                notebook=False)  # (in Jupyter too: no picture of its own)
             if pl.ren_win.SupportsOpenGL():
                 backend = pl.ren_win.GetClassName()
                 break

@@ -84,8 +84,10 @@ class Material:
         for name in ("ka", "kd", "ks", "n"):
             object.__setattr__(self, name, _nonneg(getattr(self, name), f"Material.{name}"))
 
-    def __repr__(self):
-        return _fields_repr(self, ("color", "ka", "kd", "ks", "n", "specular_color"))
+    def __repr__(self):  # (the specular colour only when it is not white, the default)
+        white = self.specular_color == (1.0, 1.0, 1.0)
+        return _fields_repr(self, ("color", "ka", "kd", "ks", "n")
+                            + (() if white else ("specular_color",)))
 
 
 @dataclass(frozen=True)
@@ -410,8 +412,13 @@ class Scene:
         first = self.face_offsets if all(isinstance(m, Mesh) for m in self.meshes) else None
         out = [repr(self)]
         for i, m in enumerate(self.meshes):
-            ids = f" faces {first[i]}..{first[i + 1] - 1}:" if first is not None else ""
-            out.append(f"  meshes[{i}]{ids} {m!r}")
+            if first is None or not isinstance(m, Mesh):
+                out.append(f"  meshes[{i}] {m!r}")
+                continue
+            moved = "" if np.array_equal(m.transform, np.eye(4)) else ", transformed"
+            out.append(f"  meshes[{i}] {m.name!r}: faces {first[i]}..{first[i + 1] - 1} "
+                       f"({len(m.faces)} triangles, {len(m.vertices)} vertices{moved}), "
+                       f"{m.material!r}")
         out += [f"  lights[{i}] {light!r}" for i, light in enumerate(self.lights)]
         return "\n".join(out)
 

@@ -68,9 +68,17 @@ def buffer_names(frame) -> list[str]:
     return list(BUFFERS[:9]) + list(frame.terms.keys()) + ["invalid"]
 
 
+#: The per-light terms ``diffuse[i]`` and ``specular[i]``.
+LIGHT_NOTES = {"diffuse": "light {i}'s k_d I_i C max(0, n·l), scaled by 1 / range max",
+               "specular": "light {i}'s k_s I_i C_s spec^n, scaled by 1 / range max"}
+
+
 def note(name: str) -> str:
-    """The one-line description of buffer ``name``'s picture (``diffuse[1]`` as ``diffuse``)."""
-    return NOTES.get(name.split("[")[0], "")
+    """The one-line description of buffer ``name``'s picture."""
+    base, _, rest = name.partition("[")
+    if rest and base in LIGHT_NOTES:
+        return LIGHT_NOTES[base].format(i=rest.rstrip("]"))
+    return NOTES.get(base, "")
 
 
 def _ids_image(ids, covered) -> np.ndarray:

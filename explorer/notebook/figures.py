@@ -89,18 +89,53 @@ def scene_and_camera(scene, camera=None, tessellation=None):
 def compare(scene, camera=None, mode: str = "phong", size=COMPARE_SIZE, *,
             conventions: str = "vtk", specular: str | None = None,
             amplify: float | None = None, scale: int = 1, title: str | None = None,
-            cull_backfaces: bool = False, tessellation: int | None = None) -> Figure:
+            cull_backfaces: bool = False, tessellation: int | None = None,
+            shader=None) -> Figure:
     """engine | PyVista reference | amplified difference, labelled, the metrics underneath
     (``explorer compare``'s picture). ``conventions="vtk"`` (default) renders the engine with
     VTK's rules, so what remains is rounding; ``"textbook"`` shows the real differences between
     the lecture's model and VTK's. ``.comparison`` holds the numbers (``.metrics``, ``.depth``),
-    the frame and the reference."""
+    the frame and the reference.
+
+    With ``shader`` (a ``fragment`` function, a preset name such as ``"toon"``, or a shader
+    file): your shader | the built-in model | difference instead (``explorer compare --shader``),
+    ``.comparison`` then a ``ShaderComparison`` (``.metrics``, ``.shaded``, ``.builtin``)."""
+    sc, cam = scene_and_camera(scene, camera, tessellation)
+    if shader is not None:
+        return compare_shader(sc, cam, shader, mode, size, specular or "blinn", amplify, scale)
     from explorer.pictures import compare_picture
 
-    sc, cam = scene_and_camera(scene, camera, tessellation)
     img = compare_picture(sc, cam, mode, tuple(size), conventions, specular, amplify, scale,
                           title, cull_backfaces)
     return Figure(img, "compare", comparison=img.info["comparison"])
+
+
+def shader_function(shader):
+    """(fragment function, its name) from a function, a preset name or a shader file path."""
+    from pathlib import Path
+
+    from explorer.shaders import PRESETS, load_preset
+    from explorer.shaders.load import load_shader_file
+
+    if callable(shader):
+        return shader, getattr(shader, "__name__", "fragment")
+    if isinstance(shader, str) and shader in PRESETS:
+        return load_preset(shader), shader
+    path = Path(shader)
+    if path.suffix != ".py":
+        raise ValueError(f"shader {shader!r}: give a fragment function, a preset "
+                         f"({', '.join(PRESETS)}) or a .py file")
+    return load_shader_file(path), path.name
+
+
+def compare_shader(scene, camera, shader, mode="phong", size=COMPARE_SIZE, specular="blinn",
+                   amplify=None, scale=1) -> Figure:
+    """``compare(..., shader=...)``: the shader against the built-in model."""
+    from explorer.shaders import compare as sc
+
+    fn, name = shader_function(shader)
+    c = sc.compare_shader(scene, camera, fn, mode, tuple(size), specular, amplify or 4.0)
+    return Figure(sc.draw_shader_comparison(c, name, scale), "shader compare", comparison=c)
 
 
 def strip(scene=None, camera=None, size=STRIP_SIZE, *, conventions: str = "textbook",
@@ -184,9 +219,9 @@ def row(*items, titles=None, zoom: int = 1) -> Pictures:
         raise ValueError(f"{len(items)} pictures but {len(titles)} titles")
     out = Pictures()
     for item, title in zip(items, titles):
-        if isinstance(item, Frame):
+        if isinstance(item, Frame):  # its final image, named by its mode
             pic = item.show(zoom=zoom)
-            pic.name = f"{item.mode} {item.width}x{item.height}"
+            pic.name, pic.note = f"{item.mode} {item.width}x{item.height}", ""
         elif isinstance(item, Picture):
             pic = Picture(item.array, item.name, item.range, item.note, item.colormap, zoom)
         else:

@@ -9,8 +9,10 @@ under a slider, say) Panel sends the component's properties again, with its styl
 references to Panel's CSS files on its CDN (panel 1.9), which a machine without network fails to
 load (a console error each, and the component loses its theme). ``inline_stylesheets()`` fixes
 that for every document Panel renders into: it fills Panel's per-document stylesheet cache
-(``panel.state._stylesheets``, keyed by the file's address) with the text of each of Panel's own
-CSS files, so later updates carry the CSS itself. ``tests/test_notebook_browser.py`` proves it in
+(``panel.state._stylesheets``, keyed by the file's address) with a ``data:`` address holding each
+of Panel's own CSS files, so later updates carry the CSS itself. In VS Code Panel renders through
+ipywidgets, without its inline patching: ``widget_bundle`` renders into a document filled so
+before the first model is made. ``tests/test_notebook_browser.py`` proves it in
 JupyterLab with every non-local request aborted, and fails if a Panel upgrade changes this.
 """
 from __future__ import annotations
@@ -82,13 +84,17 @@ def ace_modules_js() -> str:
 
 @lru_cache(maxsize=1)
 def panel_css() -> dict:
-    """{path inside Panel's dist folder: CSS text} of Panel's own stylesheets."""
+    """{path inside Panel's dist folder: ``data:text/css`` address of the file} for Panel's own
+    stylesheets."""
+    import base64
+
     from panel.io.resources import DIST_DIR
 
     out = {}
     for folder in CSS_FOLDERS:
         for path in sorted((DIST_DIR / folder).glob("*.css")):
-            out[f"{folder}/{path.name}"] = path.read_text(encoding="utf-8")
+            data = base64.b64encode(path.read_bytes()).decode("ascii")
+            out[f"{folder}/{path.name}"] = f"data:text/css;base64,{data}"
     return out
 
 
@@ -101,24 +107,45 @@ def addresses(rel: str) -> list[str]:
     return [a for base in bases for a in (base, f"{base}?v={JS_VERSION}")]
 
 
-def inline_stylesheets() -> int:
-    """Point every rendered document's stylesheet cache at inline copies of Panel's CSS (see
-    the module docstring). Returns the number of documents changed."""
-    from bokeh.models import InlineStyleSheet
+def fill(doc) -> None:
+    """Point ``doc``'s stylesheet cache at the ``data:`` copies of Panel's CSS files. (Each
+    stays an ``ImportedStyleSheet`` with a valid ``url``, which Panel keeps in its cache and
+    passes on unchanged; one model per document, as Bokeh requires.)"""
+    from bokeh.models import ImportedStyleSheet
     from panel.io.state import state
 
-    caches = getattr(state, "_stylesheets", None)
-    if caches is None:
-        return 0
-    changed = 0
-    for doc in list(caches.keys()):
-        if doc in _INLINED:
-            continue
-        cache = caches[doc]
-        for rel, css in panel_css().items():
-            sheet = InlineStyleSheet(css=css)  # (one per document: a model has one owner)
-            for url in addresses(rel):
-                cache[url] = sheet
-        _INLINED.add(doc)
-        changed += 1
-    return changed
+    cache = state._stylesheets.setdefault(doc, {})
+    for rel, data_url in panel_css().items():
+        sheet = ImportedStyleSheet(url=data_url)
+        for url in addresses(rel):
+            cache[url] = sheet
+    _INLINED.add(doc)
+
+
+def inline_stylesheets() -> int:
+    """Fill the stylesheet cache of every document Panel has rendered into and this module has
+    not filled yet (see the module docstring). Returns how many it filled."""
+    from panel.io.state import state
+
+    todo = [doc for doc in list(state._stylesheets.keys()) if doc not in _INLINED]
+    for doc in todo:
+        fill(doc)
+    return len(todo)
+
+
+def widget_bundle(obj, include=None, exclude=None):
+    """Jupyter's display data of Panel object ``obj`` as an ipywidget (``jupyter_bokeh``), the
+    way Panel shows objects in VS Code (``pn.config.comms`` "vscode" or "ipywidgets"), in a
+    document whose stylesheets are the ``data:`` copies from the first rendering on."""
+    from bokeh.document import Document
+    from panel.io.notebook import ipywidget
+
+    doc = Document()
+    fill(doc)
+    widget = ipywidget(obj, doc=doc)
+    # jupyter_bokeh moves the root into a document of its own (``widget._document``), where
+    # every later update is made: fill that one too, before any update.
+    own = getattr(widget, "_document", None)
+    if own is not None and own not in _INLINED:
+        fill(own)
+    return widget._repr_mimebundle_(include=include, exclude=exclude), {}

@@ -18,7 +18,7 @@ import re
 
 from panel.viewable import Viewer
 
-from .offline import ensure_extension, inline_stylesheets
+from .offline import ensure_extension, inline_stylesheets, widget_bundle
 
 #: The lesson's settings a notebook may give, as the app's address names them
 #: (``explorer.app.urlstate``), with longer spellings accepted too.
@@ -128,6 +128,10 @@ class LessonPage(Viewer):
         return self.layout
 
     def _repr_mimebundle_(self, include=None, exclude=None):
+        import panel as pn
+
+        if pn.config.comms in ("vscode", "ipywidgets"):  # VS Code: an ipywidget
+            return widget_bundle(self.layout, include, exclude)
         bundle = super()._repr_mimebundle_(include, exclude)
         inline_stylesheets()  # the document now exists: its later updates carry their CSS
         return bundle
