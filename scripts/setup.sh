@@ -1,8 +1,11 @@
 #!/bin/sh
 # Installs the project (and with --test, what the tests need). Idempotent.
-#   sh scripts/setup.sh          the package and its runtime dependencies
-#   sh scripts/setup.sh --test   plus pytest & co, Debian's chromium (browser tests) and the
-#                                GL libraries VTK's offscreen rendering needs on a bare machine
+#   sh scripts/setup.sh             the package and its runtime dependencies
+#   sh scripts/setup.sh --notebook  plus Jupyter (JupyterLab, the kernel, jupyter_bokeh for VS
+#                                   Code) for examples/*.ipynb and explorer.notebook
+#   sh scripts/setup.sh --test      plus pytest & co (Jupyter and nbclient included), Debian's
+#                                   chromium (browser tests) and the GL libraries VTK's
+#                                   offscreen rendering needs on a bare machine
 set -eu
 cd "$(dirname "$0")/.."
 if [ "${1:-}" = "--test" ]; then
@@ -17,6 +20,8 @@ if [ "${1:-}" = "--test" ]; then
         apt-get update -qq
         DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $need >/dev/null
     fi
+elif [ "${1:-}" = "--notebook" ]; then
+    python -m pip install --quiet --disable-pip-version-check -c scripts/constraints.txt -e ".[notebook]"
 else
     python -m pip install --quiet --disable-pip-version-check -c scripts/constraints.txt -e .
 fi
