@@ -341,3 +341,34 @@ def test_offline_page_keeps_stylesheets_local_after_updates():
     offline.inline_stylesheets()
     assert offline.inline_stylesheets() == 0  # filled documents are never filled twice
     assert all(a.startswith(("https://", "static/")) for a in offline.addresses("css/x.css"))
+
+
+# -- shape ------------------------------------------------------------------------------------
+def test_dependencies_point_one_way():
+    """pipeline never imports explorer (the pictures live in the engine, the app uses them),
+    and nothing that explorer.notebook imports imports it back."""
+    from test_structure import ROOT, imports, name_of
+
+    for path in sorted((ROOT / "pipeline").rglob("*.py")):
+        for mod, _ in imports(path):
+            assert not (mod or "").startswith("explorer"), f"{path.name} imports {mod}"
+    paths = {name_of(p): p for p in sorted((ROOT / "explorer").rglob("*.py"))}
+
+    def deps(name):
+        for mod, names in imports(paths[name]):
+            for m in [mod] + [f"{mod}.{n}" for n in names]:
+                while m and m not in paths and "." in m:
+                    m = m.rsplit(".", 1)[0]
+                if m in paths and m != name:
+                    yield m
+
+    for start in [n for n in paths if n.startswith("explorer.notebook")]:
+        seen, todo = set(), [d for d in deps(start) if not d.startswith("explorer.notebook")]
+        while todo:
+            n = todo.pop()
+            if n in seen:
+                continue
+            seen.add(n)
+            for d in deps(n):
+                assert not d.startswith("explorer.notebook"), f"{n} imports {d} back"
+                todo.append(d)
