@@ -3,8 +3,10 @@
     vertex -> clip -> project -> rasterize -> depth -> interpolate -> lighting -> shade -> output
 
 One module per stage (read them in that order); ``engine.render`` runs them and returns a
-``Frame`` that keeps every intermediate buffer. ``pipeline.fast`` holds the speed-only stand-ins
-of some stage functions. Imports NumPy only (trimesh, optionally, to load mesh files).
+``Frame`` that keeps every intermediate buffer. ``view`` draws any buffer as a picture (with
+``colormaps``), ``picture`` shows it in a notebook (``frame.show("depth")``; a Frame displays as
+its final image). ``pipeline.fast`` holds the speed-only stand-ins of some stage functions.
+Imports NumPy only (trimesh, optionally, to load mesh files).
 """
 from .engine import MODES, render
 from .frame import Frame, StageRecord

@@ -35,7 +35,7 @@ pytest.importorskip("ipykernel")
 #: The one cell of each notebook: how the page is rendered, then the lesson.
 CELLS = {
     "comms": "from explorer.notebook import lesson\nlesson(8, size=192)",
-    "ipywidgets": "import panel as pn\npn.config.comms = 'ipywidgets'   # what Panel does in VS Code\n"
+    "ipywidgets": "import panel as pn\npn.config.comms = 'ipywidgets'  # as Panel does in VS Code\n"
                   "from explorer.notebook import lesson\nlesson(8, size=192)",
 }
 KERNEL_IDLE = """(() => {

@@ -27,5 +27,5 @@ from .figures import Figure, Story, compare, grid, lobe, row, story, strip
 from .offline import extension
 from .page import LessonPage, lesson, lesson_names
 
-__all__ = ["lesson", "lesson_names", "extension", "LessonPage", "compare", "strip", "grid", "lobe", "story",
-           "row", "Figure", "Story", "build_scene", "SCENES"]
+__all__ = ["lesson", "lesson_names", "extension", "LessonPage", "compare", "strip", "grid",
+           "lobe", "story", "row", "Figure", "Story", "build_scene", "SCENES"]

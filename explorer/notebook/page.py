@@ -14,6 +14,7 @@ extension the panel package installs; in VS Code Panel switches to ipywidgets, w
 """
 from __future__ import annotations
 
+import numbers
 import re
 
 from panel.viewable import Viewer
@@ -68,12 +69,12 @@ def _text(key: str, value) -> str:
                  for v in value]
         return ";".join(urlstate.lights_text([s]) if isinstance(s, LightSpec) else s
                         for s in specs)
-    if key == "size" and not isinstance(value, (int, float)):
+    if key == "size" and not isinstance(value, numbers.Real):
         w, h = value
         if w != h:
             raise ValueError(f"size={value!r}: the lesson's images are square; give one side")
         value = w
-    if isinstance(value, (int, float)):
+    if isinstance(value, numbers.Real):
         return urlstate.num(value)
     return urlstate.vec(value)
 
@@ -114,10 +115,12 @@ def inline_layout(layout):
 
 
 class LessonPage(Viewer):
-    """A lesson's page in a notebook (a Panel object: it displays inline, nests in other Panel
-    layouts, ``.servable()`` and ``.show()`` work). ``app`` is the ``LessonApp``, ``state`` its
-    ``LessonState`` (``frame`` the picture on the page), ``settings`` what ``lesson()`` was given;
-    ``close()`` releases it."""
+    """A lesson's page in a notebook, a Panel object: it displays as a cell's result (or with
+    ``display(page)``), and ``.servable()`` and ``.show()`` work. (Put inside another Panel
+    layout it displays too, but then its later updates would ask Panel's CDN for stylesheets:
+    ``offline.inline_stylesheets`` runs when the page itself is displayed.) ``app`` is the
+    ``LessonApp``, ``state`` its ``LessonState`` (``frame`` the picture on the page),
+    ``settings`` what ``lesson()`` was given; ``close()`` releases it."""
 
     def __init__(self, app, settings: dict):
         super().__init__()
