@@ -220,6 +220,10 @@ class Comparison:
     engine_ms: float
     reference_ms: float
 
+    def __repr__(self):
+        return (f"Comparison({self.mode}, {self.size[0]}x{self.size[1]}, {self.conventions} "
+                f"conventions: {self.metrics.summary()})")
+
 
 def default_amplify(conventions: str) -> float:
     """Heatmap gain: x32 for vtk conventions (1 level already shows as dark red), x4 for

@@ -109,6 +109,16 @@ class RefResult:
     label: str
     mode: str = "phong"
 
+    def __repr__(self):
+        h, w = self.coverage.shape
+        return (f"RefResult({self.mode}, {w}x{h}, {int(self.coverage.sum())} covered pixels, "
+                f"{self.ms:.1f} ms: {self.label})")
+
+    def _repr_png_(self) -> bytes:  # Jupyter shows the reference's picture
+        from pipeline.picture import png_bytes
+
+        return png_bytes(self.color)
+
 
 # --------------------------------------------------------------------------------------------
 # Render windows, one per size, reused.

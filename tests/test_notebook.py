@@ -179,7 +179,6 @@ def test_pixel_story_prints_as_text(frame):
 # -- explorer.notebook ------------------------------------------------------------------------
 def test_figures_are_the_cli_pictures():
     from explorer import notebook as nb
-    from explorer.pictures import panels_of
 
     scene, cam = build_scene("sphere", tessellation=12)
     s = nb.strip(scene, cam, size=(48, 48))
@@ -213,6 +212,17 @@ def test_compare_is_engine_reference_difference():
     x0, y0, x1, y1 = fig.panels["engine"]
     assert np.array_equal(fig.array[y0:y1, x0:x1], fig.comparison.frame.rgb8())
     assert fig.comparison.metrics.max_abs <= 1
+    assert repr(fig.comparison).startswith("Comparison(flat, 48x48, vtk conventions: compared")
+
+
+@pytest.mark.reference
+def test_reference_result_displays_as_its_picture():
+    from explorer.reference import reference_render
+
+    scene, cam = build_scene("cube")
+    ref = reference_render(scene, cam, mode="flat", size=(40, 30))
+    assert np.array_equal(png_pixels(ref._repr_png_()), ref.color)
+    assert repr(ref).startswith("RefResult(flat, 40x30, ") and len(repr(ref)) < 300
 
 
 def test_compare_a_shader_with_the_built_in_model():
@@ -238,6 +248,9 @@ def test_scene_arguments_are_checked():
         nb.grid(42)
     with pytest.raises(ValueError, match="unknown scene"):
         nb.grid("teapot-of-doom")
+    with pytest.raises(TypeError, match="mode='flat'"):
+        nb.compare("sphere", "flat")
+    assert nb.grid((scene, cam), ks=[0.5], n=[8], size=(32, 32)).kind == "grid"
 
 
 def test_story_and_row(frame):
@@ -287,8 +300,10 @@ def test_lesson_is_the_apps_page_with_the_given_settings():
     sidebar, main = layout.objects
     assert page.app.lesson_select in sidebar.objects
     assert any(o is page.app.image for o in main.select())
-    page.app.ks.value = 0.3  # the page's own callbacks render again
-    assert page.frame.scene_state is not None and page.state.material.ks == 0.3
+    page.app.ks.value = 0.3  # the page's own callbacks render again, shading only
+    ran = [r.name for r in page.frame.stages if r.skipped is None]
+    assert "shade" in ran and "rasterize" not in ran
+    assert page.frame.scene_state[1][0].ks == 0.3
     assert repr(page).startswith("lesson('09-blinn-phong', ks=0.8")
     page.close()
 

@@ -69,6 +69,9 @@ def scene_and_camera(scene, camera=None, tessellation=None):
     given), or from a Scene and a Camera."""
     if isinstance(scene, tuple) and len(scene) == 2 and camera is None:
         scene, camera = scene
+    if camera is not None and not isinstance(camera, Camera):
+        hint = f" (a mode is a keyword: mode={camera!r})" if isinstance(camera, str) else ""
+        raise TypeError(f"the camera must be a Camera, got {camera!r}{hint}")
     if isinstance(scene, str):
         from explorer.scenes import build_scene
 

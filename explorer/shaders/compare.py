@@ -42,6 +42,9 @@ class ShaderComparison:
     amplify: float
     specular: str = "blinn"
 
+    def __repr__(self):
+        return f"ShaderComparison({self.mode}: {self.metrics.summary()})"
+
 
 def compare_shader(scene, cam, shader, mode: str = "phong", size=(384, 384),
                    specular: str = "blinn", amplify: float = 4.0) -> ShaderComparison:
