@@ -57,3 +57,27 @@ def launched_chromium():
             yield browser
         finally:
             browser.close()
+
+
+def offline_guard(page, local=("http://127.0.0.1", "http://localhost", "data:", "blob:")):
+    """Abort every request of ``page`` that would leave the machine and collect what goes wrong.
+
+    Returns ``(errors, external)``, two lists that fill as the page runs: console errors, page
+    errors and failed requests; the addresses of aborted requests and non-local websockets."""
+    errors, external = [], []
+
+    def route(r):
+        if r.request.url.startswith(local):
+            r.continue_()
+        else:
+            external.append(r.request.url)
+            r.abort()
+
+    page.route("**/*", route)
+    page.on("console", lambda m: errors.append(f"console {m.type}: {m.text}")
+            if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(f"page error: {e}"))
+    page.on("requestfailed", lambda r: errors.append(f"request failed: {r.url} {r.failure}"))
+    page.on("websocket", lambda ws: None if ws.url.startswith(("ws://127.0.0.1", "ws://localhost"))
+            else external.append(ws.url))
+    return errors, external

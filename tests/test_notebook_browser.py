@@ -21,7 +21,7 @@ import urllib.request
 
 import pytest
 
-from browser_harness import CHROMIUM, free_port
+from browser_harness import CHROMIUM, free_port, offline_guard
 
 pytestmark = pytest.mark.browser
 
@@ -103,25 +103,9 @@ class Notebook:
     def __init__(self, browser, url):
         self.context = browser.new_context(viewport={"width": 1280, "height": 800})
         self.page = self.context.new_page()
-        self.errors, self.external = [], []
-        self.page.route("**/*", self._route)
-        self.page.on("console", lambda m: self.errors.append(f"console {m.type}: {m.text}")
-                     if m.type == "error" else None)
-        self.page.on("pageerror", lambda e: self.errors.append(f"page error: {e}"))
-        self.page.on("requestfailed", lambda r: self.errors.append(
-            f"request failed: {r.url} {r.failure}"))
-        self.page.on("websocket", lambda ws: None if ws.url.startswith("ws://127.0.0.1")
-                     else self.external.append(ws.url))
+        self.errors, self.external = offline_guard(self.page)
         self.page.goto(url + "?reset")
         self.page.wait_for_function(KERNEL_IDLE, timeout=90000)
-
-    def _route(self, route):
-        u = route.request.url
-        if u.startswith(("http://127.0.0.1", "data:", "blob:")):
-            route.continue_()
-        else:
-            self.external.append(u)
-            route.abort()
 
     def run_all(self):
         self.page.evaluate("() => { window.jupyterapp.commands.execute("
