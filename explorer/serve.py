@@ -18,12 +18,14 @@ import sys
 from pathlib import Path
 
 APP_FILE = Path(__file__).resolve().parents[1] / "app.py"
+#: Run by the server before it takes sessions: the engine's compiled kernels warmed.
+WARM_FILE = Path(__file__).resolve().parent / "warm.py"
 
 
 def command(port: int, address: str, num_procs: int = 1, show: bool = False) -> list[str]:
     """The ``panel serve`` command line for app.py."""
     cmd = [sys.executable, "-m", "panel", "serve", str(APP_FILE), "--port", str(port),
-           "--address", address]
+           "--address", address, "--setup", str(WARM_FILE)]
     if address in ("0.0.0.0", "::"):
         cmd += ["--allow-websocket-origin", "*"]
     else:
@@ -119,6 +121,7 @@ def cmd_serve(args) -> int:
         return supervise(cmd, env)
     import panel as pn
 
+    from explorer import warm  # noqa: F401 — the compiled kernels, before sessions come
     from explorer.app import create_app
 
     os.environ.update(env)

@@ -6,10 +6,12 @@ Read the stages in that order, one module each. This module validates the option
 (``Options``), and is the one place that chooses, per stage, between the readable core function
 and its fast stand-in in ``pipeline/fast/`` (same inputs, same outputs): the core runs when a
 user substitutes a function of that stage (``overrides``), so that their function really decides
-every pixel; otherwise the fast one.
+every pixel; otherwise the fast one — compiled (``pipeline/fast/compiled``, numba) or NumPy, as
+the ``backend`` option chooses (each stage record says which ran: ``StageRecord.backend``).
 """
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -20,6 +22,7 @@ from . import shade, stages
 from .cache import StageCache, scene_cache
 from .clip import run_clip
 from .depth import depth_test_lequal, run_depth
+from .fast import compiled
 from .fast import lighting as fast_lighting
 from .fast.interpolate import interpolate as fast_interpolate
 from .fast.raster import rasterize_and_resolve
@@ -34,6 +37,10 @@ from .vertex import run_vertex
 
 MODES = ("minimal", "zbuffer", "flat", "gouraud", "phong")
 CONVENTIONS = ("textbook", "vtk")
+#: ``render(..., backend=)``: the fast path's implementation (see ``choose_backend``).
+BACKENDS = ("auto", "numpy", "compiled")
+#: The environment variable that chooses the backend when ``render`` is not told.
+BACKEND_ENV = "PIPELINE_BACKEND"
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,8 @@ class Options:
     sites: object            # lighting.SITES[mode] (None: an unlit mode)
     shader: object
     vertex_shader: object
+    backend: str = "numpy"   # "numpy" | "compiled": the fast stand-ins that run
+    forced: bool = False     # the backend was asked for by name (no fallback to NumPy)
 
     @property
     def z_test(self) -> bool:
@@ -75,7 +84,8 @@ class Options:
                     tie_rule=self.tie_rule, cull_backfaces=self.cull,
                     two_sided=self.two_sided, precision=self.precision, unlit=self.unlit,
                     flat_per_pixel=self.vtk, local_viewer=self.vtk,
-                    shader=_name(self.shader), vertex_shader=_name(self.vertex_shader))
+                    shader=_name(self.shader), vertex_shader=_name(self.vertex_shader),
+                    backend=self.backend)
 
 
 def _name(fn):
@@ -101,8 +111,28 @@ def _choose(name, value, allowed):
     return value
 
 
+def choose_backend(backend=None) -> tuple[str, bool]:
+    """(the backend that runs, whether it was asked for by name) for ``render``'s ``backend``:
+    None reads ``$PIPELINE_BACKEND`` (default "auto"). "auto" is the compiled kernels when
+    they can be used (numba installed and compiling), else NumPy — a warning says why, once;
+    "numpy" the NumPy fast path; "compiled" the kernels, or a RuntimeError saying why not."""
+    source = "backend"
+    if backend is None:
+        backend, source = os.environ.get(BACKEND_ENV) or "auto", f"${BACKEND_ENV}"
+    if backend not in BACKENDS:
+        raise ValueError(f"{source} must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numpy":
+        return "numpy", True
+    if compiled.load() is not None:
+        return "compiled", backend == "compiled"
+    if backend == "compiled":
+        raise RuntimeError(f"{source}='compiled' cannot run here: {compiled.reason()}")
+    return "numpy", False
+
+
 def options(scene, camera, mode, size, specular, conventions, tie_rule, cull_backfaces,
-            two_sided, precision, unlit, overrides, shader, vertex_shader=None) -> Options:
+            two_sided, precision, unlit, overrides, shader, vertex_shader=None,
+            backend=None) -> Options:
     """Validate ``render``'s arguments (a one-line ValueError naming the problem)."""
     _choose("mode", mode, MODES)
     _choose("conventions", conventions, CONVENTIONS)
@@ -134,6 +164,7 @@ def options(scene, camera, mode, size, specular, conventions, tie_rule, cull_bac
         fns["specular_phong"] = shade.specular_vtk  # VTK's max(1e-5, v·r) floor
     if vtk and "depth_test" not in given:
         fns["depth_test"] = depth_test_lequal      # VTK: GL_LEQUAL, later wins equal depth
+    backend, forced = choose_backend(backend)
     return Options(
         mode, size, specular, "vtk" if (vtk and specular == "phong") else specular,
         conventions, vtk, tie_rule, bool(cull_backfaces),
@@ -142,37 +173,59 @@ def options(scene, camera, mode, size, specular, conventions, tie_rule, cull_bac
         tuple(sorted(k for k in stages.RASTER_STAGES if k in given)),
         any(k in given for k in stages.SHADING_STAGES),
         "perspective_barycentrics" in given, (SITES_VTK if vtk else SITES).get(mode), shader,
-        vertex_shader)
+        vertex_shader, backend, forced)
 
 
 # -- the dispatcher: core or fast, per stage -------------------------------------------------------
-def rasterize_depth(vert, clip_out, proj, o: Options):
+def fast(o: Options, ran: dict, stage: str, module: str, numpy_fn, *args, **kwargs):
+    """The fast stand-in of ``stage``: ``pipeline.fast.compiled.<module>``'s function of the
+    same name as ``numpy_fn`` when the compiled backend runs (if compiling it fails: NumPy from
+    now on, warned once — or a RuntimeError when "compiled" was asked for by name), else
+    ``numpy_fn``. ``ran[stage]`` says which ran."""
+    if o.backend == "compiled":
+        out = compiled.run(module, numpy_fn.__name__, *args, **kwargs)
+        if out is not compiled.FAILED:
+            ran[stage] = "compiled"
+            return out
+        if o.forced:
+            raise RuntimeError(f"backend='compiled' cannot run here: {compiled.reason()}")
+    ran[stage] = "numpy"
+    return numpy_fn(*args, **kwargs)
+
+
+def rasterize_depth(vert, clip_out, proj, o: Options, ran: dict):
     """Stages 4 and 5 (a ``depth.DepthOut``): the readable rasterizer and z-test when a raster
-    stage is substituted, else the fast ones interleaved (``fast/raster.py``)."""
+    stage is substituted, else the fast ones interleaved (``fast/raster.py``, compiled or
+    NumPy)."""
     if o.user_raster:
+        ran["rasterize"] = "core"
         raster = run_rasterize(vert, clip_out, proj, o.size, o.tie_rule, o.cull,
                                o.fns["edge_function"], o.fns["owns_edge"])
         return run_depth(raster, o.size, o.z_test, o.fns["depth_test"])
-    return rasterize_and_resolve(vert, clip_out, proj, o.size, o.tie_rule, o.z_test, o.cull,
-                                 o.vtk)
+    return fast(o, ran, "rasterize", "raster", rasterize_and_resolve, vert, clip_out, proj,
+                o.size, o.tie_rule, o.z_test, o.cull, o.vtk)
 
 
-def interpolate(raster, vert, proj, camera, o: Options):
+def interpolate(raster, vert, proj, camera, o: Options, ran: dict):
     """The G-buffer: readable when ``perspective_barycentrics`` is substituted, else fast."""
     if o.custom_bary:
+        ran["interpolate"] = "core"
         return run_interpolate(raster, vert, proj, o.size, o.fns["perspective_barycentrics"])
     # float32: positions relative to the eye (lighting.py says why) — except for substituted
     # shading stages, which get world positions and the scene's lights as documented
     origin = np.asarray(camera.eye, dtype=np.float64) if o.relative else None
-    return fast_interpolate(raster, vert, proj, o.size, o.dtype, weights=o.mode == "gouraud",
-                            origin=origin)
+    return fast(o, ran, "interpolate", "interpolate", fast_interpolate, raster, vert, proj,
+                o.size, o.dtype, weights=o.mode == "gouraud", origin=origin)
 
 
-def lighting(g, vert, lights, camera, o: Options):
+def lighting(g, vert, lights, camera, o: Options, ran: dict):
     """The shading sites, with the fast light factors for the built-in model (none when shading
     stages are substituted: ``shade_points`` evaluates them) or the vectors for a shader."""
     factors = None
+    ran["lighting"] = "core"
     if o.shader is None and not o.custom_shading:
+        ran["lighting"] = "numpy"
+
         def factors(P, n, eye, forward, lights, dtype):
             return fast_lighting.light_factors(P, n, eye, forward, lights, o.spec_model, dtype)
     return run_lighting(o.sites, g, vert, lights, camera, o.two_sided, o.dtype, o.vtk,
@@ -194,7 +247,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
            specular: str | None = None, conventions: str = "textbook", tie_rule: str | None = None,
            cull_backfaces: bool = False, two_sided: bool | None = None,
            precision: str = "float64", unlit: str = "material", overrides: dict | None = None,
-           cache: bool = True, shader=None, vertex_shader=None) -> Frame:
+           cache: bool = True, shader=None, vertex_shader=None, backend: str | None = None
+           ) -> Frame:
     """Render ``scene`` through ``camera``; returns a Frame holding every buffer.
 
     - ``mode``: ``minimal`` (no z test, last drawn wins, unlit) | ``zbuffer`` (nearest wins,
@@ -224,30 +278,37 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
       the scene's vertices before clipping, e.g. a displacement (``vertex.shaded_vertices``;
       ``frame.vertices`` then has its inputs as "world_in", "normal_in" and its output as
       "world", "normal").
+    - ``backend``: the fast path's implementation (the same pixels, bit for bit, either way):
+      ``auto`` (the compiled kernels when numba is installed and compiles, else NumPy, warned
+      once), ``numpy``, or ``compiled`` (a RuntimeError if it cannot run here); None (default)
+      reads the environment variable ``PIPELINE_BACKEND``, else ``auto``. Substituted stages
+      (``overrides``) run the readable core whatever the backend. Each stage record says which
+      implementation ran (``StageRecord.backend``: core, numpy or compiled).
     """
     o = options(scene, camera, mode, size, specular, conventions, tie_rule, cull_backfaces,
-                two_sided, precision, unlit, overrides, shader, vertex_shader)
+                two_sided, precision, unlit, overrides, shader, vertex_shader, backend)
     store = scene_cache(scene) if cache else StageCache()
     meshes, lights = list(scene.meshes), tuple(scene.lights)
     materials, Ia = tuple(m.material for m in meshes), tuple(scene.ambient)
     geo = (tuple((m, m.version) for m in meshes), camera, o.size, vertex_shader)
-    raster_key = geo + (o.tie_rule, o.z_test, o.cull, o.vtk,
+    raster_key = geo + (o.tie_rule, o.z_test, o.cull, o.vtk, o.backend,
                         tuple((k, o.fns[k]) for k in o.user_raster))
     light_key = (raster_key, mode, o.spec_model, o.two_sided, precision, o.vtk, lights,
                  tuple(o.fns[k] for k in stages.SHADING_STAGES), shader is not None)
     shade_key = (light_key, materials, Ia, unlit, shader)
     records: list[StageRecord] = []
-    run = partial(_run, store, records, o)
+    ran: dict = {}                          # stage name -> the implementation that ran
+    run = partial(_run, store, records, o, ran)
 
     vert = run("vertex", geo, lambda: run_vertex(meshes, camera.view_matrix(),
                                                   camera.projection_matrix(o.size[0] / o.size[1]),
                                                   vertex_shader))
     clip_out = run("clip", geo, lambda: run_clip(vert.clip, vert.faces))
     proj = run("project", geo, lambda: run_project(vert.clip, o.size))
-    raster = run("rasterize", raster_key, lambda: rasterize_depth(vert, clip_out, proj, o))
+    raster = run("rasterize", raster_key, lambda: rasterize_depth(vert, clip_out, proj, o, ran))
     g = run("interpolate", raster_key + (precision, o.relative),
-            lambda: interpolate(raster, vert, proj, camera, o))
-    groups = run("lighting", light_key, lambda: lighting(g, vert, lights, camera, o),
+            lambda: interpolate(raster, vert, proj, camera, o, ran))
+    groups = run("lighting", light_key, lambda: lighting(g, vert, lights, camera, o, ran),
                  lambda gr: {"sites": sum(len(x.P) for x in gr), "lights": len(lights)})
     terms, notes = run("shade", shade_key, lambda: shading(groups, g, vert, lights, materials,
                                                            Ia, o),
@@ -264,6 +325,32 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     return frame
 
 
+# -- warming the compiled kernels -------------------------------------------------------------------
+def warm_up(backend=None) -> dict:
+    """Compile (or load from their disk cache) the compiled kernels every frame uses, so that
+    no user's first frame waits for them: renders a small scene with a triangle cut by the near
+    plane, in Phong (both precisions) and Gouraud. Returns {"backend": what ran, "seconds":
+    the time it took, "cache": the kernels' cache folder or None}. Does nothing but report
+    "numpy" when the compiled backend is off (``backend``: as ``render``'s)."""
+    from .scene import Material, Mesh, PointLight
+
+    t0 = time.perf_counter()
+    which, _ = choose_backend(backend)
+    if which == "compiled":
+        v = np.array([[-1, -1, -3], [1, -1, -3], [0, 1, -3], [-1, -1, -3], [1, 0, 2], [0, 1, 1.]])
+        scene = Scene([Mesh(v, np.array([[0, 1, 2], [3, 4, 5]]), material=Material())],
+                      [PointLight(position=(1, 2, 3))])
+        camera = Camera.look_at((0, 0, 0.5), (0, 0, -1), fov=60, near=0.1)
+        for mode, precision in (("phong", "float64"), ("phong", "float32"),
+                                ("gouraud", "float32")):
+            f = render(scene, camera, mode, (16, 12), precision=precision, cache=False,
+                       backend="compiled" if backend is None else backend)
+            f.coverage, f.rgb8()
+        which = f.stage("rasterize").backend
+    return {"backend": which, "seconds": time.perf_counter() - t0,
+            "cache": compiled.cache_dir() if which == "compiled" else None}
+
+
 # -- the stage records ------------------------------------------------------------------------------
 COUNTS = {
     "vertex": lambda v: {"vertices": len(v.world), "faces": len(v.faces)},
@@ -278,12 +365,15 @@ COUNTS = {
 }
 
 
-def _run(store, records, o: Options, name, key, compute, counts=None):
-    """One stage through the cache; the rasterize stage's record is followed by depth's (they
-    run interleaved on the fast path: the time is split between them)."""
+def _run(store, records, o: Options, ran, name, key, compute, counts=None):
+    """One stage through the cache, its record saying which implementation ran (``ran``); the
+    rasterize stage's record is followed by depth's (they run interleaved on the fast path:
+    the time is split between them)."""
     value = store.run(name, key, compute, records, counts or COUNTS.get(name))
+    rec = records[-1]
+    if rec.skipped is None:
+        rec.backend = ran.get(name)
     if name == "rasterize":
-        rec = records[-1]
         depth_counts = {"covered_pixels": value.counts["covered_pixels"],
                         "test": "nearest wins" if o.z_test else "none: last drawn wins"}
         if rec.skipped is None:
@@ -294,7 +384,7 @@ def _run(store, records, o: Options, name, key, compute, counts=None):
                              f"the depth already in its screen tiles (coverage counts their "
                              f"fragments when read)"]
         records.append(StageRecord("depth", value.ms["depth"] if rec.skipped is None else 0.0,
-                                   depth_counts, rec.skipped))
+                                   depth_counts, rec.skipped, backend=rec.backend))
     return value
 
 
@@ -302,7 +392,7 @@ def _annotate(records, o: Options) -> None:
     """What the records of the lighting and shade stages say about the options."""
     lit = next(r for r in records if r.name == "lighting")
     if o.sites is None:
-        lit.skipped = f"{o.mode} mode is unlit"
+        lit.skipped, lit.backend = f"{o.mode} mode is unlit", None
     elif o.shader is not None:
         lit.notes = ["a shader: the vectors l, h, r and I at the sites, no built-in factors"]
     elif o.custom_shading:

@@ -20,16 +20,22 @@ from . import output
 class StageRecord:
     """One stage of one render: ``name``, wall time ``ms``, ``counts`` (what it processed), and
     ``skipped``: None if it ran, else the reason it did not (e.g. cached). ``notes`` list work
-    inside the stage that was skipped or worth knowing (e.g. "specular not computed: k_s = 0")."""
+    inside the stage that was skipped or worth knowing (e.g. "specular not computed: k_s = 0").
+    ``backend``: for the stages with a fast stand-in (rasterize, depth, interpolate, lighting),
+    which implementation ran — "core" (the readable stage module: a substituted stage),
+    "numpy" (``pipeline/fast``) or "compiled" (``pipeline/fast/compiled``); None otherwise."""
 
     name: str
     ms: float
     counts: dict
     skipped: str | None = None
     notes: list = field(default_factory=list)
+    backend: str | None = None
 
     def __str__(self):
         what = f"skipped ({self.skipped})" if self.skipped else f"{self.ms:8.2f} ms"
+        if self.backend and not self.skipped:
+            what += f" [{self.backend}]"
         counts = ", ".join(f"{k}={v}" for k, v in self.counts.items())
         extra = "".join(f"\n      - {n}" for n in self.notes)
         return f"{self.name:<12} {what}  {counts}{extra}"

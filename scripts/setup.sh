@@ -20,3 +20,6 @@ if [ "${1:-}" = "--test" ]; then
 else
     python -m pip install --quiet --disable-pip-version-check -c scripts/constraints.txt -e .
 fi
+# The engine's compiled kernels: compiled once now into this user's cache (a few seconds; a
+# fraction of a second when the cache is already warm), not in the first frame someone waits for.
+python -m explorer.warm

@@ -23,3 +23,12 @@ def chromium():
 
     with launched_chromium() as browser:
         yield browser
+
+
+def pytest_sessionstart(session):
+    """The engine's compiled kernels, compiled (or loaded from their disk cache) once before any
+    test renders: in the xdist controller first (it runs before the workers start, so a cold
+    cache is compiled once, not by every worker at the same time), then each worker loads them."""
+    from pipeline.engine import warm_up
+
+    warm_up()

@@ -152,7 +152,8 @@ def test_the_copies_kept_of_a_mesh_go_with_it():
     from pipeline import vertex as V
     from pipeline.fast import interpolate as R
     scene, cam = build_scene("sphere", tessellation=24)
-    render(scene, cam, "phong", (48, 48), cache=False, precision="float32")
+    # (the NumPy fast path's copies: the compiled kernels read the float64 arrays themselves)
+    render(scene, cam, "phong", (48, 48), cache=False, precision="float32", backend="numpy")
     assert R._LAST_SURFACE[2] and V._LAST_CM[1] is not None
     del scene
     gc.collect()

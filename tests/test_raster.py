@@ -51,17 +51,30 @@ def grid_mesh(n, jitter, rng, extent=1.0, lattice=None):
     return Mesh(verts, faces, normals=np.tile([0, 0, 1.0], (len(verts), 1)))
 
 
-@pytest.fixture(params=["rows", "spans"])
-def strategy(request, monkeypatch):
-    """Run a test with every triangle rasterized by one strategy: ``rasterize_rows`` (whatever
-    the triangle's height or the piece's size) or ``rasterize_spans``."""
+def use_strategy(name, monkeypatch):
+    """Rasterize every triangle by one strategy: of the NumPy fast path, ``rasterize_rows``
+    (whatever the triangle's height or the piece's size) or ``rasterize_spans`` — or the
+    compiled kernels (``pipeline.fast.compiled.raster``)."""
     from pipeline.fast import spans as R
-    if request.param == "rows":
+    monkeypatch.setenv("PIPELINE_BACKEND", "compiled" if name == "compiled" else "numpy")
+    if name == "rows":
         monkeypatch.setattr(R, "ROWS_MIN_TRIANGLES", 0)
         monkeypatch.setattr(R, "ROWS_MAX", 1 << 20)
-    else:
+    elif name == "spans":
         monkeypatch.setattr(R, "ROWS_MIN_TRIANGLES", 1 << 62)
-    return request.param
+    return name
+
+
+@pytest.fixture(params=["rows", "spans", "compiled"])
+def strategy(request, monkeypatch):
+    """A test's renders rasterized by each strategy in turn (``use_strategy``)."""
+    return use_strategy(request.param, monkeypatch)
+
+
+@pytest.fixture(params=["rows", "spans"])
+def numpy_strategy(request, monkeypatch):
+    """``strategy`` for tests of the NumPy rasterizer's functions themselves."""
+    return use_strategy(request.param, monkeypatch)
 
 
 @pytest.mark.parametrize("rule", RULES)
@@ -133,11 +146,12 @@ def test_closed_convex_mesh_covers_each_pixel_zero_or_two_times(rule, strategy):
 
 def test_coverage_counts_the_faces_hierarchical_z_rejected():
     """The coverage is counted when first read, from every kept face: with the z test most
-    back faces of a fine sphere are never drawn (hierarchical z), yet each interior pixel
-    still counts its two fragments — the minimal pipeline's coverage, which draws them all."""
+    back faces of a fine sphere are never drawn (hierarchical z, on the NumPy fast path), yet
+    each interior pixel still counts its two fragments — the minimal pipeline's coverage,
+    which draws them all."""
     scene = Scene([icosphere(1.0, 5)], [])
     cam = Camera.look_at((0.4, 0.3, 3.2), (0, 0, 0), fov=45)
-    z = render(scene, cam, "zbuffer", (384, 320), cache=False)
+    z = render(scene, cam, "zbuffer", (384, 320), cache=False, backend="numpy")
     assert z.stage("rasterize").counts["hidden_z_rejected"] > 5000
     assert z.depth_out.drawn_coverage is None          # not counted while drawing
     m = render(scene, cam, "minimal", (384, 320), cache=False)
@@ -147,7 +161,7 @@ def test_coverage_counts_the_faces_hierarchical_z_rejected():
 
 
 @pytest.mark.parametrize("rule", RULES)
-def test_fast_rasterizer_equals_readable_one(rule, strategy):
+def test_fast_rasterizer_equals_readable_one(rule, numpy_strategy):
     rng = np.random.default_rng(7)
     size = (53, 41)
     n = 300
@@ -400,9 +414,10 @@ def _buffers(frame):
     ("overlap", {}, "vtk", (120, 90), 0.2),
     ("torus", {}, "textbook", (120, 90), 0.1)])
 def test_hierarchical_z_changes_no_buffer(monkeypatch, scene_name, kw, conventions, size, share):
-    """Back faces drawn last and rejected behind the tiles' depth: the same frame, exactly,
-    and the overdraw still counts the rejected triangles' fragments."""
+    """Back faces drawn last and rejected behind the tiles' depth (the NumPy fast path): the
+    same frame, exactly, and the overdraw still counts the rejected triangles' fragments."""
     from pipeline.fast import raster as R
+    monkeypatch.setenv("PIPELINE_BACKEND", "numpy")
     if scene_name == "sphere-pole-on":
         from explorer.scenes import lit_scene, uv_sphere
         scene, cam = lit_scene([uv_sphere(tessellation=kw["tessellation"])])

@@ -215,11 +215,16 @@ def _fast_arrays(raster, vert, proj, size, pix, face, dtype, surface, weights, o
         for a, o in zip(wanted, out):
             if a is not None:
                 a[:, simple] = o
-        # the clipped faces' pixels: readable path, then copied in
-        other = np.flatnonzero(clipped_px)
-        g = run_interpolate(raster, vert, proj, size, pix=pix[other])
-        P = g.position if origin is None else g.position - origin
-        for a, v in zip(wanted, (P, g.normal, g.bary)):
-            if a is not None:
-                a[:, other] = v.T
+        fill_clipped(wanted, raster, vert, proj, size, pix, np.flatnonzero(clipped_px), origin)
     return wanted
+
+
+def fill_clipped(wanted, raster, vert, proj, size, pix, other, origin=None) -> None:
+    """The pixels ``pix[other]`` of clipped faces (their sub-triangles): the readable stage
+    interpolates them, and their position (minus ``origin``), normal and weights are copied
+    into the (3, P) arrays ``wanted`` (None: not wanted)."""
+    g = run_interpolate(raster, vert, proj, size, pix=pix[other])
+    P = g.position if origin is None else g.position - origin
+    for a, v in zip(wanted, (P, g.normal, g.bary)):
+        if a is not None:
+            a[:, other] = v.T

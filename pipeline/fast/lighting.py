@@ -35,6 +35,10 @@ def light_factors(P, n, eye, forward, lights, specular="blinn", dtype=np.float64
     P, n = np.asarray(P, dtype=dtype), np.asarray(n, dtype=dtype)
     N = len(P)
     eye = np.asarray(eye, dtype=dtype)
+    # The floor of |l + v|^2 = 2 + 2 l·v, 0 where l = -v exactly (then n·l + n·v = 0 too, and
+    # 0 / sqrt(floor) = 0): 1e-300, which is 0 in float32 (0 / 0 = NaN): there the smallest
+    # normal float32.
+    floor = np.dtype(dtype).type(np.finfo(np.float32).tiny if dtype == np.float32 else 1e-300)
     out = []
     for light in lights:
         if light.intensity == 0 or not any(light.color):
@@ -64,7 +68,7 @@ def light_factors(P, n, eye, forward, lights, specular="blinn", dtype=np.float64
             if specular == "blinn":
                 # l = 0 (a light at the point) is gated off below; a visible point is never at
                 # the eye, so v is never 0.
-                b = (nl_raw + nv) / np.sqrt(np.maximum(2 + 2 * lv, 1e-300))
+                b = (nl_raw + nv) / np.sqrt(np.maximum(2 + 2 * lv, floor))
             else:
                 b = 2 * nl_raw * nv - lv
             # Clamp to [0, 1] — VTK's floor max(1e-5, v·r) included: [1e-5, 1]. (np.clip with

@@ -1,0 +1,141 @@
+"""Interpolation, compiled: the G-buffer's position, normal and weights, one pass over pixels.
+
+Stands for ``pipeline.fast.interpolate.interpolate`` (the NumPy fast path): the same visible
+pixels, faces and facing, and position, normal and weights equal bit for bit — every value is
+computed by the same operations in the same order and precision as there:
+
+- per vertex, in the shading dtype: window x - 0.5, window y - 0.5, 1/w, the world position
+  (minus the origin, subtracted in float64) and the normal (``interpolation_inputs``);
+- per pixel, with d_k = vertex_k - pixel centre: q_k = (dx_a dy_b - dy_a dx_b) / w_k,
+  w_k = q_k * (1 / ((q_0 + q_1) + q_2)) (1/3 each where that reciprocal is not finite), then
+  a = (a_0 w_0 + a_1 w_1) + a_2 w_2 and n / max(|n|, tiny), |n|^2 = (n_0^2 + n_1^2) + n_2^2.
+
+The constants reach the kernel typed in the shading dtype (one, tiny, 1/3), so float32 frames
+compute in float32 throughout, as NumPy 2 does with Python scalars. Pixels of clipped faces
+(their sub-triangles) are left to the readable stage, as on the NumPy path.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ...clip import MAX_SUB
+from ...interpolate import GBuffer, run_interpolate
+from ..interpolate import fill_clipped
+from .jit import kernel
+
+SUB_SHIFT = MAX_SUB.bit_length() - 1
+
+
+@kernel
+def gather_pixels(winner, width, pix, face):
+    """The visible pixels in image order: ``pix`` (P,) their top-down indices, ``face`` (P,)
+    their faces (winner >> SUB_SHIFT)."""
+    k = 0
+    for p in range(len(winner)):
+        if winner[p] >= 0:
+            pix[k] = p
+            face[k] = winner[p] >> SUB_SHIFT
+            k += 1
+    return k
+
+
+@kernel
+def interpolate_pixels(pix, face, skip, faces_cm, window_cm, inv_w, world, normal, origin,
+                       width, height, one, tiny, third, surface, want_weights, position,
+                       normal_out, weights):
+    """Fill ``position``, ``normal_out`` (3, P) (when ``surface``) and ``weights`` (3, P) (when
+    ``want_weights``) for the pixels ``pix`` whose face is not ``skip`` (F,) bool (a clipped
+    face: the caller fills those). ``window_cm`` (3, V) float64, ``inv_w`` (V,) float64,
+    ``world``, ``normal`` (V, 3) float64, ``origin`` (3,) float64 (zeros: none); ``one``,
+    ``tiny``, ``third`` scalars of the shading dtype (the dtype of the outputs)."""
+    dt = one
+    row_start = 0
+    r = 0
+    for k in range(len(pix)):
+        f = face[k]
+        if skip[f]:
+            continue
+        p = pix[k]
+        while p >= row_start + width:            # pixels come in image order
+            row_start += width
+            r += 1
+        col = type(dt)(p - row_start)
+        row = type(dt)(height - 1 - r)
+        v0, v1, v2 = faces_cm[0, f], faces_cm[1, f], faces_cm[2, f]
+        dx0 = type(dt)(window_cm[0, v0] - 0.5) - col
+        dx1 = type(dt)(window_cm[0, v1] - 0.5) - col
+        dx2 = type(dt)(window_cm[0, v2] - 0.5) - col
+        dy0 = type(dt)(window_cm[1, v0] - 0.5) - row
+        dy1 = type(dt)(window_cm[1, v1] - 0.5) - row
+        dy2 = type(dt)(window_cm[1, v2] - 0.5) - row
+        q0 = (dx1 * dy2 - dy1 * dx2) * type(dt)(inv_w[v0])
+        q1 = (dx2 * dy0 - dy2 * dx0) * type(dt)(inv_w[v1])
+        q2 = (dx0 * dy1 - dy0 * dx1) * type(dt)(inv_w[v2])
+        inv = one / (q0 + q1 + q2)
+        w0, w1, w2 = q0 * inv, q1 * inv, q2 * inv
+        if not np.isfinite(inv):                 # a degenerate triangle: weights summing to 1
+            w0 = w1 = w2 = third
+        if want_weights:
+            weights[0, k], weights[1, k], weights[2, k] = w0, w1, w2
+        if not surface:
+            continue
+        for c in range(3):
+            position[c, k] = (type(dt)(world[v0, c] - origin[c]) * w0
+                              + type(dt)(world[v1, c] - origin[c]) * w1) \
+                + type(dt)(world[v2, c] - origin[c]) * w2
+        n0 = (type(dt)(normal[v0, 0]) * w0 + type(dt)(normal[v1, 0]) * w1) \
+            + type(dt)(normal[v2, 0]) * w2
+        n1 = (type(dt)(normal[v0, 1]) * w0 + type(dt)(normal[v1, 1]) * w1) \
+            + type(dt)(normal[v2, 1]) * w2
+        n2 = (type(dt)(normal[v0, 2]) * w0 + type(dt)(normal[v1, 2]) * w1) \
+            + type(dt)(normal[v2, 2]) * w2
+        length = np.sqrt((n0 * n0 + n1 * n1) + n2 * n2)
+        if length < tiny:                        # (NaN stays NaN, as np.clip leaves it)
+            length = tiny
+        inv_n = one / length
+        normal_out[0, k], normal_out[1, k], normal_out[2, k] = n0 * inv_n, n1 * inv_n, n2 * inv_n
+
+
+def _arrays(raster, vert, proj, size, pix, face, dtype, surface, weights, origin):
+    """(position, normal, weights) (3, P) of ``interpolate``, as ``fast.interpolate``'s."""
+    width, height = size
+    n = len(pix)
+    position = np.empty((3, n if surface else 0), dtype)
+    normal = np.empty((3, n if surface else 0), dtype)
+    w = np.empty((3, n if weights else 0), dtype)
+    clipped = raster.flags["clipped"]
+    o = np.zeros(3) if origin is None else np.asarray(origin, dtype=np.float64)
+    interpolate_pixels(pix, face, clipped, vert.faces_cm, proj.window.T, proj.inv_w,
+                       np.ascontiguousarray(vert.world), np.ascontiguousarray(vert.normal), o,
+                       width, height, dtype(1), dtype(np.finfo(dtype).tiny), dtype(1 / 3),
+                       surface, weights, position, normal, w)
+    wanted = (position if surface else None, normal if surface else None,
+              w if weights else None)
+    if clipped.any():
+        other = np.flatnonzero(clipped.take(face))
+        if len(other):
+            fill_clipped(wanted, raster, vert, proj, size, pix, other, origin)
+    return wanted
+
+
+def interpolate(raster, vert, proj, size, dtype=np.float64, weights=True,
+                origin=None) -> GBuffer:
+    """``pipeline.fast.interpolate.interpolate``, compiled (see the module docstring)."""
+    dtype = np.dtype(dtype).type
+    n = raster.counts["covered_pixels"]
+    pix = np.empty(n, dtype=np.int64)
+    face = np.empty(n, dtype=np.int64)
+    gather_pixels(raster.winner, size[0], pix, face)
+    position, normal, w = _arrays(raster, vert, proj, size, pix, face, dtype, True, weights,
+                                  origin)
+
+    def bary_depth():
+        g = run_interpolate(raster, vert, proj, size, pix=pix)
+        return g.bary, g.depth
+
+    def lazy_weights():
+        return _arrays(raster, vert, proj, size, pix, face, dtype, False, True, origin)[2].T
+
+    return GBuffer(pix, face, ~raster.flags["back"].take(face), position.T, normal.T,
+                   lazy=bary_depth, weights=None if w is None else w.T,
+                   lazy_weights=None if w is not None else lazy_weights, origin=origin)
