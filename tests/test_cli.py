@@ -98,10 +98,11 @@ def test_a_render_this_machine_cannot_hold_is_refused_up_front(monkeypatch, caps
 def test_a_long_render_prints_progress_on_stderr(monkeypatch, capsys, tmp_path):
     # Pretend every render is long (threshold 0) and tick every 10 ms: the estimate is printed
     # before the render, elapsed time while it runs, the total after; stdout is untouched.
+    # (0.5M triangles: several ticks long even for the compiled backend)
     monkeypatch.setattr(cli, "PROGRESS_AFTER", 0.0)
     monkeypatch.setattr(cli, "PROGRESS_EVERY", 0.01)
     out = tmp_path / "p.png"
-    assert cli.main(["render", "sphere", "--size", "256x256", "--tessellation", "128",
+    assert cli.main(["render", "sphere", "--size", "256x256", "--tessellation", "256",
                      "--out", str(out)]) == 0
     cap = capsys.readouterr()
     err = cap.err.splitlines()
