@@ -26,7 +26,7 @@ from .fast import compiled
 from .fast import lighting as fast_lighting
 from .fast.interpolate import interpolate as fast_interpolate
 from .fast.raster import rasterize_and_resolve
-from .frame import Frame, StageRecord
+from .frame import Frame, StageRecord, scatter_image
 from .interpolate import run_interpolate
 from .lighting import SITES, SITES_VTK, run_lighting
 from .project import run_project
@@ -233,6 +233,20 @@ def lighting(g, vert, lights, camera, o: Options, ran: dict):
                         light_vector=o.fns["light_vector"])
 
 
+def image_builder(o: Options, ran: dict):
+    """The function the Frame builds its full images with: the compiled scatter (``fast/
+    compiled/output.py``) when that backend runs, else None (``frame.scatter_image``)."""
+    mods = compiled.load() if o.backend == "compiled" else None
+    ran["output"] = "numpy" if mods is None else "compiled"
+    return None if mods is None else _compiled_scatter
+
+
+def _compiled_scatter(*args):
+    """``compiled.output.scatter``, or the Frame's NumPy one if compiling it failed."""
+    out = compiled.run("output", "scatter", *args)
+    return scatter_image(*args) if out is compiled.FAILED else out
+
+
 def shading(groups, g, vert, lights, materials, Ia, o: Options):
     """The terms at the pixels: the user's shader, or the built-in model."""
     if o.shader is not None:
@@ -318,9 +332,9 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
     t0 = time.perf_counter()
     frame = Frame(o.size, scene, camera, mode, g, raster, vert, proj, clip_out, terms,
                   (lights, materials, Ia), o.record(), o.fns, shade.SPECULAR_MODELS[o.specular],
-                  records)
+                  records, scatter=image_builder(o, ran))
     records.append(StageRecord("output", (time.perf_counter() - t0) * 1e3,
-                               {"pixels": o.size[0] * o.size[1]}, None))
+                               {"pixels": o.size[0] * o.size[1]}, None, backend=ran["output"]))
     _annotate(records, o)
     return frame
 

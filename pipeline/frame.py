@@ -104,10 +104,13 @@ class Frame:
     bool "culled", "clipped", "degenerate", "offscreen" (entirely outside the view frustum),
     "no_pixel_centre" (covers no pixel centre), "visible" (wins at least one pixel).
     ``stages`` list of StageRecord; ``options`` the render options used.
+    ``scatter``: the function that builds those full images from the per-visible-pixel values,
+    ``(size, pix, values, background) -> (H, W, ...)`` float64: ``scatter_image``, or the
+    compiled backend's equal one, which the engine passes.
     """
 
     def __init__(self, size, scene, camera, mode, g, raster, vert, proj, clip_out, terms,
-                 state, options, fns, specular_stage, records):
+                 state, options, fns, specular_stage, records, scatter=None):
         self.size = size
         self.width, self.height = size
         self.mode = mode
@@ -134,7 +137,8 @@ class Frame:
         self._memo = {}
         n = len(terms["diffuse"])
         # (The builders do not refer to the frame: no reference cycle keeps it alive.)
-        image = partial(_scatter, size, g.pix)
+        self._scatter = scatter or scatter_image
+        image = partial(self._scatter, size, g.pix)
         builders = {"ambient": lambda: image(terms["ambient"]),
                     "diffuse": lambda: image(_sum(terms["diffuse"], len(g.pix))),
                     "specular": lambda: image(_sum(terms["specular"], len(g.pix)))}
@@ -152,7 +156,7 @@ class Frame:
     def _image(self, values, background=0.0):
         """Scatter per-visible-pixel values (P, ...) into a top-down (H, W, ...) float64 image.
         ``values`` None means a term that was not computed: exactly 0, shape (H, W, 3)."""
-        return _scatter(self.size, self.gbuffer.pix, values, background)
+        return self._scatter(self.size, self.gbuffer.pix, values, background)
 
     def _lazy(self, name, make):
         if name not in self._memo:
@@ -279,7 +283,7 @@ class Frame:
                 f"{len(self.gbuffer.pix)} visible pixels)")
 
 
-def _scatter(size, pix, values, background=0.0):
+def scatter_image(size, pix, values, background=0.0):
     """``Frame._image``: ``values`` (P, ...) at the visible pixels ``pix`` of a (W, H) image."""
     width, height = size
     if values is None:

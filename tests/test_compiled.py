@@ -185,10 +185,11 @@ def test_stage_records_name_the_backend(monkeypatch):
     f = render(scene, cam, "phong", (32, 32), cache=False)
     assert {r.name: r.backend for r in f.stages} == {
         "vertex": None, "clip": None, "project": None, "rasterize": "numpy", "depth": "numpy",
-        "interpolate": "numpy", "lighting": "numpy", "shade": None, "output": None}
+        "interpolate": "numpy", "lighting": "numpy", "shade": None, "output": "numpy"}
     assert f.options["backend"] == "numpy"
     f = render(scene, cam, "phong", (32, 32), cache=False, backend="auto")
-    assert f.stage("rasterize").backend == "compiled" and "[compiled]" in f.timings()
+    assert f.stage("rasterize").backend == f.stage("output").backend == "compiled"
+    assert "[compiled]" in f.timings()
     assert f.options["backend"] == "compiled"
     again = render(scene, cam, "phong", (32, 32), backend="auto")   # (the stage cache)
     again = render(scene, cam, "phong", (32, 32), backend="auto")

@@ -5,7 +5,8 @@ is tested against it (``tests/test_compiled.py``) — the NumPy fast path is the
 (its packed depth keys, its order of operations), not the readable core:
 
 - ``raster.rasterize_and_resolve`` for ``fast.raster.rasterize_and_resolve`` (stages 4 + 5);
-- ``interpolate.interpolate`` for ``fast.interpolate.interpolate`` (the G-buffer).
+- ``interpolate.interpolate`` for ``fast.interpolate.interpolate`` (the G-buffer);
+- ``output.scatter`` for ``frame._scatter`` (the Frame's full images, built when first read).
 
 Lighting and shading stay NumPy: their cost is ``np.log``/``np.exp`` (numba's differ from
 NumPy's in the last bit for some float32 values, and are no faster) and a few vectorised
@@ -23,7 +24,7 @@ import importlib
 import warnings
 
 #: The kernel modules, imported by ``load``.
-MODULES = ("raster", "interpolate")
+MODULES = ("raster", "interpolate", "output")
 #: ``run``'s answer when compiling failed (the caller runs the NumPy function instead).
 FAILED = object()
 

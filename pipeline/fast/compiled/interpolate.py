@@ -5,7 +5,8 @@ pixels, faces and facing, and position, normal and weights equal bit for bit —
 computed by the same operations in the same order and precision as there:
 
 - per vertex, in the shading dtype: window x - 0.5, window y - 0.5, 1/w, the world position
-  (minus the origin, subtracted in float64) and the normal (``interpolation_inputs``);
+  (minus the origin, subtracted in float64) and the normal (``interpolation_inputs``), made
+  each frame (no copies kept: the NumPy path keeps a static mesh's);
 - per pixel, with d_k = vertex_k - pixel centre: q_k = (dx_a dy_b - dy_a dx_b) / w_k,
   w_k = q_k * (1 / ((q_0 + q_1) + q_2)) (1/3 each where that reciprocal is not finite), then
   a = (a_0 w_0 + a_1 w_1) + a_2 w_2 and n / max(|n|, tiny), |n|^2 = (n_0^2 + n_1^2) + n_2^2.
@@ -40,15 +41,28 @@ def gather_pixels(winner, width, pix, face):
 
 
 @kernel
-def interpolate_pixels(pix, face, skip, faces_cm, window_cm, inv_w, world, normal, origin,
-                       width, height, one, tiny, third, surface, want_weights, position,
-                       normal_out, weights):
+def vertex_attributes(window_cm, inv_w, world, normal, origin, attr):
+    """What the interpolation reads per vertex (``fast.interpolate.interpolation_inputs``), in
+    the shading dtype of ``attr`` (V, 9), one row per vertex (the three vertices of a pixel's
+    face are three cache lines): window x - 0.5, window y - 0.5, 1/w, world position minus
+    ``origin`` (subtracted in float64), normal. ``window_cm`` (3, V), ``inv_w`` (V,),
+    ``world``, ``normal`` (V, 3) float64, ``origin`` (3,) float64."""
+    for v in range(attr.shape[0]):
+        attr[v, 0] = window_cm[0, v] - 0.5
+        attr[v, 1] = window_cm[1, v] - 0.5
+        attr[v, 2] = inv_w[v]
+        for c in range(3):
+            attr[v, 3 + c] = world[v, c] - origin[c]
+            attr[v, 6 + c] = normal[v, c]
+
+
+@kernel
+def interpolate_pixels(pix, face, skip, faces_cm, attr, width, height, one, tiny, third,
+                       surface, want_weights, position, normal_out, weights):
     """Fill ``position``, ``normal_out`` (3, P) (when ``surface``) and ``weights`` (3, P) (when
     ``want_weights``) for the pixels ``pix`` whose face is not ``skip`` (F,) bool (a clipped
-    face: the caller fills those). ``window_cm`` (3, V) float64, ``inv_w`` (V,) float64,
-    ``world``, ``normal`` (V, 3) float64, ``origin`` (3,) float64 (zeros: none); ``one``,
-    ``tiny``, ``third`` scalars of the shading dtype (the dtype of the outputs)."""
-    dt = one
+    face: the caller fills those), from ``attr`` (V, 9) of ``vertex_attributes``; ``one``,
+    ``tiny``, ``third`` scalars of the shading dtype (the dtype of ``attr`` and the outputs)."""
     row_start = 0
     r = 0
     for k in range(len(pix)):
@@ -59,18 +73,14 @@ def interpolate_pixels(pix, face, skip, faces_cm, window_cm, inv_w, world, norma
         while p >= row_start + width:            # pixels come in image order
             row_start += width
             r += 1
-        col = type(dt)(p - row_start)
-        row = type(dt)(height - 1 - r)
+        col = type(one)(p - row_start)
+        row = type(one)(height - 1 - r)
         v0, v1, v2 = faces_cm[0, f], faces_cm[1, f], faces_cm[2, f]
-        dx0 = type(dt)(window_cm[0, v0] - 0.5) - col
-        dx1 = type(dt)(window_cm[0, v1] - 0.5) - col
-        dx2 = type(dt)(window_cm[0, v2] - 0.5) - col
-        dy0 = type(dt)(window_cm[1, v0] - 0.5) - row
-        dy1 = type(dt)(window_cm[1, v1] - 0.5) - row
-        dy2 = type(dt)(window_cm[1, v2] - 0.5) - row
-        q0 = (dx1 * dy2 - dy1 * dx2) * type(dt)(inv_w[v0])
-        q1 = (dx2 * dy0 - dy2 * dx0) * type(dt)(inv_w[v1])
-        q2 = (dx0 * dy1 - dy0 * dx1) * type(dt)(inv_w[v2])
+        dx0, dx1, dx2 = attr[v0, 0] - col, attr[v1, 0] - col, attr[v2, 0] - col
+        dy0, dy1, dy2 = attr[v0, 1] - row, attr[v1, 1] - row, attr[v2, 1] - row
+        q0 = (dx1 * dy2 - dy1 * dx2) * attr[v0, 2]
+        q1 = (dx2 * dy0 - dy2 * dx0) * attr[v1, 2]
+        q2 = (dx0 * dy1 - dy0 * dx1) * attr[v2, 2]
         inv = one / (q0 + q1 + q2)
         w0, w1, w2 = q0 * inv, q1 * inv, q2 * inv
         if not np.isfinite(inv):                 # a degenerate triangle: weights summing to 1
@@ -80,15 +90,11 @@ def interpolate_pixels(pix, face, skip, faces_cm, window_cm, inv_w, world, norma
         if not surface:
             continue
         for c in range(3):
-            position[c, k] = (type(dt)(world[v0, c] - origin[c]) * w0
-                              + type(dt)(world[v1, c] - origin[c]) * w1) \
-                + type(dt)(world[v2, c] - origin[c]) * w2
-        n0 = (type(dt)(normal[v0, 0]) * w0 + type(dt)(normal[v1, 0]) * w1) \
-            + type(dt)(normal[v2, 0]) * w2
-        n1 = (type(dt)(normal[v0, 1]) * w0 + type(dt)(normal[v1, 1]) * w1) \
-            + type(dt)(normal[v2, 1]) * w2
-        n2 = (type(dt)(normal[v0, 2]) * w0 + type(dt)(normal[v1, 2]) * w1) \
-            + type(dt)(normal[v2, 2]) * w2
+            position[c, k] = (attr[v0, 3 + c] * w0 + attr[v1, 3 + c] * w1) \
+                + attr[v2, 3 + c] * w2
+        n0 = (attr[v0, 6] * w0 + attr[v1, 6] * w1) + attr[v2, 6] * w2
+        n1 = (attr[v0, 7] * w0 + attr[v1, 7] * w1) + attr[v2, 7] * w2
+        n2 = (attr[v0, 8] * w0 + attr[v1, 8] * w1) + attr[v2, 8] * w2
         length = np.sqrt((n0 * n0 + n1 * n1) + n2 * n2)
         if length < tiny:                        # (NaN stays NaN, as np.clip leaves it)
             length = tiny
@@ -105,10 +111,12 @@ def _arrays(raster, vert, proj, size, pix, face, dtype, surface, weights, origin
     w = np.empty((3, n if weights else 0), dtype)
     clipped = raster.flags["clipped"]
     o = np.zeros(3) if origin is None else np.asarray(origin, dtype=np.float64)
-    interpolate_pixels(pix, face, clipped, vert.faces_cm, proj.window.T, proj.inv_w,
-                       np.ascontiguousarray(vert.world), np.ascontiguousarray(vert.normal), o,
-                       width, height, dtype(1), dtype(np.finfo(dtype).tiny), dtype(1 / 3),
-                       surface, weights, position, normal, w)
+    attr = np.empty((len(vert.world), 9), dtype)
+    vertex_attributes(proj.window.T, proj.inv_w, np.ascontiguousarray(vert.world),
+                      np.ascontiguousarray(vert.normal), o, attr)
+    interpolate_pixels(pix, face, clipped, vert.faces_cm, attr, width, height, dtype(1),
+                       dtype(np.finfo(dtype).tiny), dtype(1 / 3), surface, weights, position,
+                       normal, w)
     wanted = (position if surface else None, normal if surface else None,
               w if weights else None)
     if clipped.any():

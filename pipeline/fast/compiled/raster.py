@@ -131,16 +131,20 @@ def draw_triangle(X0, X1, X2, Y0, Y1, Y2, area2, fx0, fx1, fx2, fy0, fy1, fy2, z
     dx2, dy2, t2 = X0 - X2, Y0 - Y2, 0 if owned(X0 - X2, Y0 - Y2, bottom_left) else 1
     n = 0
     if i1 - i0 < NARROW:
+        # E_k = dx_k (Yp - Y_k) - dy_k (Xp - X_k) - t_k at the box's first centre (Xp, Yp);
+        # inside where all three are >= 0 (rasterize.edge_function, the tie rule as thresholds);
+        # stepped exactly: + 256 dx_k per row, - 256 dy_k per column
+        Yp, Xp = j0 << SUBPIXEL_BITS, i0 << SUBPIXEL_BITS
+        r0 = dx0 * (Yp - Y0) - dy0 * (Xp - X0) - t0
+        r1 = dx1 * (Yp - Y1) - dy1 * (Xp - X1) - t1
+        r2 = dx2 * (Yp - Y2) - dy2 * (Xp - X2) - t2
+        p0 = (height - 1 - j0) * width               # top-down row of GL row j0
         for j in range(j0, j1 + 1):
-            Yp = j << SUBPIXEL_BITS
-            Xp = i0 << SUBPIXEL_BITS
-            # E_k = dx_k (Yp - Y_k) - dy_k (Xp - X_k) at the row's first centre; inside when
-            # E_k >= t_k for all k (rasterize.edge_function, the tie rule as thresholds)
-            e0 = dx0 * (Yp - Y0) - dy0 * (Xp - X0) - t0
-            e1 = dx1 * (Yp - Y1) - dy1 * (Xp - X1) - t1
-            e2 = dx2 * (Yp - Y2) - dy2 * (Xp - X2) - t2
-            p0 = (height - 1 - j) * width
-            z_row = zO + zy * float(Yp)
+            e0, e1, e2 = r0, r1, r2
+            r0 += dx0 << SUBPIXEL_BITS
+            r1 += dx1 << SUBPIXEL_BITS
+            r2 += dx2 << SUBPIXEL_BITS
+            z_row = zO + zy * float(j << SUBPIXEL_BITS)
             for i in range(i0, i1 + 1):
                 inside = (e0 | e1 | e2) >= 0      # all three >= 0: no sign bit set
                 n += 1 if inside else 0
@@ -149,6 +153,7 @@ def draw_triangle(X0, X1, X2, Y0, Y1, Y2, area2, fx0, fx1, fx2, fy0, fy1, fy2, z
                 e0 -= dy0 << SUBPIXEL_BITS
                 e1 -= dy1 << SUBPIXEL_BITS
                 e2 -= dy2 << SUBPIXEL_BITS
+            p0 -= width
         return n
     # spans: on row Yp, edge k reads a_k i >= c_k - dx_k Yp with a_k = -256 dy_k, solved in
     # float64 as the NumPy path does (exact integers, one rounding in the quotient, which never
