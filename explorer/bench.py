@@ -26,6 +26,7 @@ Parts (``--parts``, default all):
 - ``depth``: depth precision as near/far grows: distinct depth levels on a slanted plane and the
   z-fighting share of two nearly coincident planes, with the engine's depth (float64, packed
   > 40-bit keys) and with float32 and 24-bit depth buffers (the engine's depths rounded).
+- ``backends``: the NumPy and the compiled fast path side by side (``explorer.bench_backends``).
 
 Supersampling: the engine has no supersampling option, so the benchmark renders at k x k the size
 and box-filters the colour down (``explorer.analytic.box_filter``); the analytic truth is sampled on
@@ -65,7 +66,10 @@ import numpy as np
 from pipeline import Camera, DirectionalLight, Material, Mesh, PointLight, Scene, render
 
 from .analytic import box_filter, true_sphere
+from .bench_backends import compare_backends
+from .bench_backends import markdown as backends_markdown
 from .metrics import compare_images, to_levels
+from .timing import interleaved, median_ms
 
 #: Presets. ``sizes`` are (W, H); ``tessellations`` are UV-sphere latitude bands (about 8 t^2
 #: triangles); ``ss`` supersampling factors k.
@@ -107,7 +111,7 @@ PRESETS = {
         depth=dict(ratios=(1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7), size=(256, 256)),
     ),
 }
-PARTS = ("sweep", "headline", "scaling", "skips", "depth")
+PARTS = ("sweep", "headline", "scaling", "skips", "depth", "backends")
 
 #: The benchmark's light and material: one point light up and to the right of the eye, the
 #: catalog's default material (k_s = 0.4, n = 32: a visible highlight).
@@ -117,33 +121,6 @@ EYE = (0.0, 0.0, 4.0)
 
 # ---------------------------------------------------------------------------------------------
 # Small tools
-
-def median_ms(fn, repeats: int, warmup: int = 0):
-    """Run ``fn`` ``warmup`` times untimed, then ``repeats`` times; (median ms, list of ms)."""
-    for _ in range(warmup):
-        fn()
-    ts = []
-    for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
-        fn()
-        ts.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(ts), ts
-
-
-def interleaved(fns: dict, repeats: int, warmup: int = 1):
-    """Time several callables round-robin (so slow drifts of a shared machine hit all alike).
-    Returns {name: (median ms, [ms...])}."""
-    for _ in range(warmup):
-        for fn in fns.values():
-            fn()
-    out = {k: [] for k in fns}
-    for _ in range(max(1, repeats)):
-        for k, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            out[k].append((time.perf_counter() - t0) * 1e3)
-    return {k: (statistics.median(v), v) for k, v in out.items()}
-
 
 def sphere_scene(tessellation: int, material: Material | None = None, lights=None):
     """(Scene, Camera): the UV sphere (radius 1 at the origin, ``scenes.uv_sphere``: poles on z,
@@ -638,7 +615,8 @@ def _skips(cfg, specular, progress, log):
         t = interleaved({"hz": _raster_stage(f), "no_hz": _raster_stage(f, hierarchical_z=False)},
                         reps, 1)
         r["hierarchical_z"] = _saved(
-            t, "hz", "no_hz", rejected=full().stage("rasterize").counts.get("hidden_z_rejected", 0))
+            t, "hz", "no_hz", rejected=full(backend="numpy").stage("rasterize").counts.get(
+                "hidden_z_rejected", 0))
 
         # 4. off-screen rejection: zoomed-in camera (fov 8 deg: most faces off-screen), frustum
         # rejection on vs off (then only the rasterizer's bounding-box test rejects them).
@@ -981,6 +959,7 @@ def markdown(result) -> str:
                   "the others the whole frame; deferred = estimated from "
                   "the frame's per-visible-pixel cost of interpolate + lighting + shade times the "
                   "fragments that lost the depth test (hierarchical-z rejected ones included).", ""]
+    lines += backends_markdown(result.get("backends"))
     dp = result.get("depth")
     if dp:
         lines += ["## Depth precision", "",
@@ -1063,6 +1042,9 @@ def run_bench(preset="quick", parts=PARTS, out_dir="docs/benchmarks", specular="
     if "depth" in parts:
         log("depth precision ...")
         result["depth"] = _depth_precision(cfg, log)
+    if "backends" in parts:
+        result["backends"] = compare_backends(preset, sphere_scene, PyVistaFrame if reference
+                                              else None, specular, log)
     result["meta"]["wall_s"] = time.perf_counter() - t0
     result["meta"]["load_after"] = [round(x, 2) for x in os.getloadavg()]
     files = []

@@ -352,14 +352,16 @@ def warm_up(backend=None) -> dict:
     which, _ = choose_backend(backend)
     if which == "compiled":
         v = np.array([[-1, -1, -3], [1, -1, -3], [0, 1, -3], [-1, -1, -3], [1, 0, 2], [0, 1, 1.]])
-        scene = Scene([Mesh(v, np.array([[0, 1, 2], [3, 4, 5]]), material=Material())],
-                      [PointLight(position=(1, 2, 3))])
+        still = Mesh(v, np.array([[0, 1, 2], [3, 4, 5]]), material=Material())
+        moved = Mesh(v, still.faces, material=Material(), transform=np.diag([1, 1, 0.9, 1.]))
         camera = Camera.look_at((0, 0, 0.5), (0, 0, -1), fov=60, near=0.1)
-        for mode, precision in (("phong", "float64"), ("phong", "float32"),
-                                ("gouraud", "float32")):
-            f = render(scene, camera, mode, (16, 12), precision=precision, cache=False,
+        # (a static mesh's read-only arrays and a transformed one's are kernels of their own)
+        for mesh, mode, precision in ((still, "phong", "float64"), (still, "phong", "float32"),
+                                      (moved, "gouraud", "float32"), (moved, "phong", "float64")):
+            f = render(Scene([mesh], [PointLight(position=(1, 2, 3))]), camera, mode, (16, 12),
+                       precision=precision, cache=False,
                        backend="compiled" if backend is None else backend)
-            f.coverage, f.rgb8()
+            f.coverage, f.rgb8(), f.color, f.depth, f.normal, f.position, f.terms["specular"]
         which = f.stage("rasterize").backend
     return {"backend": which, "seconds": time.perf_counter() - t0,
             "cache": compiled.cache_dir() if which == "compiled" else None}

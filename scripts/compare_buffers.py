@@ -1,6 +1,8 @@
-"""Every buffer of every mode and option, bit for bit: this working tree against another commit.
+"""Every buffer of every mode and option, bit for bit: this working tree against another commit,
+or this tree's two fast paths against each other.
 
-    python scripts/compare_buffers.py OLD_REV [--keep DIR]
+    python scripts/compare_buffers.py OLD_REV [--keep DIR] [--work]
+    python scripts/compare_buffers.py --backends [--keep DIR]
 
 OLD_REV's ``pipeline/`` is exported with ``git archive`` into a temporary folder; each tree renders
 the same list of scenes and options in a fresh process and writes every buffer (colour, rgb8,
@@ -8,12 +10,20 @@ depth, face, mesh, coverage, bary, normal, position, front, every term, per-vert
 arrays, the stage records' names / counts / skip reasons, ``explain`` at some pixels) to an
 ``.npz``; then the two files are compared array by array with ``np.array_equal`` (NaN-aware).
 Exit status 0 when everything is identical. Only the public API is used, so any two versions of
-the engine can be compared.
+the engine can be compared. The counts that describe a backend's work rather than the frame
+(triangles rasterized, fragments, chunks, back faces hierarchical z rejected: the compiled path
+draws every kept triangle) are compared only with ``--work``.
+
+``--backends``: this tree twice, in processes with ``PIPELINE_BACKEND=numpy`` and
+``PIPELINE_BACKEND=compiled`` (the NumPy fast path and the compiled kernels, which must agree bit
+for bit). For OLD_REV, both trees run with the environment's ``PIPELINE_BACKEND`` (default auto;
+a tree from before the compiled backend runs NumPy).
 """
 from __future__ import annotations
 
 import argparse
 import io
+import os
 import subprocess
 import sys
 import tarfile
@@ -67,6 +77,8 @@ OVERRIDES = {"raster": dict(overrides={"edge_function": _rz.edge_function,
                                         "specular_phong": _shade.specular_phong}),
              "bary": dict(overrides={"perspective_barycentrics": _rz.perspective_barycentrics})}
 
+WORK = ("rasterized", "fragments", "chunks", "hidden_z_rejected")
+
 def dump(tag, f):
     out[tag + "/color"] = f.color
     out[tag + "/rgb8"] = np.ascontiguousarray(f.rgb8())
@@ -78,9 +90,11 @@ def dump(tag, f):
         out[f"{tag}/vertices/{k}"] = v
     for k, v in f.triangles.items():
         out[f"{tag}/triangles/{k}"] = v
-    recs = [(r.name, r.skipped, sorted((k, str(v)) for k, v in r.counts.items()))
+    recs = [(r.name, r.skipped, sorted((k, str(v)) for k, v in r.counts.items() if k not in WORK))
             for r in f.stages]
     out[tag + "/stages"] = np.array(json.dumps(recs))
+    out[tag + "/work"] = np.array(json.dumps([(r.name, r.notes, sorted(
+        (k, str(v)) for k, v in r.counts.items() if k in WORK)) for r in f.stages]))
     W, H = f.size
     vis = np.argwhere(f.face >= 0)
     picks = [(W // 2, H // 2), (0, 0)] + [(int(x), int(y)) for y, x in vis[:: max(1, len(vis) // 3)][:4]]
@@ -103,7 +117,8 @@ for mode in ("zbuffer", "gouraud", "phong"):
     for i, opt in enumerate((dict(), dict(conventions="vtk", precision="float32"))):
         f = render(big, Camera.look_at(eye=(0, 0, 3), target=(0, 0, 0), fov=40), mode,
                    (400, 300), cache=False, **opt)
-        assert mode == "zbuffer" or f.stage("rasterize").counts["hidden_z_rejected"] > 0
+        numpy_path = getattr(f.stage("rasterize"), "backend", None) in (None, "numpy")
+        assert mode == "zbuffer" or not numpy_path or f.stage("rasterize").counts["hidden_z_rejected"] > 0
         dump(f"big/{mode}/{i}", f)
 # The stage cache: a material change, a light move, a camera change, back again.
 scene, cam = next(scenes())[1:]
@@ -121,9 +136,12 @@ print(len(out))
 '''
 
 
-def dump(tree: Path, target: Path) -> int:
+def dump(tree: Path, target: Path, backend: str | None = None) -> int:
+    env = dict(os.environ)
+    if backend:
+        env["PIPELINE_BACKEND"] = backend
     run = subprocess.run([sys.executable, "-c", DUMP, str(tree), str(target)],
-                         capture_output=True, text=True, cwd=tree)
+                         capture_output=True, text=True, cwd=tree, env=env)
     if run.returncode:
         sys.exit(f"{tree}: the dump failed:\n{run.stderr[-3000:]}")
     return int(run.stdout.split()[-1])
@@ -133,22 +151,34 @@ def main(argv=None) -> int:
     import numpy as np
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("old", help="the commit to compare with (any git revision)")
+    ap.add_argument("old", nargs="?", help="the commit to compare with (any git revision)")
+    ap.add_argument("--backends", action="store_true",
+                    help="compare this tree's NumPy and compiled backends instead")
     ap.add_argument("--keep", help="folder to keep the two .npz files in")
+    ap.add_argument("--work", action="store_true",
+                    help="also compare the counts of the backends' work (see above)")
     args = ap.parse_args(argv)
+    if bool(args.old) == args.backends:
+        ap.error("give OLD_REV or --backends (one of them)")
     here = Path(__file__).resolve().parent.parent
     with tempfile.TemporaryDirectory() as tmp:
         old, files = Path(tmp) / "old", Path(args.keep or tmp)
         old.mkdir()
         files.mkdir(parents=True, exist_ok=True)
-        tar = subprocess.run(["git", "archive", args.old, "pipeline"], cwd=here,
-                             capture_output=True, check=True).stdout
-        tarfile.open(fileobj=io.BytesIO(tar)).extractall(old)
-        dump(old, files / "old.npz")
-        dump(here, files / "new.npz")
+        if args.backends:
+            dump(here, files / "old.npz", "numpy")
+            dump(here, files / "new.npz", "compiled")
+        else:
+            tar = subprocess.run(["git", "archive", args.old, "pipeline"], cwd=here,
+                                 capture_output=True, check=True).stdout
+            tarfile.open(fileobj=io.BytesIO(tar)).extractall(old)
+            dump(old, files / "old.npz")
+            dump(here, files / "new.npz")
         a, b = np.load(files / "old.npz"), np.load(files / "new.npz")
         bad = sorted(set(a.files) ^ set(b.files))
         for k in sorted(set(a.files) & set(b.files)):
+            if k.endswith("/work") and not args.work:
+                continue
             x, y = a[k], b[k]
             same = x.shape == y.shape and x.dtype == y.dtype and (
                 np.array_equal(x, y, equal_nan=x.dtype.kind == "f"))

@@ -23,6 +23,7 @@ from ...clip import MAX_SUB
 from ...interpolate import GBuffer, run_interpolate
 from ..interpolate import fill_clipped
 from .jit import kernel
+from .raster import pool
 
 SUB_SHIFT = MAX_SUB.bit_length() - 1
 
@@ -102,8 +103,9 @@ def interpolate_pixels(pix, face, skip, faces_cm, attr, width, height, one, tiny
         normal_out[0, k], normal_out[1, k], normal_out[2, k] = n0 * inv_n, n1 * inv_n, n2 * inv_n
 
 
-def _arrays(raster, vert, proj, size, pix, face, dtype, surface, weights, origin):
-    """(position, normal, weights) (3, P) of ``interpolate``, as ``fast.interpolate``'s."""
+def _arrays(raster, vert, proj, size, pix, face, dtype, surface, weights, origin, threads=1):
+    """(position, normal, weights) (3, P) of ``interpolate``, as ``fast.interpolate``'s;
+    ``threads`` > 1 splits the pixels between that many threads (for the benchmark's A/B)."""
     width, height = size
     n = len(pix)
     position = np.empty((3, n if surface else 0), dtype)
@@ -114,9 +116,16 @@ def _arrays(raster, vert, proj, size, pix, face, dtype, surface, weights, origin
     attr = np.empty((len(vert.world), 9), dtype)
     vertex_attributes(proj.window.T, proj.inv_w, np.ascontiguousarray(vert.world),
                       np.ascontiguousarray(vert.normal), o, attr)
-    interpolate_pixels(pix, face, clipped, vert.faces_cm, attr, width, height, dtype(1),
-                       dtype(np.finfo(dtype).tiny), dtype(1 / 3), surface, weights, position,
-                       normal, w)
+    def part(a, b):
+        interpolate_pixels(pix[a:b], face[a:b], clipped, vert.faces_cm, attr, width, height,
+                           dtype(1), dtype(np.finfo(dtype).tiny), dtype(1 / 3), surface,
+                           weights, position[:, a:b], normal[:, a:b], w[:, a:b])
+
+    edges = np.linspace(0, n, threads + 1).astype(int)
+    if threads > 1:
+        list(pool(threads).map(part, edges[:-1], edges[1:]))
+    else:
+        part(0, n)
     wanted = (position if surface else None, normal if surface else None,
               w if weights else None)
     if clipped.any():
@@ -127,15 +136,16 @@ def _arrays(raster, vert, proj, size, pix, face, dtype, surface, weights, origin
 
 
 def interpolate(raster, vert, proj, size, dtype=np.float64, weights=True,
-                origin=None) -> GBuffer:
-    """``pipeline.fast.interpolate.interpolate``, compiled (see the module docstring)."""
+                origin=None, threads=1) -> GBuffer:
+    """``pipeline.fast.interpolate.interpolate``, compiled (see the module docstring);
+    ``threads``: see ``_arrays`` (1: the engine's)."""
     dtype = np.dtype(dtype).type
     n = raster.counts["covered_pixels"]
     pix = np.empty(n, dtype=np.int64)
     face = np.empty(n, dtype=np.int64)
     gather_pixels(raster.winner, size[0], pix, face)
     position, normal, w = _arrays(raster, vert, proj, size, pix, face, dtype, True, weights,
-                                  origin)
+                                  origin, threads)
 
     def bary_depth():
         g = run_interpolate(raster, vert, proj, size, pix=pix)

@@ -43,7 +43,8 @@ def scatter(size, pix, values, background=0.0):
     cm = values.reshape(len(values), -1).T                  # (C, P): a view for (P, C) views
     cm = cm if cm.flags.c_contiguous else np.ascontiguousarray(cm)
     channels = cm.shape[0]
-    bg = np.ascontiguousarray(np.broadcast_to(np.asarray(background, np.float64), (channels,)))
+    bg = np.array(np.broadcast_to(np.asarray(background, np.float64), (channels,)))  # (a copy:
+    # always a writable array, one kernel signature)
     img = np.empty((width * height,) + tail, dtype=np.float64)
     scatter_rows(np.asarray(pix, np.int64), cm, bg, img.reshape(width * height, channels))
     return img.reshape((height, width) + tail)

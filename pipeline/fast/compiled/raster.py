@@ -48,9 +48,10 @@ NARROW = 8
 
 @kernel
 def set_up_and_draw(tv, cols, keys, X, Y, fx, fy, z, width, height, bottom_left, cull, mode,
-                    key_bits, flip, depth_scale, buf, back, degenerate, culled, outside):
-    """Set up and rasterize triangles i = 0 .. len(cols) - 1 into ``buf``; returns (kept
-    triangles, fragments).
+                    key_bits, flip, depth_scale, buf, back, degenerate, culled, outside, band0,
+                    band1):
+    """Set up and rasterize triangles i = 0 .. len(cols) - 1 into ``buf`` on the GL rows
+    band0..band1 (the whole image: 0, height - 1); returns (kept triangles, fragments).
 
     Triangle i has the vertices tv[0..2, cols[i]] (indices into the per-vertex arrays X, Y
     int64 snapped, fx, fy float64 unsnapped sub-pixel units, z float64 window depth) and the
@@ -84,10 +85,12 @@ def set_up_and_draw(tv, cols, keys, X, Y, fx, fy, z, width, height, bottom_left,
             outside[face] = True
             continue
         kept += 1
-        frags += draw_triangle(X0, X1, X2, Y0, Y1, Y2, area2, fx[v0], fx[v1], fx[v2], fy[v0],
-                               fy[v1], fy[v2], z[v0], z[v1], z[v2], i0, i1, j0, j1, width,
-                               height, bottom_left, mode, key_bits, keys[t] ^ flip,
-                               depth_scale, buf)
+        j0, j1 = max(j0, band0), min(j1, band1)
+        if j0 <= j1:
+            frags += draw_triangle(X0, X1, X2, Y0, Y1, Y2, area2, fx[v0], fx[v1], fx[v2],
+                                   fy[v0], fy[v1], fy[v2], z[v0], z[v1], z[v2], i0, i1, j0, j1,
+                                   width, height, bottom_left, mode, key_bits, keys[t] ^ flip,
+                                   depth_scale, buf)
     return kept, frags
 
 
@@ -241,22 +244,44 @@ def _triangle_sets(vert, clip_out, proj, size):
     return sets, subs
 
 
-def _draw(sets, size, tie_rule, cull, mode, key_bits, flip, scale, buf, flags):
+def _draw(sets, size, tie_rule, cull, mode, key_bits, flip, scale, buf, flags, threads=1):
+    """``set_up_and_draw`` over the triangle sets: (kept triangles, fragments). With
+    ``threads`` > 1, that many threads draw bands of rows side by side (every one sets up every
+    triangle and writes the same flags; each writes only its rows of ``buf``) — for the
+    benchmark's A/B of threads against one (``explorer.bench_backends``): the engine draws in
+    one thread."""
     width, height = size
+    edges = np.linspace(0, height, threads + 1).astype(int)
     kept = frags = 0
     for tv, cols, keys, X, Y, fx, fy, z in sets:
-        k, f = set_up_and_draw(tv, cols, keys, X, Y, fx, fy, z, width, height,
-                               tie_rule == "bottom-left", cull, mode, key_bits, flip, scale,
-                               buf, flags["back"], flags["degenerate"], flags["culled"],
-                               flags["outside"])
-        kept, frags = kept + k, frags + f
+        def band(b, tv=tv, cols=cols, keys=keys, X=X, Y=Y, fx=fx, fy=fy, z=z):
+            return set_up_and_draw(tv, cols, keys, X, Y, fx, fy, z, width, height,
+                                   tie_rule == "bottom-left", cull, mode, key_bits, flip, scale,
+                                   buf, flags["back"], flags["degenerate"], flags["culled"],
+                                   flags["outside"], edges[b], edges[b + 1] - 1)
+        done = list(pool(threads).map(band, range(threads))) if threads > 1 else [band(0)]
+        kept += done[0][0]
+        frags += sum(f for _, f in done)
     return kept, frags
 
 
+_POOL = {}
+
+
+def pool(threads: int):
+    """A thread pool of ``threads`` workers (made once; the kernels release the GIL)."""
+    if threads not in _POOL:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL[threads] = ThreadPoolExecutor(threads, thread_name_prefix="pipeline-kernel")
+    return _POOL[threads]
+
+
 def rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
-                          later_wins_ties=False) -> DepthOut:
+                          later_wins_ties=False, threads=1) -> DepthOut:
     """Stages 4 and 5: the same ``DepthOut`` as ``pipeline.fast.raster.rasterize_and_resolve``
-    (see the module docstring), the coverage counted when first read (``count_coverage``)."""
+    (see the module docstring), the coverage counted when first read (``count_coverage``).
+    ``threads``: see ``_draw`` (1: the engine's)."""
     t0 = time.perf_counter()
     width, height = size
     nf = len(vert.faces)
@@ -269,7 +294,7 @@ def rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
     sets, subs = _triangle_sets(vert, clip_out, proj, size)
     buf = np.full(width * height, EMPTY if z_test else -1, dtype=np.int64)
     kept, frags = _draw(sets, size, tie_rule, cull, Z_TEST if z_test else LAST_DRAWN,
-                        key_bits, flip, scale, buf, flags)
+                        key_bits, flip, scale, buf, flags, threads)
     t1 = time.perf_counter()
     winner = np.empty(width * height, dtype=np.int64)
     visible = np.empty(width * height, dtype=bool)
