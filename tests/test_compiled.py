@@ -10,6 +10,7 @@ numba, or when compiling fails (subprocesses: it turns the kernels off for the w
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -281,3 +282,60 @@ def test_when_compiling_fails_numpy_runs_and_a_warning_says_why_once():
     assert res["backends"] == ["numpy", "numpy"] and res["same"]
     assert len(res["warnings"]) == 1
     assert "compiling raster.rasterize_and_resolve failed: TypingError" in res["warnings"][0]
+
+
+# -- the kernels' disk cache ------------------------------------------------------------------------
+def test_the_kernel_cache_is_a_private_folder_of_the_user(monkeypatch, tmp_path):
+    """Never inside the package: NUMBA_CACHE_DIR when writable, else the user's cache folder,
+    else a folder of the user's own in the temporary directory — refused when someone else
+    may write in it (its files are code that will be loaded)."""
+    import tempfile
+
+    from pipeline.fast.compiled import jit
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    assert jit.cache_dir() == str(tmp_path / "numba")
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert jit.cache_dir() == str(tmp_path / "xdg" / "pipeline-explorer" / "numba")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "/proc/no-such-folder")          # not writable
+    monkeypatch.setenv("XDG_CACHE_HOME", "/proc/no-such-folder")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    mine = tmp_path / f"pipeline-explorer-{os.getuid()}"
+    assert jit.cache_dir() == str(mine / "numba")
+    mine.chmod(0o777)                                   # others may write in it: not used
+    assert jit.cache_dir() is None
+    package = Path(compiled.__file__).parent
+    assert not list(package.rglob("*.nbi")) and not list(package.rglob("*.nbc"))
+
+
+@pytest.mark.skipif(os.getuid() != 0, reason="needs root to run a child as another user")
+def test_a_normal_user_without_a_home_gets_the_compiled_backend():
+    """As ``nobody`` with no home: the kernels are cached in a private folder of its own in the
+    temporary directory (here a fresh one the user can reach, TMPDIR)."""
+    import shutil
+    import tempfile
+
+    tmp = Path(tempfile.mkdtemp(prefix="pipeline-test-nobody-", dir="/tmp"))
+    tmp.chmod(0o1777)
+    try:
+        _as_nobody(tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _as_nobody(tmp: Path):
+    code = ("import json; from pipeline.fast import compiled; import numpy as np; "
+            "m = compiled.load(); w = np.zeros(3, np.int64); v = np.zeros(3, bool); "
+            "m['raster'].decode(np.full(3, 7, np.int64), 2, 0, True, w, v); "
+            "print(json.dumps([compiled.cache_dir(), w.tolist()]))")
+    env = {"PATH": "/usr/bin:/bin", "HOME": "/nonexistent", "TMPDIR": str(tmp),
+           "PYTHONPATH": str(ROOT)}
+    out = subprocess.run(["setpriv", "--reuid", "65534", "--regid", "65534", "--clear-groups",
+                          sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, cwd=tmp, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    folder, winners = json.loads(out.stdout.strip().splitlines()[-1])
+    assert folder == str(tmp / "pipeline-explorer-65534" / "numba") and winners == [3, 3, 3]
+    assert list(Path(folder).rglob("*.nbi")), "nothing cached"
+    assert (os.stat(Path(folder).parent).st_mode & 0o777) == 0o700
