@@ -224,10 +224,11 @@ def lighting(g, vert, lights, camera, o: Options, ran: dict):
     factors = None
     ran["lighting"] = "core"
     if o.shader is None and not o.custom_shading:
-        ran["lighting"] = "numpy"
+        ran["lighting"] = o.backend
 
         def factors(P, n, eye, forward, lights, dtype):
-            return fast_lighting.light_factors(P, n, eye, forward, lights, o.spec_model, dtype)
+            return fast(o, ran, "lighting", "lighting", fast_lighting.light_factors, P, n, eye,
+                        forward, lights, o.spec_model, dtype)
     return run_lighting(o.sites, g, vert, lights, camera, o.two_sided, o.dtype, o.vtk,
                         factors, vectors=o.shader is not None,
                         light_vector=o.fns["light_vector"])
@@ -343,9 +344,9 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
 def warm_up(backend=None) -> dict:
     """Compile (or load from their disk cache) the compiled kernels every frame uses, so that
     no user's first frame waits for them: renders a small scene with a triangle cut by the near
-    plane, in Phong (both precisions) and Gouraud. Returns {"backend": what ran, "seconds":
-    the time it took, "cache": the kernels' cache folder or None}. Does nothing but report
-    "numpy" when the compiled backend is off (``backend``: as ``render``'s)."""
+    plane in each lit mode and precision, and reads its images. Returns {"backend": what ran,
+    "seconds": the time it took, "cache": the kernels' cache folder or None}. Does nothing but
+    report "numpy" when the compiled backend is off (``backend``: as ``render``'s)."""
     from .scene import Material, Mesh, PointLight
 
     t0 = time.perf_counter()
@@ -355,13 +356,17 @@ def warm_up(backend=None) -> dict:
         still = Mesh(v, np.array([[0, 1, 2], [3, 4, 5]]), material=Material())
         moved = Mesh(v, still.faces, material=Material(), transform=np.diag([1, 1, 0.9, 1.]))
         camera = Camera.look_at((0, 0, 0.5), (0, 0, -1), fov=60, near=0.1)
-        # (a static mesh's read-only arrays and a transformed one's are kernels of their own)
-        for mesh, mode, precision in ((still, "phong", "float64"), (still, "phong", "float32"),
-                                      (moved, "gouraud", "float32"), (moved, "phong", "float64")):
-            f = render(Scene([mesh], [PointLight(position=(1, 2, 3))]), camera, mode, (16, 12),
-                       precision=precision, cache=False,
-                       backend="compiled" if backend is None else backend)
-            f.coverage, f.rgb8(), f.color, f.depth, f.normal, f.position, f.terms["specular"]
+        # (read-only arrays — a static mesh's, the G-buffer's — and writable ones are kernels
+        # of their own: every mode's sites in both precisions, a static and a moved mesh)
+        for mesh in (still, moved):
+            for precision in ("float64", "float32"):
+                for mode, conventions in (("phong", "textbook"), ("gouraud", "textbook"),
+                                          ("flat", "vtk")):
+                    f = render(Scene([mesh], [PointLight(position=(1, 2, 3))]), camera, mode,
+                               (16, 12), precision=precision, conventions=conventions,
+                               cache=False, backend="compiled" if backend is None else backend)
+                    f.coverage, f.rgb8(), f.color, f.depth, f.normal, f.position
+                    f.terms["specular"]
         which = f.stage("rasterize").backend
     return {"backend": which, "seconds": time.perf_counter() - t0,
             "cache": compiled.cache_dir() if which == "compiled" else None}

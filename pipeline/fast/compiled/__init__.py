@@ -6,11 +6,13 @@ is tested against it (``tests/test_compiled.py``) — the NumPy fast path is the
 
 - ``raster.rasterize_and_resolve`` for ``fast.raster.rasterize_and_resolve`` (stages 4 + 5);
 - ``interpolate.interpolate`` for ``fast.interpolate.interpolate`` (the G-buffer);
-- ``output.scatter`` for ``frame._scatter`` (the Frame's full images, built when first read).
+- ``lighting.light_factors`` for ``fast.lighting.light_factors`` (per light, n·l and the
+  specular base at every site; the logarithm stays NumPy's ``np.log``);
+- ``output.scatter`` for ``frame.scatter_image`` (the Frame's full images, built when first read).
 
-Lighting and shading stay NumPy: their cost is ``np.log``/``np.exp`` (numba's differ from
-NumPy's in the last bit for some float32 values, and are no faster) and a few vectorised
-multiply-adds per pixel, which a compiled loop does not beat (docs/performance.md).
+Shading (``fast.lighting.combine``: the material applied, ``np.exp`` per pixel and light) stays
+NumPy: numba's ``exp``/``log`` differ from NumPy's in the last bit for some float32 values, and
+NumPy's vectorised ones cost a fraction of a millisecond at 512 x 512 (docs/performance.md).
 
 numba is optional. ``load()`` imports it and these modules on the first render that asks for
 the compiled backend (``import pipeline`` stays as light as before); without numba, or when
@@ -24,7 +26,7 @@ import importlib
 import warnings
 
 #: The kernel modules, imported by ``load``.
-MODULES = ("raster", "interpolate", "output")
+MODULES = ("raster", "interpolate", "lighting", "output")
 #: ``run``'s answer when compiling failed (the caller runs the NumPy function instead).
 FAILED = object()
 
