@@ -259,8 +259,9 @@ def markdown(res) -> list[str]:
                 continue
             other = r.get(f"{k} / numpy" + k[len("compiled"):]) if k.startswith("compiled") \
                 else None
+            goal = f"<= {target}" if k.startswith("compiled") else ""
             lines.append(f"| {label} {k} | {_f(v)} | {_f(r.get(f'{k} / pyvista'), 3)} | "
-                         f"{_f(other, 2)} | {'<= ' + str(target) if k.startswith('compiled') else ''} |")
+                         f"{_f(other, 2)} | {goal} |")
         if "pyvista" in ms:
             lines.append(f"| {label} PyVista | {_f(ms['pyvista'])} | 1 | | |")
 

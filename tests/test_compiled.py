@@ -169,7 +169,8 @@ def test_substituted_shading_stages_fall_back_as_before():
     """Substituted shading stages: the raster and interpolation stages still run compiled; the
     frame is the NumPy path's."""
     scene, cam = build_scene("torus")
-    opts = dict(overrides={"diffuse": core_shade.diffuse, "specular_blinn": core_shade.specular_blinn,
+    opts = dict(overrides={"diffuse": core_shade.diffuse,
+                           "specular_blinn": core_shade.specular_blinn,
                            "depth_test": core_depth.depth_test_less})
     a, b = both(scene, cam, "phong", (64, 48), **opts)
     assert_same(a, b, "raster + shading substituted")
@@ -284,7 +285,7 @@ def test_when_compiling_fails_numpy_runs_and_a_warning_says_why_once():
     assert "compiling raster.rasterize_and_resolve failed: TypingError" in res["warnings"][0]
 
 
-# -- the kernels' disk cache ------------------------------------------------------------------------
+# -- the kernels' disk cache ---------------------------------------------------------------------
 def test_the_kernel_cache_is_a_private_folder_of_the_user(monkeypatch, tmp_path):
     """Never inside the package: NUMBA_CACHE_DIR when writable, else the user's cache folder,
     else a folder of the user's own in the temporary directory — refused when someone else
