@@ -60,19 +60,25 @@ def buffers(f) -> dict:
     return out
 
 
+def bits(a: np.ndarray) -> np.ndarray:
+    """The array's bytes as unsigned integers: equal only if bit for bit (-0.0 is not 0.0)."""
+    a = np.ascontiguousarray(a)
+    return a.view(f"u{a.itemsize}") if a.dtype.kind == "f" else a
+
+
 def assert_same(a, b, what=""):
-    """Two frames' buffers are identical (NaN equal to NaN; dtypes and shapes too)."""
+    """Two frames' buffers are identical bit for bit (dtypes and shapes too)."""
     A, B = buffers(a), buffers(b)
     assert A.keys() == B.keys(), what
     for k in A:
         x, y = A[k], B[k]
         if isinstance(x, tuple):
             for i, (u, v) in enumerate(zip(x, y)):
-                assert u.dtype == v.dtype and np.array_equal(u, v, equal_nan=u.dtype.kind == "f"),\
+                assert u.dtype == v.dtype and np.array_equal(bits(u), bits(v)), \
                     f"{what}: {k}[{i}] differs"
         elif isinstance(x, np.ndarray):
             assert x.shape == y.shape and x.dtype == y.dtype, f"{what}: {k} shape/dtype"
-            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), f"{what}: {k} differs"
+            assert np.array_equal(bits(x), bits(y)), f"{what}: {k} differs"
         else:
             assert x == y, f"{what}: {k} differs"
 
