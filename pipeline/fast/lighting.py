@@ -80,14 +80,20 @@ def light_factors(P, n, eye, forward, lights, specular="blinn", dtype=np.float64
             # (32x slower in exp): log = -inf, one masked write for both.
             log_base[sl][(nl_raw <= 0) | (b <= TINY)] = -np.inf
             np.clip(nl_raw, 0, np.inf, out=nl[sl])   # max(0, n·l) (clip's loop is faster)
-        att = None
-        if point and light.attenuation != (1.0, 0.0, 0.0):
-            I = light_intensity(P, light)       # (N, 3) = rgb * attenuation factor
-            rgb = light.rgb.astype(dtype)
-            k = int(np.argmax(rgb))
-            att = (I[:, k] / rgb[k]).astype(dtype)
-        out.append({"nl": nl, "log_base": log_base, "rgb": light.rgb.astype(dtype), "att": att})
+        out.append({"nl": nl, "log_base": log_base, "rgb": light.rgb.astype(dtype),
+                    "att": attenuation(P, light, dtype)})
     return out
+
+
+def attenuation(P, light, dtype):
+    """(N,) the point light's attenuation factor at the points ``P`` (N, 3) in ``dtype``, or None
+    (no attenuation: a directional light, or a point light's (1, 0, 0))."""
+    if not isinstance(light, PointLight) or light.attenuation == (1.0, 0.0, 0.0):
+        return None
+    I = light_intensity(P, light)       # (N, 3) = rgb * attenuation factor
+    rgb = light.rgb.astype(dtype)
+    k = int(np.argmax(rgb))
+    return (I[:, k] / rgb[k]).astype(dtype)
 
 
 def _normalize_cm(vec) -> None:

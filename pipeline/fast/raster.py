@@ -55,10 +55,7 @@ def rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
     """
     width, height = size
     nf = len(vert.faces)
-    flags = {k: np.zeros(nf, dtype=bool) for k in ("culled", "degenerate", "outside", "back")}
-    flags["clipped"] = clip_out.clipped
-    flags["offscreen"] = clip_out.offscreen.copy()
-    key_bits = max(1, int(nf * MAX_SUB - 1).bit_length())
+    flags, key_bits = face_flags(clip_out, nf)
     subs = sub_triangles(clip_out, size)
     buf = DepthBuffer(width * height, key_bits, z_test, later_wins_ties, count=False)
     counts = {"triangles_in": nf, "rasterized": 0, "fragments": 0, "chunks": 0}
@@ -110,6 +107,16 @@ def rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
     return DepthOut(winner, None, flags, subs, frame_counts(counts, flags, len(subs), visible),
                     ms, partial(count_coverage, vert, clip_out, proj, size, tie_rule, cull, flags),
                     visible=visible)
+
+
+def face_flags(clip_out, nf: int):
+    """(the per-face flags of ``depth.DepthOut``, (F,) bool each: "culled", "degenerate",
+    "outside", "back" all False for set-up to set, "clipped" and "offscreen" from the clip
+    stage; the bits of a face's draw key, face * MAX_SUB + sub-triangle)."""
+    flags = {k: np.zeros(nf, dtype=bool) for k in ("culled", "degenerate", "outside", "back")}
+    flags["clipped"] = clip_out.clipped
+    flags["offscreen"] = clip_out.offscreen.copy()
+    return flags, max(1, int(nf * MAX_SUB - 1).bit_length())
 
 
 def _cat(parts):

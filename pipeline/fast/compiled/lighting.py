@@ -8,14 +8,15 @@ summed left to right, the base (n·l + n·v) / sqrt(max(2 + 2 l·v, floor)) (Bli
 logarithm of the base is NumPy's ``np.log`` (numba's differs in the last bit for some float32
 values): the kernel writes the base, 0 where NumPy's mask gives -inf (the light behind the
 surface, or a base below ``shade.TINY``), and ``np.log`` turns it into the log. A point light's
-attenuation is the NumPy path's own (``shade.light_intensity``).
+attenuation is the NumPy path's own (``fast.lighting.attenuation``).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ...scene import PointLight
-from ...shade import TINY, light_intensity
+from ...shade import TINY
+from ..lighting import attenuation
 from .jit import kernel
 
 BLINN, PHONG, VTK = 0, 1, 2
@@ -93,11 +94,6 @@ def light_factors(P, n, eye, forward, lights, specular="blinn", dtype=np.float64
                      dtype(np.finfo(dtype).tiny), dtype(TINY), nl, base)
         with np.errstate(divide="ignore"):
             log_base = np.log(base, out=base)    # log(0) = -inf: exp(n * -inf) = 0 for n > 0
-        att = None
-        if point and light.attenuation != (1.0, 0.0, 0.0):
-            I = light_intensity(P, light)       # (N, 3) = rgb * attenuation factor
-            rgb = light.rgb.astype(dtype)
-            k = int(np.argmax(rgb))
-            att = (I[:, k] / rgb[k]).astype(dtype)
-        out.append({"nl": nl, "log_base": log_base, "rgb": light.rgb.astype(dtype), "att": att})
+        out.append({"nl": nl, "log_base": log_base, "rgb": light.rgb.astype(dtype),
+                    "att": attenuation(P, light, dtype)})
     return out

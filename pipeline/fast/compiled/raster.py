@@ -34,6 +34,7 @@ import numpy as np
 from ...clip import MAX_SUB
 from ...depth import DepthOut, frame_counts
 from ...project import SUBPIXEL_BITS, sub_triangles, window_cm
+from ..raster import face_flags
 from ..zbuffer import EMPTY
 from .jit import kernel
 
@@ -285,10 +286,7 @@ def rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
     t0 = time.perf_counter()
     width, height = size
     nf = len(vert.faces)
-    flags = {k: np.zeros(nf, dtype=bool) for k in ("culled", "degenerate", "outside", "back")}
-    flags["clipped"] = clip_out.clipped
-    flags["offscreen"] = clip_out.offscreen.copy()
-    key_bits = max(1, int(nf * MAX_SUB - 1).bit_length())
+    flags, key_bits = face_flags(clip_out, nf)
     flip = (1 << key_bits) - 1 if (later_wins_ties and z_test) else 0
     scale = float((1 << (63 - key_bits)) - 1)
     sets, subs = _triangle_sets(vert, clip_out, proj, size)
