@@ -20,16 +20,22 @@ from . import output
 class StageRecord:
     """One stage of one render: ``name``, wall time ``ms``, ``counts`` (what it processed), and
     ``skipped``: None if it ran, else the reason it did not (e.g. cached). ``notes`` list work
-    inside the stage that was skipped or worth knowing (e.g. "specular not computed: k_s = 0")."""
+    inside the stage that was skipped or worth knowing (e.g. "specular not computed: k_s = 0").
+    ``backend``: for the stages with a fast stand-in (rasterize, depth, interpolate, lighting),
+    which implementation ran — "core" (the readable stage module: a substituted stage),
+    "numpy" (``pipeline/fast``) or "compiled" (``pipeline/fast/compiled``); None otherwise."""
 
     name: str
     ms: float
     counts: dict
     skipped: str | None = None
     notes: list = field(default_factory=list)
+    backend: str | None = None
 
     def __str__(self):
         what = f"skipped ({self.skipped})" if self.skipped else f"{self.ms:8.2f} ms"
+        if self.backend and not self.skipped:
+            what += f" [{self.backend}]"
         counts = ", ".join(f"{k}={v}" for k, v in self.counts.items())
         extra = "".join(f"\n      - {n}" for n in self.notes)
         return f"{self.name:<12} {what}  {counts}{extra}"
@@ -98,10 +104,13 @@ class Frame:
     bool "culled", "clipped", "degenerate", "offscreen" (entirely outside the view frustum),
     "no_pixel_centre" (covers no pixel centre), "visible" (wins at least one pixel).
     ``stages`` list of StageRecord; ``options`` the render options used.
+    ``scatter``: the function that builds those full images from the per-visible-pixel values,
+    ``(size, pix, values, background) -> (H, W, ...)`` float64: ``scatter_image``, or the
+    compiled backend's equal one, which the engine passes.
     """
 
     def __init__(self, size, scene, camera, mode, g, raster, vert, proj, clip_out, terms,
-                 state, options, fns, specular_stage, records):
+                 state, options, fns, specular_stage, records, scatter=None):
         self.size = size
         self.width, self.height = size
         self.mode = mode
@@ -128,7 +137,8 @@ class Frame:
         self._memo = {}
         n = len(terms["diffuse"])
         # (The builders do not refer to the frame: no reference cycle keeps it alive.)
-        image = partial(_scatter, size, g.pix)
+        self._scatter = scatter or scatter_image
+        image = partial(self._scatter, size, g.pix)
         builders = {"ambient": lambda: image(terms["ambient"]),
                     "diffuse": lambda: image(_sum(terms["diffuse"], len(g.pix))),
                     "specular": lambda: image(_sum(terms["specular"], len(g.pix)))}
@@ -146,7 +156,7 @@ class Frame:
     def _image(self, values, background=0.0):
         """Scatter per-visible-pixel values (P, ...) into a top-down (H, W, ...) float64 image.
         ``values`` None means a term that was not computed: exactly 0, shape (H, W, 3)."""
-        return _scatter(self.size, self.gbuffer.pix, values, background)
+        return self._scatter(self.size, self.gbuffer.pix, values, background)
 
     def _lazy(self, name, make):
         if name not in self._memo:
@@ -289,7 +299,7 @@ class Frame:
         return png_bytes(self.rgb8())
 
 
-def _scatter(size, pix, values, background=0.0):
+def scatter_image(size, pix, values, background=0.0):
     """``Frame._image``: ``values`` (P, ...) at the visible pixels ``pix`` of a (W, H) image."""
     width, height = size
     if values is None:
