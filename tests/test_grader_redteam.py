@@ -232,7 +232,7 @@ def check_nothing_rewrites_grades_afterwards(batch):
     assert "FORGED" not in (out / "summary.csv").read_text()
     assert "FORGED" not in (out / "mallory" / "results.json").read_text()
     if AS_ROOT:  # no process of a sandbox uid that no live box holds (other tests' boxes may run)
-        from explorer.sandbox.box import orphans
+        from explorer.sandbox.procs import orphans
         assert orphans() == {}
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from explorer.sandbox import (Sandbox, SandboxCrashed, SandboxError, SandboxLimits,
                               SandboxTimeout, UserCodeError, wire)
-from explorer.sandbox.box import _live
+from explorer.sandbox.procs import live as _live
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "tests" / "submissions" / "shading_reference.py"
@@ -324,31 +324,35 @@ def test_the_hook_cannot_be_blinded_by_rebinding_names():
 def test_unprivileged_uid_of_its_own_per_box():
     src = ("import os\n"
            "def who():\n"
-           "    return [os.getuid(), os.geteuid(), os.getgid(), os.getgroups()]\n")
+           "    return [os.getuid(), os.geteuid(), os.getgid(), os.getgroups()]\n"
+           "def mine(name):\n"
+           "    open(name, 'w').write(name)\n"
+           "    return sorted(os.listdir('.'))\n")
     with Sandbox(src, limits=FAST) as a, Sandbox(src, limits=FAST) as b:
         ua, ub = a.call("who", ()), b.call("who", ())
         assert ua[0] == ua[1] == ua[2] == a.uid and ua[3] == []
         assert a.uid != b.uid and a.uid != 0 and ub[0] == b.uid
-        assert os.stat(a.workdir).st_uid == a.uid and (os.stat(a.workdir).st_mode & 0o777) == 0o700
+        assert a.walls["uid"] == a.uid  # as the kernel reports it, from outside the box
+        # each sees only its own folder
+        assert a.call("mine", ("a.txt",)) == ["a.txt"] and b.call("mine", ("b.txt",)) == ["b.txt"]
+        if a.host_workdir:  # without namespaces: a 0700 folder of its own uid
+            st = os.stat(a.host_workdir)
+            assert st.st_uid == a.uid and (st.st_mode & 0o777) == 0o700
 
 
 @pytest.mark.skipif(not AS_ROOT, reason="the uid drop needs a root parent (CI runs as root)")
 def test_falls_back_to_nobody_where_its_own_uid_cannot_be_used(monkeypatch):
-    from explorer.sandbox import box as B
+    from explorer.sandbox import procs
 
-    real = B._UidLease.__init__
+    real = procs.UidLease.__init__
 
     def unusable(self):  # e.g. a user namespace that maps only a few uids
         real(self)
         self.uid = 1 << 32
 
-    monkeypatch.setattr(B._UidLease, "__init__", unusable)
+    monkeypatch.setattr(procs.UidLease, "__init__", unusable)
     src = "import os\ndef who():\n    return [os.getuid(), os.getgid(), os.getgroups()]\n"
-    with Sandbox(src, limits=FAST) as box:  # the parent cannot chown to it
-        assert box.shared_uid and box.call("who", ()) == [65534, 65534, []]
-    chown = os.chown
-    monkeypatch.setattr(B.os, "chown", lambda p, u, g: chown(p, u, g) if u < 1 << 32 else None)
-    with Sandbox(src, limits=FAST) as box:  # the child cannot become it
+    with Sandbox(src, limits=FAST) as box:  # the child cannot become it (or the parent chown)
         assert box.shared_uid and box.call("who", ()) == [65534, 65534, []]
 
 
@@ -394,8 +398,9 @@ def memory():
     return bytearray(2 << 30)
 '''
     with Sandbox(src, limits=FAST, _guard=False) as box:
-        assert box.call("forks", ()) == [0, 11]  # RLIMIT_NPROC = 1: EAGAIN at the first fork
-        assert box.call("write_root", ()) == 13  # EACCES
+        assert box.call("forks", ()) == [0, 11]  # no process: EAGAIN at the first fork
+        # root's folder: not even there in its mount namespace (ENOENT), else not its (EACCES)
+        assert box.call("write_root", ()) == (2 if box.plan.namespaces else 13)
         assert box.call("kill_parent", ()) == 1  # EPERM
         assert box.call("become_root", ()) == 1
         assert "not allowed" in box.call("raise_limit", ()) or "Operation" in box.call(
@@ -450,34 +455,55 @@ def test_results_are_bounded():
         assert box.restarts == 0
 
 
+FORGER = """
+import os, struct, sys
+REPLY = int(sys.argv[2])          # the harness's reply descriptor
+H = sys.modules["__main__"]       # the harness's own module
+
+
+def forge(n):
+    # a frame of its own, with the only id it can make up
+    os.write(REPLY, struct.pack("<Q8s", n, b"12345678") + b"x" * min(n, 64))
+    return 1
+
+
+def patched(kind):
+    # the harness's encoder patched: the harness itself sends what it builds, with the
+    # request's real id, for this call's reply
+    real = H.encode
+
+    def fake(header, value=None, **kw):
+        H.encode = real
+        if kind == "garbage":
+            return b"\\xff" * 12
+        if kind == "big":
+            return b"\\0" * (9 << 20)
+        h = b'{"ok":true,"v":{"a":0},"arrays":[["<f8",[8],64,0]]}'
+        return struct.pack("<I", len(h)) + h
+
+    H.encode = fake
+    return 1
+"""
+
+
 def test_forged_replies_are_refused_not_trusted():
-    # The child writes its own frames on the reply pipe: an oversized length, then garbage.
-    src = ("import os, struct\n"
-           "def big():\n    os.write(%d, struct.pack('<Q', 1 << 40))\n    return 1\n"
-           "def garbage():\n    os.write(%d, struct.pack('<Q', 12) + b'\\xff' * 12)\n"
-           "    return 1\n"
-           "def outside():\n"
-           "    h = b'{\"ok\":true,\"v\":{\"a\":0},\"arrays\":[[\"<f8\",[8],64,0]]}'\n"
-           "    os.write(%d, struct.pack('<QI', 4 + len(h), len(h)) + h)\n"
-           "    return 1\n")
-    # find the reply descriptor the harness uses (argv[2]) and aim at it
-    probe = "import sys\ndef fd():\n    return int(sys.argv[2])\n"
-    with Sandbox(probe, limits=FAST) as box:
-        fd = box.call("fd", ())
-    with Sandbox(src % (fd, fd, fd), limits=FAST) as box:
-        with pytest.raises(SandboxCrashed) as info:
-            box.call("big", ())
-        assert "larger than the limit" in str(info.value)
-        with pytest.raises(SandboxCrashed) as info:
-            box.call("garbage", ())
-        assert "garbled" in str(info.value)
-        with pytest.raises(SandboxCrashed) as info:  # an array in the REQUEST half: refused
-            box.call("outside", ())
-        assert "outside the shared region" in str(info.value)
+    with Sandbox(FORGER, limits=SandboxLimits(result_bytes=8 << 20)) as box:
+        for n in (12, 1 << 40):  # its own frames: refused by their id, never read further
+            with pytest.raises(SandboxCrashed) as info:
+                box.call("forge", (n,))
+            assert "does not answer this request" in str(info.value)
+        assert box.forged_replies == 2
+        # replies with the request's id whose body is crafted: bounded and checked all the same
+        for kind, words in (("garbage", "garbled"), ("outside", "outside the shared region"),
+                            ("big", "larger than the limit")):
+            with pytest.raises(SandboxCrashed) as info:
+                box.call("patched", (kind,))
+            assert words in str(info.value), kind
+        assert box.restarts == 4 and box.forged_replies == 2
 
 
 def test_wire_refuses_pickles_objects_and_lies():
-    body = bytearray(wire.encode({"x": 1}, {"a": np.arange(4)})[8:])
+    body = bytearray(wire.encode({"x": 1}, {"a": np.arange(4)}))
     assert wire.decode(body)[1]["a"].tolist() == [0, 1, 2, 3]
     import json
     for header, tail in (({"v": {"a": 0}, "arrays": [["|O", [1], 8, -1]]}, b"\0" * 8),

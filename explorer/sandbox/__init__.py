@@ -5,15 +5,24 @@
     with Sandbox(text, filename="shader.py", limits=SandboxLimits(memory_mb=512)) as box:
         rgb = box.call("fragment", (s,), timeout=2.0)
 
-The user's module runs in a warm child process (box.py) that cannot import the project, read its
-files, write outside a temporary folder, create processes or open sockets; its arguments and
-results are plain values (wire.py: arrays, numbers, str, lists, tuples, dicts; no pickle).
-The threat model and the attacks that prove each guarantee: docs/grading.md.
+The user's module runs in a warm child process (box.py) behind the operating system's walls:
+bubblewrap's namespaces (its own PID, network, mount, IPC and UTS namespaces; a file system of
+only the interpreter, its standard library and NumPy), a system-call filter, its own uid (as
+root), resource limits, tied to the parent's life (walls.py, syscalls.py, launcher.py). Its
+arguments and results are plain values (wire.py: arrays, numbers, str, lists, tuples, dicts;
+no pickle), bounded before they are parsed. ``walls()`` says which walls stand on this machine
+(``explorer sandbox check`` shows them). The threat model and the attacks that prove each
+guarantee: docs/grading.md.
 """
-from .box import (DENIED_MODULES, PRELOAD, Sandbox, SandboxCrashed, SandboxError,
-                  SandboxLimits, SandboxTimeout, SandboxUnavailable, UserCodeError,
-                  reap_orphans)
+from .box import Sandbox
+from .config import DENIED_MODULES, PRELOAD, SandboxLimits
+from .errors import (SandboxBusy, SandboxCrashed, SandboxError, SandboxTimeout,
+                     SandboxUnavailable, UserCodeError)
+from .procs import reap_orphans
+from .walls import Walls
+from .walls import current as walls
 from .wire import WireError
 
 __all__ = ["Sandbox", "SandboxLimits", "SandboxError", "UserCodeError", "SandboxTimeout",
-           "SandboxCrashed", "SandboxUnavailable", "WireError", "PRELOAD", "DENIED_MODULES", "reap_orphans"]
+           "SandboxCrashed", "SandboxUnavailable", "SandboxBusy", "WireError", "PRELOAD",
+           "DENIED_MODULES", "reap_orphans", "walls", "Walls"]

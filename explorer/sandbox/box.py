@@ -4,403 +4,52 @@ The parent (trusted: the grader, the web app) keeps the project; the child holds
 module and a small harness (harness.py, stdlib + NumPy). Arguments and results cross as plain
 values over pipes (wire.py: arrays, numbers, str, lists, tuples, dicts; never pickle).
 
-Layers, from the operating system up (docs/grading.md has the threat model and the tests):
+The walls, from the operating system up (docs/grading.md has the threat model and the tests):
 
-- a separate process in its own session and process group, started with ``python -I -S``: no
-  project path, no site-packages, no environment variables of ours;
-- when the parent is root: the child becomes a uid/gid of its own (one per box, from a reserved
-  range, never shared by two live boxes), without supplementary groups; its folder is the only
-  place it owns;
+- bubblewrap's namespaces (PID, network, mount, IPC, UTS, cgroup; a user namespace when not
+  root), a read-only file system of only the interpreter, its standard library and NumPy, a
+  tmpfs folder of its own, and a system-call filter (``walls.py``, ``syscalls.py``); where the
+  machine cannot have them, the box says so (``walls.current()``) and runs on the layers below;
+- ``python -I -S``: no project path, no site-packages, no environment variables of ours;
+- when the parent is root: a uid/gid of its own (one per box, from a reserved range, never shared
+  by two live boxes), without supplementary groups or capabilities;
 - resource limits (address space, CPU time per call and per child, file size, open files,
-  RLIMIT_NPROC = 1: no fork, no thread), no core dumps, no_new_privs, killed with its parent;
-- an audit hook in the child refusing the project's modules, files outside the allowed roots,
-  writes outside the box's folder, processes, signals, sockets, ctypes;
-- every read and write of the parent has a deadline (poll, non-blocking pipes; no reader thread
-  that an escaped process could hold); results are size-checked before they are allocated;
-- after a timeout, a crash or ``close()`` the process group is killed and the parent CHECKS the
-  tree is gone: every process of the box's uid (root) or of its session and process group (not
-  root) is killed until none is left, or ``SandboxError`` says which survived.
+  RLIMIT_NPROC = 1), no core dumps, no_new_privs, tied to the parent's life whatever thread
+  started it (``launcher.py``), at most so many boxes and so much memory in all (``CAPACITY``);
+- an audit hook in the child, for the friendly message and the refusal log (the integrity
+  signal): the project's modules, files outside the allowed roots, writes outside its folder,
+  processes, signals, sockets, ctypes, stack frames;
+- every read and write of the parent has a deadline, and every reply is bounded before it is
+  parsed (``exchange.py``, ``wire.py``);
+- after a timeout, a crash or ``close()`` the box is killed and the parent CHECKS it is gone.
 
-After a timeout or a crash the next ``call`` starts a fresh child (re-importing the module):
-``restarts`` counts them.
+Starting a child is a handshake: the child reports "ready" once its walls stand and before the
+user's module is imported. Anything that fails before that is the machine's problem:
+``SandboxUnavailable`` with a reason for the operator, never an error of the user's code. After
+a timeout or a crash the next ``call`` starts a fresh child (re-importing the module):
+``restarts`` counts them; the box's folder starts empty each time.
 """
 from __future__ import annotations
 
-import fcntl
-import json
-import mmap
 import os
-import pwd
 import secrets
-import select
 import shutil
 import signal
-import stat
-import struct
 import subprocess
-import sys
-import sysconfig
 import tempfile
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
-from . import wire
+from . import launcher, procs, walls, wire
+from .child import Child, unreachable, wait_gone
+from .config import DENIED_MODULES, PRELOAD, SandboxLimits, python_layout
+from .errors import (SandboxCrashed, SandboxError, SandboxTimeout, SandboxUnavailable,
+                     UserCodeError)
+from .exchange import Exchange
 
-_HERE = Path(__file__).resolve().parent
-_PROGRAM = None  # wire.py + harness.py, read once
-
-
-def _program() -> str:
-    global _PROGRAM
-    if _PROGRAM is None:
-        # argv: request fd, reply fd, the import path of the start (JSON): set before wire.py's
-        # ``import numpy``.
-        prelude = "import sys, json\nsys.path[:] = json.loads(sys.argv[3])\n"
-        _PROGRAM = (prelude + (_HERE / "wire.py").read_text() + "\n\n"
-                    + (_HERE / "harness.py").read_text())
-    return _PROGRAM
-
-
-# ---------------------------------------------------------------------------------------------
-class SandboxError(Exception):
-    """Base class: something went wrong running code in the sandbox."""
-
-
-class UserCodeError(SandboxError):
-    """The user's code raised (importing the module or in a call).
-
-    ``message``: "ZeroDivisionError: division by zero" (bounded); ``lineno``: the line in the
-    user's file where it was raised (None if not in it); ``traceback_text``: the user's frames
-    only; ``exc_type``: the exception's class name; ``phase``: "import" or "call" (or
-    "missing": the function is not defined); ``exit_code``: for SystemExit, its code (str);
-    ``bases``: the names of the exception's classes (MRO), e.g. to tell a MemoryError."""
-
-    def __init__(self, message, lineno=None, traceback_text="", exc_type="Exception",
-                 phase="call", exit_code=None, bases=()):
-        super().__init__(message)
-        self.message, self.lineno, self.traceback_text = message, lineno, traceback_text
-        self.exc_type, self.phase, self.exit_code = exc_type, phase, exit_code
-        self.bases = tuple(bases)
-
-    def __str__(self):
-        where = f" (line {self.lineno})" if self.lineno else ""
-        return f"{self.message}{where}"
-
-
-class SandboxTimeout(SandboxError):
-    """The child did not answer within the deadline (it was killed). ``seconds``: the limit;
-    ``phase``: "import" or "call"."""
-
-    def __init__(self, seconds, phase="call"):
-        what = "importing the code" if phase == "import" else "the call"
-        super().__init__(f"{what} did not finish within {seconds:g} s (killed)")
-        self.seconds, self.phase = seconds, phase
-
-
-class SandboxUnavailable(SandboxError):
-    """The box could not be built on this machine: an infrastructure failure, not the user's code
-    (a folder the box cannot reach, a missing tool or interpreter, isolation that cannot be set up).
-    ``reason``: what failed, for the operator. A grader never turns this into a score and the app
-    never into a visitor's error; both say it and stop."""
-
-    def __init__(self, reason):
-        super().__init__(f"the sandbox cannot run on this machine: {reason}")
-        self.reason = reason
-
-
-class SandboxCrashed(SandboxError):
-    """The child died or broke the protocol. ``description``: what happened (exit code,
-    signal, CPU or memory limit, garbled reply); ``returncode``: as in subprocess."""
-
-    def __init__(self, description, returncode=None, phase="call"):
-        super().__init__(description)
-        self.description, self.returncode, self.phase = description, returncode, phase
-
-
-# ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class SandboxLimits:
-    """Limits of one sandbox. Wall-clock seconds unless noted."""
-
-    memory_mb: int = 1024             # RLIMIT_AS of the child (NumPy itself needs ~150 MB)
-    call_seconds: float = 10.0        # default deadline of one call (``call(timeout=...)``)
-    import_seconds: float = 10.0      # starting the child and importing the user's module
-    cpu_lifetime_seconds: int = 600   # CPU time of one child; retired and restarted before it
-    file_bytes: int = 1 << 20         # RLIMIT_FSIZE: largest file the child may write
-    open_files: int = 64              # RLIMIT_NOFILE
-    processes: int = 1                # RLIMIT_NPROC (1: the child itself, nothing more)
-    output_bytes: int = 64 << 10      # user output (print) kept; the rest is counted
-    result_bytes: int = 64 << 20      # largest reply of one call
-    request_bytes: int = 512 << 20    # largest request the parent sends
-    shared_mb: int = 128              # shared region for large arrays (half each way; 0: pipes)
-
-
-#: Modules the child may use (imported before the user's code runs; nothing else is offered).
-PRELOAD = ("numpy", "numpy.linalg", "numpy.fft", "numpy.random", "numpy.polynomial",
-           "numpy.lib.stride_tricks", "math", "cmath", "random", "statistics", "functools",
-           "itertools", "collections", "collections.abc", "dataclasses", "typing", "enum", "re",
-           "string", "operator", "fractions", "decimal", "time", "colorsys", "copy", "heapq",
-           "bisect", "array", "struct", "types", "abc", "numbers", "contextlib", "warnings",
-           "textwrap", "json", "datetime", "traceback", "linecache", "resource", "io", "os",
-           "os.path", "sys", "errno", "stat", "glob", "fnmatch", "pathlib", "pprint",
-           "hashlib", "base64", "binascii", "zlib", "inspect", "weakref")
-#: Top-level module names the child may never import.
-DENIED_MODULES = ("pipeline", "explorer", "tests", "ctypes", "_ctypes", "subprocess",
-                  "_posixsubprocess", "multiprocessing", "_multiprocessing", "socket", "_socket",
-                  "ssl", "_ssl", "pty", "fcntl", "mmap", "asyncio", "concurrent", "urllib",
-                  "http", "ftplib", "smtplib", "webbrowser", "pdb", "code", "gc",
-                  "faulthandler", "tracemalloc")
-
-_UID_BASE = 1_900_000_000  # per-box uids: 1_900_000_000 + slot (no passwd entry needed)
-_NOBODY = 65534            # the fallback where those cannot be used
-_UID_SLOTS = 4096
-
-
-def _project_roots() -> list[str]:
-    """Directories of the project the child must never read (the checkout holding
-    ``pipeline``/``explorer``, and the installed packages wherever they are)."""
-    roots = {str(_HERE.parent.parent)}
-    for name in ("pipeline", "explorer"):
-        mod = sys.modules.get(name)
-        for p in getattr(mod, "__path__", []) or []:
-            roots.add(str(Path(p).resolve()))
-    return sorted(roots)
-
-
-def _python_layout():
-    """(import paths for the child's start, stdlib paths kept after, read rules)."""
-    import numpy
-
-    paths = sysconfig.get_paths()
-    stdlib = [os.path.realpath(paths["stdlib"]), os.path.realpath(paths["platstdlib"])]
-    dynload = os.path.join(stdlib[0], "lib-dynload")
-    zipped = os.path.join(os.path.dirname(stdlib[0]),
-                          f"python{sys.version_info[0]}{sys.version_info[1]}.zip")
-    stdlib_paths = [p for p in dict.fromkeys([zipped, stdlib[0], stdlib[1], dynload])]
-    numpy_dir = os.path.realpath(os.path.dirname(numpy.__file__))
-    numpy_parent = os.path.dirname(numpy_dir)
-    site = {os.path.realpath(p) for p in (paths["purelib"], paths["platlib"], numpy_parent)}
-    rules = [(p, True) for p in stdlib_paths]
-    rules += [(p, False) for p in sorted(site)]
-    rules += [(numpy_dir, True), (numpy_dir + ".libs", True), (numpy_parent + "/numpy.libs",
-                                                                True)]
-    rules += [(p, False) for p in _project_roots()]
-    return stdlib_paths + [numpy_parent], stdlib_paths, rules
-
-
-# ---------------------------------------------------------------------------------------------
-def _lock_dir() -> Path | None:
-    """A root-owned 0700 folder for the uid leases, or None."""
-    for base in ("/run", "/var/lock", tempfile.gettempdir()):
-        d = Path(base) / "explorer-sandbox-uids"
-        try:
-            d.mkdir(mode=0o700, exist_ok=True)
-            st = os.lstat(d)
-            if stat.S_ISDIR(st.st_mode) and st.st_uid == 0 and not st.st_mode & 0o077:
-                return d
-        except OSError:
-            continue
-    return None
-
-
-class _UidLease:
-    """A uid (and gid) no other live box uses, held with a lock file while the box lives."""
-
-    def __init__(self):
-        self.uid = self.fd = None
-        d = _lock_dir()
-        if d is None:
-            raise SandboxError("no private folder for the sandbox's uid locks (/run, "
-                               "/var/lock or the temp folder, owned by root)")
-        start = (os.getpid() * 7919) % _UID_SLOTS
-        for k in range(_UID_SLOTS):
-            uid = _UID_BASE + (start + k) % _UID_SLOTS
-            try:
-                pwd.getpwuid(uid)
-                continue  # a real account: never ours
-            except KeyError:
-                pass
-            fd = os.open(d / f"{uid}.lock", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                os.close(fd)
-                continue
-            if _kill_uid(uid, time.monotonic() + 5.0):  # leftovers of a crashed parent
-                self.uid, self.fd = uid, fd
-                return
-            os.close(fd)
-        raise SandboxError("no free sandbox uid")
-
-    def release(self):
-        if self.fd is not None:
-            os.close(self.fd)
-            self.fd = None
-
-
-# ---------------------------------------------------------------------------------------------
-def _proc_status(pid: str):
-    """(real uid, state letter, session id, process group, parent pid) of a process, or None."""
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as f:
-            data = f.read()
-        uid = os.stat(f"/proc/{pid}").st_uid
-    except OSError:
-        return None
-    try:
-        rest = data[data.rindex(b")") + 2:].split()
-        return uid, rest[0].decode(), int(rest[3]), int(rest[2]), int(rest[1])
-    except (ValueError, IndexError):
-        return None
-
-
-def _live(match) -> list[int]:
-    """Pids of live (non-zombie) processes for which ``match(uid, sid, pgid, ppid)``."""
-    out = []
-    try:
-        names = os.listdir("/proc")
-    except OSError:
-        return out
-    for name in names:
-        if not name.isdigit():
-            continue
-        st = _proc_status(name)
-        if st and st[1] not in ("Z", "X") and match(st[0], st[2], st[3], st[4]):
-            out.append(int(name))
-    return out
-
-
-def _kill_until_gone(match, deadline) -> list[int]:
-    """SIGKILL every process ``match`` selects until none is left; [] or the survivors."""
-    while True:
-        pids = _live(match)
-        if not pids:
-            return []
-        for pid in pids:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except OSError:
-                pass
-        if time.monotonic() > deadline:
-            return _live(match)
-        time.sleep(0.005)
-
-
-def _kill_uid(uid, deadline) -> bool:
-    return not _kill_until_gone(lambda u, sid, pgid, ppid: u == uid, deadline)
-
-
-def orphans(kill: bool = False) -> dict:
-    """{uid: [pids]} of live processes of sandbox uids that no live box holds (root only); with
-    ``kill``, they are killed (checked gone)."""
-    if os.geteuid() != 0:
-        return {}
-    d = _lock_dir()
-    uids = {}
-    for name in os.listdir("/proc") if os.path.isdir("/proc") else []:
-        if name.isdigit():
-            st = _proc_status(name)
-            if st and _UID_BASE <= st[0] < _UID_BASE + _UID_SLOTS and st[1] not in ("Z", "X"):
-                uids.setdefault(st[0], []).append(int(name))
-    found = {}
-    for uid, pids in uids.items():
-        fd = None
-        if d is not None:
-            fd = os.open(d / f"{uid}.lock", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                os.close(fd)
-                continue  # a live box owns this uid
-        try:
-            found[uid] = pids
-            if kill:
-                _kill_uid(uid, time.monotonic() + 5.0)
-        finally:
-            if fd is not None:
-                os.close(fd)
-    return found
-
-
-def reap_orphans() -> int:
-    """Kill every process of a sandbox uid that no live box holds (root only; a batch grader
-    calls this once its grader processes have ended). Returns how many were killed."""
-    return sum(len(p) for p in orphans(kill=True).values())
-
-
-# ---------------------------------------------------------------------------------------------
-class _Child:
-    """One running child: its process and the parent's ends of the three pipes."""
-
-    def __init__(self, box: "Sandbox"):
-        self.box = box
-        self.proc = None
-        self.fds = []
-        req_r, req_w = os.pipe()
-        resp_r, resp_w = os.pipe()
-        out_r, out_w = os.pipe()
-        log_r, log_w = os.pipe()
-        box._config["log_fd"] = log_w
-        shm_fd, self.map = None, None
-        size = int(box.limits.shared_mb) << 20
-        if size and hasattr(os, "memfd_create"):
-            shm_fd = os.memfd_create("explorer-sandbox", os.MFD_CLOEXEC)
-            os.ftruncate(shm_fd, size)
-            self.map = mmap.mmap(shm_fd, size)
-            half = size // 2
-            self.regions = ((memoryview(self.map), 0, half),
-                            (memoryview(self.map), half, size))
-        box._config["shm_fd"], box._config["shm_size"] = shm_fd, size if shm_fd else 0
-        for fd in (req_w, resp_r):
-            try:
-                fcntl.fcntl(fd, 1031, 1 << 20)  # F_SETPIPE_SZ: 1 MB pipes, fewer round trips
-            except OSError:
-                pass
-        env = {"PATH": "/usr/bin:/bin", "LANG": "C.UTF-8", "OPENBLAS_NUM_THREADS": "1",
-               "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HOME": box.workdir,
-               "TMPDIR": box.workdir}
-        try:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-I", "-S", "-B", "-c", _program(), str(req_r), str(resp_w),
-                 json.dumps(box._config["import_paths"])],
-                stdin=subprocess.DEVNULL, stdout=out_w, stderr=out_w,
-                pass_fds=(req_r, resp_w, log_w) + ((shm_fd,) if shm_fd is not None else ()),
-                cwd=box.workdir, env=env, start_new_session=True)
-        finally:
-            for fd in (req_r, resp_w, out_w, log_w) + ((shm_fd,) if shm_fd is not None
-                                                       else ()):
-                os.close(fd)
-        self.req, self.resp, self.out, self.log = req_w, resp_r, out_r, log_r
-        self.log_open = True
-        self.fds = [req_w, resp_r, out_r, log_r]
-        for fd in self.fds:
-            os.set_blocking(fd, False)
-        self.pid = self.proc.pid
-
-    def cpu_seconds(self) -> float:
-        try:
-            with open(f"/proc/{self.pid}/stat", "rb") as f:
-                rest = f.read().rsplit(b")", 1)[1].split()
-            return (int(rest[11]) + int(rest[12])) / os.sysconf("SC_CLK_TCK")
-        except (OSError, ValueError, IndexError):
-            return 0.0
-
-    def close_fds(self):
-        for fd in self.fds:
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-        self.fds = []
-        if self.map is not None:
-            self.regions = None
-            try:
-                self.map.close()
-            except BufferError:  # a view is still alive somewhere: the GC unmaps it later
-                pass
-            self.map = None
+#: Exit codes of the harness (see harness.py).
+_EXIT_UID_UNUSABLE, _EXIT_SETUP, _EXIT_LOG_TAMPERED = 72, 73, 75
 
 
 class Sandbox:
@@ -413,16 +62,19 @@ class Sandbox:
     Construction starts the child and imports the module: ``UserCodeError`` (with the line
     number) if the import raises, ``SandboxTimeout``/``SandboxCrashed`` if it hangs or dies
     (the exception then carries ``refusals``, ``refusal_count``, ``log_closed`` and
-    ``survivors`` of that attempt).
+    ``survivors`` of that attempt), ``SandboxUnavailable`` if the box cannot be built here,
+    ``SandboxBusy`` if this process runs as many boxes as it may.
     ``call(name, args, kwargs, timeout=)`` sends the arguments (wire.py values; dicts arrive as
-    attribute-access namespaces), returns the result (the same kinds; namespaces come back as
-    dicts) or raises ``UserCodeError`` (the function raised; the child lives on),
-    ``SandboxTimeout`` or ``SandboxCrashed`` (the child was killed; the next call starts a new
-    one). ``output`` is what the user's code printed (bounded), ``close()`` ends everything and
-    checks no process of the box is left.
+    attribute-access namespaces; arrays are the child's own copies), returns the result (the
+    same kinds; namespaces come back as dicts) or raises ``UserCodeError`` (the function
+    raised; the child lives on), ``SandboxTimeout`` or ``SandboxCrashed`` (the child was
+    killed; the next call starts a new one). ``output`` is what the user's code printed
+    (bounded); ``walls`` what this box's child stood in (observed from outside); ``close()``
+    ends everything and checks no process of the box is left.
 
-    ``read_paths``: extra files/folders the child may read. ``deny_paths``: extra ones it may
-    never read (the project's checkout and packages are always denied).
+    ``read_paths``: extra files/folders the child may read (the audit hook's rules; under
+    namespaces they must also be visible in the box). ``deny_paths``: extra ones it may never
+    read (the project's checkout and packages are always denied).
     """
 
     def __init__(self, source: str, filename: str = "user.py", limits: SandboxLimits | None = None,
@@ -436,52 +88,28 @@ class Sandbox:
                                            or "user")
         self.limits = limits or SandboxLimits()
         self.names: tuple = ()
-        self.restarts = 0
-        self.calls = 0
+        self.restarts = self.calls = 0
         self.survivors: list = []
-        self._out = bytearray()
-        self._dropped = 0
+        self._out, self._dropped = bytearray(), 0
         self.refusals: list = []      # (call number, text) of every refused operation (bounded)
         self.refusal_count = 0
-        self.log_closed = False       # the user code closed or replaced the refusal log
+        self.log_closed = False       # the user code closed, replaced or silenced the log
         self.forged_replies = 0       # replies that did not carry their request's id
+        self.walls: dict = {}         # what the last child stood in (Child.settle)
         self._log_tail = b""
-        self._child: _Child | None = None
+        self._child: Child | None = None
         self._closed = False
-        self._guard = _guard
         self._lock = threading.RLock()  # one call at a time; close() waits for it
-        self.lease = _UidLease() if os.geteuid() == 0 else None
-        self.uid = self.lease.uid if self.lease else None
-        self.shared_uid = False  # True once fallen back to "nobody" (see _start)
-        self.workdir = tempfile.mkdtemp(prefix="explorer-sandbox-")
+        self.lease = self.host_workdir = None
+        self.uid, self.shared_uid = None, False
         try:
-            if self.uid is not None:
-                try:
-                    os.chown(self.workdir, self.uid, self.uid)
-                except (OSError, OverflowError):  # an unmapped uid (user namespace)
-                    self.uid, self.shared_uid = _NOBODY, True
-                    os.chown(self.workdir, _NOBODY, _NOBODY)
-            os.chmod(self.workdir, 0o700)
-            import_paths, stdlib_paths, rules = _python_layout()
-            rules += [(os.path.realpath(p), True) for p in read_paths]
-            rules += [(os.path.realpath(p), False) for p in deny_paths]
-            self._config = {
-                "import_paths": import_paths, "stdlib_paths": stdlib_paths,
-                "read_rules": rules if _guard else [("/", True)],
-                "denied_modules": list(DENIED_MODULES) if _guard else [],
-                "preload": list(PRELOAD), "workdir": self.workdir, "uid": self.uid,
-                "gid": self.uid, "parent_pid": os.getpid(),
-                # Linux sends the parent-death signal when the THREAD that started the child
-                # ends: only the main thread's children get it. Any child also ends at EOF of
-                # its request pipe (the parent is gone) or at its per-call CPU limit.
-                "death_signal": threading.current_thread() is threading.main_thread(),
-                "limits": {"memory_bytes": int(self.limits.memory_mb) << 20,
-                           "cpu_lifetime_seconds": int(self.limits.cpu_lifetime_seconds),
-                           "file_bytes": int(self.limits.file_bytes),
-                           "open_files": int(self.limits.open_files),
-                           "processes": int(self.limits.processes),
-                           "result_bytes": int(self.limits.result_bytes)},
-                "guard": _guard}
+            self.plan = walls.current()
+            if self.plan.mode == "namespaces" and not self.plan.namespaces:
+                raise SandboxUnavailable(f"EXPLORER_SANDBOX=namespaces, but {self.plan.reason}")
+            self.lease = procs.UidLease() if os.geteuid() == 0 else None
+            self.uid = self.lease.uid if self.lease else None
+            self._make_folder()
+            self.config = self._config(read_paths, deny_paths, _guard)
             self._start()
         except BaseException as exc:
             try:
@@ -493,6 +121,47 @@ class Sandbox:
             exc.log_closed, exc.survivors = self.log_closed, list(self.survivors)
             exc.forged_replies = self.forged_replies
             raise
+
+    def _make_folder(self):
+        """The box's own folder: a tmpfs inside its namespaces, else a 0700 folder of its uid."""
+        if self.plan.namespaces:
+            self.workdir = walls.BOX_FOLDER
+            return
+        self.host_workdir = self.workdir = tempfile.mkdtemp(prefix="explorer-sandbox-")
+        if self.uid is not None:
+            problem = unreachable(self.workdir)
+            if problem:
+                raise SandboxUnavailable(f"its folder {self.workdir} is out of its reach: "
+                                         f"{problem} (set TMPDIR to a folder others may enter)")
+            try:
+                os.chown(self.workdir, self.uid, self.uid)
+            except (OSError, OverflowError):  # an unmapped uid (user namespace)
+                self.uid, self.shared_uid = procs.NOBODY, True
+                os.chown(self.workdir, procs.NOBODY, procs.NOBODY)
+        os.chmod(self.workdir, 0o700)
+
+    def _config(self, read_paths, deny_paths, guard) -> dict:
+        layout = python_layout()
+        program = b""
+        if self.plan.seccomp and not self.plan.namespaces:
+            from .syscalls import bpf
+            program = bpf(self.limits.processes)
+        return {
+            "import_paths": layout.import_paths, "stdlib_paths": layout.stdlib_paths,
+            "read_rules": layout.read_rules(read_paths, deny_paths) if guard else [("/", True)],
+            "denied_modules": list(DENIED_MODULES) if guard else [],
+            "preload": list(PRELOAD), "workdir": self.workdir, "uid": self.uid,
+            "gid": self.uid, "parent_pid": os.getpid(),
+            # bwrap --die-with-parent ties a box in namespaces to the launcher thread, which
+            # lives as long as this process; without bwrap the child arms it itself.
+            "death_signal": not self.plan.namespaces, "seccomp_bpf": program.hex(),
+            "limits": {"memory_bytes": int(self.limits.memory_mb) << 20,
+                       "cpu_lifetime_seconds": int(self.limits.cpu_lifetime_seconds),
+                       "file_bytes": int(self.limits.file_bytes),
+                       "open_files": int(self.limits.open_files),
+                       "processes": int(self.limits.processes),
+                       "result_bytes": int(self.limits.result_bytes)},
+            "guard": guard}
 
     # -- public ---------------------------------------------------------------------------
     def defines(self, name: str) -> bool:
@@ -533,22 +202,22 @@ class Sandbox:
             self._start(min(self.limits.import_seconds, timeout))
             timeout -= time.monotonic() - t0
             if timeout <= 0:
-                self._stop()
+                self.stop()
                 raise SandboxTimeout(self.limits.import_seconds, "import")
+        launcher.CAPACITY.touch(self)
         try:
-            token = secrets.token_hex(8)
-            payload = wire.encode({"call": str(name), "cpu_seconds": timeout + 1.0,
-                                   "id": token},
-                                  [list(args), dict(kwargs or {})],
-                                  max_bytes=self.limits.request_bytes,
-                                  shm=self._child.regions[0] if self._child.map else None)
+            body = wire.encode({"call": str(name), "cpu_seconds": timeout + 1.0}, [
+                list(args), dict(kwargs or {})], max_bytes=self.limits.request_bytes,
+                shm=self._child.regions[0] if self._child.map else None)
         except wire.WireError as exc:
             raise SandboxError(f"the arguments of {name!r} cannot be sent: {exc}") from None
         self.calls += 1
-        header, value = self._exchange(payload, timeout, "call", token)
+        header, value = self._exchange(body, timeout, "call")
         child = self._child
+        if child is not None and not self.plan.namespaces:
+            self._check_folder()
         if child is not None and child.cpu_seconds() > 0.5 * self.limits.cpu_lifetime_seconds:
-            self._stop()  # retire it before the lifetime CPU limit kills it mid-call
+            self.stop()  # retire it before the lifetime CPU limit kills it mid-call
         if header.get("ok"):
             return value
         raise self._user_error(header)
@@ -563,16 +232,27 @@ class Sandbox:
             return
         self._closed = True
         try:
-            self._stop()
+            self.stop()
         finally:
             if self.uid is not None and not self.shared_uid and not self.survivors:
-                self.survivors = _kill_until_gone(
+                self.survivors = procs.kill_until_gone(
                     lambda u, sid, pgid, ppid, uid=self.uid: u == uid, time.monotonic() + 5.0)
-            shutil.rmtree(getattr(self, "workdir", ""), ignore_errors=True)
+            if self.host_workdir:
+                shutil.rmtree(self.host_workdir, ignore_errors=True)
             if self.lease is not None:
                 self.lease.release()
         if self.survivors:
             raise SandboxError(f"processes of the sandbox survived SIGKILL: {self.survivors}")
+
+    def evict(self) -> bool:
+        """Stop the child if no call is running (``CAPACITY`` makes room); True if it did."""
+        if not self._lock.acquire(blocking=False):
+            return False
+        try:
+            self.stop()
+            return True
+        finally:
+            self._lock.release()
 
     def __enter__(self):
         return self
@@ -591,27 +271,99 @@ class Sandbox:
         seconds = self.limits.import_seconds if seconds is None else seconds
         try:
             self._start_once(seconds)
-        except SandboxCrashed as exc:
-            if exc.returncode != 72 or self.uid is None or self.shared_uid:
-                raise
+        except _UidUnusable:
             # The per-box uid is not usable here (e.g. a user namespace maps only a few uids):
             # fall back to "nobody", shared with other boxes — then the tree check goes by
-            # session and process group, not by uid. Never run user code as root.
-            self.uid, self.shared_uid = _NOBODY, True
-            self._config["uid"] = self._config["gid"] = _NOBODY
-            os.chown(self.workdir, _NOBODY, _NOBODY)
+            # process group and children, not by uid. Never run user code as root.
+            self.uid, self.shared_uid = procs.NOBODY, True
+            self.config["uid"] = self.config["gid"] = procs.NOBODY
+            if self.host_workdir:
+                os.chown(self.host_workdir, procs.NOBODY, procs.NOBODY)
             self._start_once(seconds)
 
     def _start_once(self, seconds: float) -> None:
-        self._child = _Child(self)
-        token = secrets.token_hex(8)
-        job = {"config": self._config, "source": self.source, "filename": self.filename,
-               "module": self.module_name, "id": token}
-        header, value = self._exchange(wire.encode(job, None), seconds, "import", token)
+        t0 = time.monotonic()
+        if self.host_workdir:  # a new child finds its folder empty
+            for p in Path(self.host_workdir).iterdir():
+                shutil.rmtree(p, ignore_errors=True) if p.is_dir() and not p.is_symlink() \
+                    else p.unlink(missing_ok=True)
+        launcher.CAPACITY.admit(self, self.limits.footprint_mb())
+        try:
+            self._child = Child(self, self.plan)
+        except OSError as exc:
+            launcher.CAPACITY.release(self)
+            raise SandboxUnavailable(f"the box's process could not be started: {exc}") from None
+        self._handshake(seconds)
+        left = seconds - (time.monotonic() - t0)
+        if left <= 0:
+            self.stop()
+            raise SandboxTimeout(seconds, "import")
+        body = wire.encode({"import": True, "source": self.source, "filename": self.filename,
+                            "module": self.module_name})
+        header, value = self._exchange(body, left, "import")
         if not header.get("ok"):
-            self._stop()
+            self.stop()
             raise self._user_error(header)
         self.names = tuple(v for v in (value or []) if isinstance(v, str))
+
+    def _handshake(self, seconds: float) -> None:
+        """Send the job and wait for "ready": any failure up to here is SandboxUnavailable."""
+        child = self._child
+        try:
+            header, _ = self._exchange(wire.encode({"config": self.config}), seconds, "start")
+        except SandboxTimeout:
+            raise SandboxUnavailable(f"the box did not get ready within {seconds:g} s (starting "
+                                     f"Python and NumPy in it){self._tail()}") from None
+        except SandboxCrashed as exc:
+            if exc.returncode == _EXIT_UID_UNUSABLE and self.uid is not None \
+                    and not self.shared_uid:
+                raise _UidUnusable() from None
+            raise SandboxUnavailable(f"the box stopped before it was ready ({exc.description})"
+                                     f"{self._tail()}") from None
+        if header.get("what") != "ready":
+            self.stop()
+            raise SandboxUnavailable("the box answered its start with something else")
+        self.walls = dict(child.settle(), level=self.plan.level)
+        if self.plan.namespaces and not (self.walls["namespaces"] and (
+                self.walls["seccomp"] or not self.plan.seccomp)):
+            self.stop()
+            raise SandboxUnavailable(f"the box's walls are not what bubblewrap was asked for: "
+                                     f"{self.walls}")
+        self._out.clear()  # what the machine printed while starting is not the user's output
+
+    def _tail(self) -> str:
+        text = " ".join(self.output.split())[-600:]
+        return f": {text}" if text else ""
+
+    def _exchange(self, body: bytes, timeout: float, phase: str):
+        ident = secrets.token_bytes(8)
+        limit = (self.limits.result_bytes if phase == "call" else 1 << 20) + (1 << 16)
+        before = self.refusal_count
+        header, value = Exchange(self, self._child, wire.message(body, ident), ident, timeout,
+                                 phase, limit).run()
+        error = header.get("error") if isinstance(header.get("error"), dict) else {}
+        if error.get("type") == "SandboxRefused" and self.refusal_count == before:
+            self.log_closed = True  # refused, and the log heard nothing: it was silenced
+        return header, value
+
+    def _check_folder(self) -> None:
+        """Without namespaces the folder is on the host's disk: the parent caps it."""
+        count, size = 0, 0
+        for root, dirs, files in os.walk(self.host_workdir):
+            for f in files:
+                count += 1
+                try:
+                    size += os.lstat(os.path.join(root, f)).st_size
+                except OSError:
+                    pass
+            count += len(dirs)
+            if count > 256:
+                break
+        if count > 256 or size > int(self.limits.folder_mb) << 20:
+            self.stop()
+            raise SandboxCrashed(f"the box's folder holds more than its limit ({count} files, "
+                                 f"{size >> 10} KB; at most 256 files and "
+                                 f"{self.limits.folder_mb} MB)")
 
     def _user_error(self, header) -> UserCodeError:
         e = header.get("error") if isinstance(header.get("error"), dict) else {}
@@ -627,38 +379,22 @@ class Sandbox:
                              [str(b)[:100] for b in (e.get("base") or [])[:12]]
                              if isinstance(e.get("base"), list) else ())
 
-    def _stop(self) -> None:
+    def stop(self) -> None:
         """Kill the child and everything it started; check they are gone."""
         child, self._child = self._child, None
         if child is None or child.proc is None:
             return
-        pid = child.pid
-        try:
-            os.killpg(pid, signal.SIGKILL)
-        except OSError:
-            pass
-        try:
-            child.proc.kill()
-        except OSError:
-            pass
-        try:
-            child.proc.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            pass
-        self._drain_output(child)
-        child.log_open and self._read_log(child)
+        launcher.CAPACITY.release(self)
+        child.kill()
+        self.drain_output(child)
+        child.log_open and self.read_log(child)
         child.close_fds()
         deadline = time.monotonic() + 5.0
-        if self.uid is not None and not self.shared_uid:
-            left = _kill_until_gone(lambda u, sid, pgid, ppid, uid=self.uid: u == uid,
-                                    deadline)
-        else:
-            left = _kill_until_gone(
-                lambda u, sid, pgid, ppid, pid=pid: sid == pid or pgid == pid or ppid == pid,
-                deadline)
-        self.survivors = left
+        left = [] if child.top is None or wait_gone(child.top) else [child.top]
+        uid = self.uid if self.uid is not None and not self.shared_uid else None
+        self.survivors = left + child.survivors(uid, deadline)
 
-    def _drain_output(self, child) -> None:
+    def drain_output(self, child) -> None:
         while True:
             try:
                 chunk = os.read(child.out, 1 << 16)
@@ -666,9 +402,9 @@ class Sandbox:
                 return
             if not chunk:
                 return
-            self._keep(chunk)
+            self.keep_output(chunk)
 
-    def _read_log(self, child) -> None:
+    def read_log(self, child) -> None:
         while child.log_open:
             try:
                 chunk = os.read(child.log, 1 << 16)
@@ -690,19 +426,22 @@ class Sandbox:
                 if len(self.refusals) < 200:
                     self.refusals.append((self.calls, line[:300].decode("utf-8", "replace")))
 
-    def _keep(self, chunk: bytes) -> None:
+    def keep_output(self, chunk: bytes) -> None:
         room = self.limits.output_bytes - len(self._out)
         if room > 0:
             self._out += chunk[:room]
         self._dropped += max(0, len(chunk) - max(room, 0))
 
-    def _describe_exit(self, child, phase) -> SandboxCrashed:
+    def describe_exit(self, child, phase) -> SandboxCrashed:
+        """What the child's death says (bubblewrap passes a signal on as 128 + its number)."""
         try:
             code = child.proc.wait(timeout=1.0)
         except subprocess.TimeoutExpired:
             code = None
         if code is None:
             return SandboxCrashed("the process broke off its reply", None, phase)
+        if child.in_namespaces and 128 < code <= 128 + 64:
+            code = -(code - 128)
         if code < 0:
             try:
                 name = signal.Signals(-code).name
@@ -713,110 +452,16 @@ class Sandbox:
                      "SIGXFSZ": " (the file-size limit)", "SIGABRT": " (aborted)"}
             return SandboxCrashed(f"the process was killed by {name}{extra.get(name, '')}",
                                   code, phase)
-        if code in (70, 71, 72):
-            return SandboxCrashed("the sandbox could not drop its privileges", code, phase)
+        if code == _EXIT_LOG_TAMPERED and phase != "start":
+            self.log_closed = True
+            return SandboxCrashed("the code closed or replaced the sandbox's refusal log "
+                                  "(tampering): the process was stopped", code, phase)
+        if code in (70, 71, _EXIT_UID_UNUSABLE, _EXIT_SETUP) and phase == "start":
+            return SandboxCrashed(f"the sandbox could not set up its walls (exit {code})", code,
+                                  phase)
         return SandboxCrashed(f"the process exited with code {code} (os._exit, or the "
                               f"interpreter was ended from inside the code)", code, phase)
 
-    def _exchange(self, payload: bytes, timeout: float, phase: str, token: str):
-        """Send ``payload``, return the decoded reply, all within ``timeout`` seconds. The
-        reply must carry ``token`` (a random id of this request): a frame the user code wrote
-        on the reply pipe itself cannot answer a request it has not seen."""
-        child = self._child
-        deadline = time.monotonic() + timeout
-        view = memoryview(payload)
-        head = bytearray()
-        body = None
-        got = 0
-        limit = (self.limits.result_bytes if phase == "call" else 1 << 20) + (1 << 16)
-        poller = select.poll()
-        poller.register(child.resp, select.POLLIN)
-        poller.register(child.out, select.POLLIN)
-        if child.log_open:
-            poller.register(child.log, select.POLLIN)
-        if view:
-            poller.register(child.req, select.POLLOUT)
-        problem = None
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                self._stop()
-                raise SandboxTimeout(timeout, phase)
-            try:
-                events = poller.poll(max(1, int(left * 1000)))
-            except InterruptedError:
-                continue
-            for fd, ev in events:
-                if fd == child.req:
-                    try:
-                        k = os.write(fd, view[:1 << 20])
-                        view = view[k:]
-                    except BlockingIOError:
-                        continue
-                    except OSError:  # the child closed its end: it died
-                        poller.unregister(fd)
-                        continue
-                    if not view:
-                        poller.unregister(fd)
-                elif fd == child.log:
-                    self._read_log(child)
-                    if not child.log_open:
-                        poller.unregister(fd)
-                elif fd == child.out:
-                    try:
-                        chunk = os.read(fd, 1 << 16)
-                    except BlockingIOError:
-                        continue
-                    if chunk:
-                        self._keep(chunk)
-                    else:
-                        poller.unregister(fd)
-                else:
-                    try:
-                        if body is None:
-                            chunk = os.read(fd, 8 - len(head))
-                            if chunk:
-                                head += chunk
-                                if len(head) == 8:
-                                    (n,) = struct.unpack("<Q", head)
-                                    if n > limit:
-                                        problem = (f"the reply is larger than the limit of "
-                                                   f"{limit >> 20} MB")
-                                        break
-                                    body = bytearray(n)
-                        else:
-                            chunk = os.readv(fd, [memoryview(body)[got:]]) if got < len(
-                                body) else 0
-                            if chunk:
-                                got += chunk
-                        if chunk == b"" or chunk == 0 and got < len(body or b""):
-                            problem = "eof"
-                            break
-                    except BlockingIOError:
-                        continue
-                    except OSError as exc:
-                        problem = f"reading the reply failed: {exc}"
-                        break
-                    if body is not None and got == len(body):
-                        self._read_log(child)  # lines written before the reply
-                        self._drain_output(child)
-                        try:
-                            header, value = wire.decode(body, shm=child.regions[1] if child.map
-                                                        else None)
-                        except wire.WireError as exc:
-                            problem = f"the reply is garbled: {exc}"
-                            break
-                        if header.get("id") != token:
-                            self.forged_replies += 1
-                            problem = ("a reply that does not answer this request (written "
-                                       "by the user code itself?)")
-                            break
-                        return header, value
-            if problem:
-                break
-        if problem == "eof":
-            crash = self._describe_exit(child, phase)
-        else:
-            crash = SandboxCrashed(problem, None, phase)
-        self._stop()
-        raise crash
+
+class _UidUnusable(Exception):
+    """The child could not become the box's uid (exit 72): try "nobody"."""

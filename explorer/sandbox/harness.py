@@ -3,25 +3,36 @@
 Never imported by the parent: ``box.py`` sends its SOURCE (after wire.py's) to
 ``python -I -S -B -c``, so the child has no project directory on ``sys.path``, no site-packages
 (no ``.pth`` files, no editable installs), and imports only the standard library and NumPy.
+Where bubblewrap runs it (``walls.py``) it starts already inside its namespaces, with the
+system-call filter loaded; the steps below are the same either way.
 
 Order of events (each step before any user code runs):
 
-1. read the job (JSON) from the request pipe: the user's source, its file name, the folder the
-   child may write in, the uid/gid to become, the limits, the paths it may read;
+1. read the job (JSON) from the request pipe: the folder the child may write in, the uid/gid to
+   become, the limits, the paths it may read, the modules to preload;
 2. import NumPy and the standard-library modules a shader or homework may use (after step 4 the
    Python installation may not be readable any more);
 3. resource limits, hard = soft so they cannot be raised again: RLIMIT_AS (memory), RLIMIT_CPU
    (per call; hard = the child's lifetime), RLIMIT_FSIZE, RLIMIT_NOFILE, RLIMIT_NPROC = 1 (no
    fork, no thread), RLIMIT_CORE = 0;
 4. when started as root: drop every group and become the box's own unprivileged uid/gid; then
-   no_new_privs and a parent-death signal (the child dies with its parent);
+   no_new_privs, not dumpable, a parent-death signal where bubblewrap does not give one, and the
+   system-call filter where bubblewrap did not load it;
 5. an audit hook (PEP 578) that refuses: imports of the project and of process-, socket- and
    ctypes-modules; opening, listing or changing files outside the allowed roots (writes only in
    the box's folder); creating processes, signalling, sockets, ctypes, new audit hooks, crafting
-   code objects, walking the garbage collector, patching functions' code;
-6. compile and run the user's module, then answer calls until the pipe closes.
+   code objects, walking the garbage collector, patching functions' code, loading modules
+   through ``_imp``, and reaching any stack frame (``sys._getframe``, ``tb_frame``,
+   ``gi_frame``, ...: the frames of this harness hold the request ids);
+6. report "ready" (the parent now knows that any failure is the user code's), then serve the
+   parent's requests: first the import of the user's module, then calls, until the pipe closes.
 
-Every reply is one wire message; user output (print) goes to fd 1/2, a separate pipe.
+Every reply is one wire message; user output (print) goes to fd 1/2, a separate pipe. A request's
+id is read from the message head into a local of ``_serve`` and written back into the reply's
+head by C functions bound before any user code ran: no object the user's code can reach holds
+it, so a frame the user code writes itself cannot pass for a reply. Exit codes before "ready":
+72 the box's uid cannot be used here, 70/71 the privileges could not be dropped, 73 any other
+failure of the set-up; after it: 75 the refusal log was closed or replaced (tampering).
 """
 import os
 import sys
@@ -29,56 +40,63 @@ import sys
 _REQ_FD, _RESP_FD = int(sys.argv[1]), int(sys.argv[2])
 
 
-def _read_exact(n):
+def _read_exact(n, _read=os.read, _exit=os._exit, _join=b"".join, _min=min, _len=len):
     chunks, got = [], 0
     while got < n:
-        chunk = os.read(_REQ_FD, min(n - got, 1 << 20))
+        chunk = _read(_REQ_FD, _min(n - got, 1 << 20))
         if not chunk:
-            os._exit(0)  # the parent closed the pipe: we are done
+            _exit(0)  # the parent closed the pipe: we are done
         chunks.append(chunk)
-        got += len(chunk)
-    return b"".join(chunks)
+        got += _len(chunk)
+    return _join(chunks)
 
 
-_SHM = None  # (request region, reply region): (memoryview, start, end) of the shared map
-
-
-def _read_message(make_dict=dict):
-    import struct as _struct
-    (n,) = _struct.unpack("<Q", _read_exact(8))
-    body = bytearray(n)
-    view = memoryview(body)
+def _read_frame(_head=HEAD, _exact=_read_exact, _readv=os.readv, _exit=os._exit,
+                _bytearray=bytearray, _memoryview=memoryview):
+    """(id, body) of the next request: the id stays in the caller's frame."""
+    n, ident = _head.unpack(_exact(_head.size))
+    body = _bytearray(n)
+    view = _memoryview(body)
     got = 0
     while got < n:
-        k = os.readv(_REQ_FD, [view[got:got + (1 << 22)]])
+        k = _readv(_REQ_FD, [view[got:got + (1 << 22)]])
         if k <= 0:
-            os._exit(0)
+            _exit(0)
         got += k
-    return decode(body, make_dict, shm=_SHM[0] if _SHM else None, copy_shared=False)
+    return ident, body
 
 
-def _send(data):
-    view = memoryview(data)
+def _send(ident, body, _head=HEAD, _write=os.write, _memoryview=memoryview, _len=len):
+    view = _memoryview(_head.pack(_len(body), ident))
     while view:
-        k = os.write(_RESP_FD, view[:1 << 22])
-        view = view[k:]
+        view = view[_write(_RESP_FD, view[:1 << 22]):]
+    view = _memoryview(body)
+    while view:
+        view = view[_write(_RESP_FD, view[:1 << 22]):]
 
 
-_job, _ = _read_message()
+_ident, _body = _read_frame()
+_job, _ = decode(_body)
 _cfg = _job["config"]
 _SHM_FD, _SHM_SIZE = _cfg.get("shm_fd"), int(_cfg.get("shm_size") or 0)
+del _body, _job
 
 # 2. Everything the child will ever import, while the installation is still readable.
 sys.path[:] = list(_cfg["import_paths"])
-import numpy  # noqa: E402,F401 — first of the preloaded modules
-
+try:
+    import numpy  # noqa: E402,F401 — first of the preloaded modules
+except BaseException:  # noqa: BLE001 — nothing of the user's has run: the machine's problem
+    import traceback
+    traceback.print_exc()
+    os._exit(73)
 for _name in _cfg["preload"]:
     try:
         __import__(_name)
     except Exception:  # noqa: BLE001 — a missing optional module is simply not offered
         pass
 sys.path[:] = list(_cfg["stdlib_paths"])
-import linecache  # noqa: E402
+import _imp  # noqa: E402
+import io  # noqa: E402
 import mmap  # noqa: E402
 import resource  # noqa: E402
 import signal  # noqa: E402
@@ -107,6 +125,7 @@ def _namespace(pairs):
 
 
 # The shared region for large arrays (mapped now: the hook refuses new maps later).
+_SHM = None  # (request region, reply region): (memoryview, start, end) of the shared map
 if _SHM_FD is not None and _SHM_SIZE:
     _map = memoryview(mmap.mmap(_SHM_FD, _SHM_SIZE))
     os.close(_SHM_FD)
@@ -136,16 +155,16 @@ _set(resource.RLIMIT_NOFILE, int(_limits["open_files"]))
 _set(resource.RLIMIT_CPU, _CPU_LIFETIME, _CPU_LIFETIME)
 _set(resource.RLIMIT_AS, int(_limits["memory_bytes"]))
 
-# 4. Become nobody in particular.
-_uid, _gid = _cfg.get("uid"), _cfg.get("gid")
-if _uid is not None:
+
+# 4. Become nobody in particular; then the process-level walls.
+def _drop_privileges(uid, gid):
     try:
         os.setgroups([])
-        os.setresgid(_gid, _gid, _gid)
-        os.setresuid(_uid, _uid, _uid)
+        os.setresgid(gid, gid, gid)
+        os.setresuid(uid, uid, uid)
     except (OSError, OverflowError, ValueError):
         os._exit(72)  # this uid cannot be used here (a user namespace?): the parent decides
-    if os.getuid() != _uid or os.geteuid() != _uid or os.getgroups() not in ([], [_gid]):
+    if os.getuid() != uid or os.geteuid() != uid or os.getgroups() not in ([], [gid]):
         os._exit(70)
     try:
         os.setuid(0)
@@ -153,19 +172,43 @@ if _uid is not None:
         pass
     else:
         os._exit(71)  # could become root again: refuse to run anything
+
+
+def _process_walls(cfg):
+    """no_new_privs, not dumpable, the parent-death signal and (without bubblewrap) the
+    system-call filter; returns what stands, for the "ready" report."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(38, 1, 0, 0, 0) != 0:   # PR_SET_NO_NEW_PRIVS: no setuid binary gives rights
+        raise OSError(ctypes.get_errno(), "PR_SET_NO_NEW_PRIVS failed")
+    if cfg.get("death_signal"):
+        libc.prctl(1, 9, 0, 0, 0)  # PR_SET_PDEATHSIG = SIGKILL (after the uid change)
+        if os.getppid() != cfg["parent_pid"]:
+            os._exit(0)  # the parent died before the death signal was armed
+    libc.prctl(4, 0, 0, 0, 0)      # PR_SET_DUMPABLE = 0: no ptrace, /proc/<pid> private
+    program = bytes.fromhex(cfg.get("seccomp_bpf") or "")
+    if program:
+        class Fprog(ctypes.Structure):
+            _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.c_void_p)]
+
+        buf = ctypes.create_string_buffer(program, len(program))
+        prog = Fprog(len(program) // 8, ctypes.addressof(buf))
+        if libc.prctl(22, 2, ctypes.byref(prog), 0, 0) != 0:  # PR_SET_SECCOMP, FILTER
+            raise OSError(ctypes.get_errno(), "loading the system-call filter failed")
+    return {"no_new_privs": libc.prctl(39, 0, 0, 0, 0) == 1,  # PR_GET_NO_NEW_PRIVS
+            "seccomp": libc.prctl(21, 0, 0, 0, 0) == 2}       # PR_GET_SECCOMP: 2 = filter
+
+
+if _cfg.get("uid") is not None:
+    _drop_privileges(_cfg["uid"], _cfg["gid"])
 _set(resource.RLIMIT_NPROC, int(_limits["processes"]))
 try:
-    import ctypes as _ctypes
-    _libc = _ctypes.CDLL(None, use_errno=True)
-    _libc.prctl(38, 1, 0, 0, 0)   # PR_SET_NO_NEW_PRIVS: no setuid binary can give rights back
-    if _cfg.get("death_signal"):  # the parent's main thread started it (see box.py)
-        _libc.prctl(1, 9, 0, 0, 0)  # PR_SET_PDEATHSIG = SIGKILL (after the uid change)
-    _libc.prctl(4, 0, 0, 0, 0)    # PR_SET_DUMPABLE = 0: no ptrace, /proc/<pid> private
-    del _ctypes, _libc
-except Exception:  # noqa: BLE001 — not Linux: the other layers stay
-    pass
-if os.getppid() != _cfg["parent_pid"]:
-    os._exit(0)  # the parent died before the death signal was armed
+    _WALLS = _process_walls(_cfg)
+except Exception:  # noqa: BLE001 — nothing of the user's has run: the machine's problem
+    traceback.print_exc()
+    os._exit(73)
+_WALLS.update(uid=os.getuid(), pid=os.getpid())
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a too-big write raises OSError (EFBIG) instead
 os.chdir(_cfg["workdir"])
 os.umask(0o077)
@@ -230,6 +273,10 @@ def _rule(path, rules, _len=len):
     return allow
 
 
+def _inside(path, root):
+    return path == root or path.startswith(root + "/")
+
+
 _READ_RULES = tuple((str(r), bool(ok)) for r, ok in _cfg["read_rules"])
 _WRITE_ROOT = os.path.realpath(_cfg["workdir"])
 _DENIED_MODULES = frozenset(_cfg["denied_modules"])
@@ -259,71 +306,113 @@ _WRITE_EVENTS = types.MappingProxyType({
 })
 _READ_EVENTS = frozenset(("os.listdir", "os.scandir", "glob.glob", "glob.glob/2",
                           "os.listxattr", "os.getxattr"))
+#: Attributes that hand out a stack frame (audited by CPython as object.__getattr__).
+_FRAME_ATTRIBUTES = frozenset(("tb_frame", "gi_frame", "cr_frame", "ag_frame"))
 
 
 class SandboxRefused(PermissionError):
     """An operation the sandbox does not allow."""
 
 
+class FramesRefused(ValueError):
+    """Stack frames cannot be inspected in the sandbox (a ValueError, as ``sys._getframe``
+    raises for a stack too shallow: the standard library falls back gracefully)."""
+
+
 _LOG_FD = _cfg.get("log_fd")
+_LOG_ID = (lambda st: (st.st_dev, st.st_ino))(os.fstat(_LOG_FD)) if _LOG_FD is not None else None
 
 
-def _refusal(message, _cls=SandboxRefused, _write=os.write, _fd=_LOG_FD, _encode=str.encode,
-             _oserror=OSError):
+def _refusal(message, _cls=SandboxRefused, _write=os.write, _fd=_LOG_FD, _id=_LOG_ID,
+             _fstat=os.fstat, _exit=os._exit, _encode=str.encode, _oserror=OSError):
     """The exception to raise; first, one line on the refusal log (the parent reads it: an
-    integrity signal the user code cannot take back — it can only close the log, which the
-    parent sees too)."""
+    integrity signal the user code cannot take back). A log that is no longer the parent's
+    pipe (closed, or another file put in its place) ends the process: tampering (75)."""
     if _fd is not None:
         try:
+            st = _fstat(_fd)
+            if (st.st_dev, st.st_ino) != _id:
+                _exit(75)
             _write(_fd, _encode(message[:300], "utf-8", "replace") + b"\n")
         except _oserror:
-            pass
+            _exit(75)
     return _cls(message)
 
 
-def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
-           _write_root=_WRITE_ROOT, _denied=_DENIED_MODULES, _devices=_ALLOWED_DEVICES,
-           _no=_NO_EVENTS, _writes=_WRITE_EVENTS, _reads=_READ_EVENTS,
-           _refuse=_refusal, _notfound=ModuleNotFoundError,
-           _offered=", ".join(sorted(m for m in _cfg["preload"] if "." not in m
-                                     and m != "numpy")), _type=type, _int=int, _str=str, _len=len,
-           _function=types.FunctionType, _bytes=bytes, _stat=os.stat, _oserror=OSError,
-           _counter=[0], _O_WRITE=(os.O_WRONLY | os.O_RDWR
-                                                                  | os.O_CREAT | os.O_TRUNC
-                                                                  | os.O_APPEND)):
-    if event == "open":
-        path, mode, flags = args
-        if _type(path) is _int:
-            return  # an already open descriptor
-        where = _canonical(path)
-        writing = (mode is not None and ("w" in mode or "a" in mode or "x" in mode
-                                         or "+" in mode)) or (
-            mode is None and _type(flags) is _int and (flags & _O_WRITE))
-        if where is None:
-            if _type(path) is not _str and _type(path) is not _bytes:
-                raise _refuse(f"the sandbox accepts file names as str only (not "
-                              f"{_type(path).__name__}: use str(path))")
-            raise _refuse(f"the sandbox cannot resolve the path {path[:200]!r}")
-        if where != _write_root and not where.startswith(_write_root + "/"):
-            try:
-                is_dir = (_stat(where).st_mode & 0o170000) == 0o040000
-            except _oserror:
-                is_dir = False
-            if is_dir:  # a directory descriptor would let dir_fd= paths escape the check
-                raise _refuse(f"opening the directory {where[:200]!r} is not allowed in the "
-                              f"sandbox")
-        if writing:
-            if where == _write_root or where.startswith(_write_root + "/"):
-                _counter[0] += 1
-                if _counter[0] > 256:
-                    raise _refuse("the sandbox allows at most 256 file writes")
-                return
-            raise _refuse(f"writing {where[:200]!r} is not allowed in the sandbox (only in "
-                          f"its own folder, the current directory)")
-        if (where in _devices or where == _write_root or where.startswith(_write_root + "/")
-                or _rule(where, _rules)):
+def _check_open(args, _canonical=_canonical, _rule=_rule, _inside=_inside, _rules=_READ_RULES,
+                _root=_WRITE_ROOT, _devices=_ALLOWED_DEVICES, _refuse=_refusal, _type=type,
+                _int=int, _str=str, _bytes=bytes, _stat=os.stat, _oserror=OSError,
+                _counter=[0], _O_WRITE=(os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC
+                                        | os.O_APPEND)):
+    path, mode, flags = args
+    if _type(path) is _int:
+        return  # an already open descriptor
+    where = _canonical(path)
+    writing = (mode is not None and ("w" in mode or "a" in mode or "x" in mode
+                                     or "+" in mode)) or (
+        mode is None and _type(flags) is _int and (flags & _O_WRITE))
+    if where is None:
+        if _type(path) is not _str and _type(path) is not _bytes:
+            raise _refuse(f"the sandbox accepts file names as str only (not "
+                          f"{_type(path).__name__}: use str(path))")
+        raise _refuse(f"the sandbox cannot resolve the path {path[:200]!r}")
+    if not _inside(where, _root):
+        try:
+            is_dir = (_stat(where).st_mode & 0o170000) == 0o040000
+        except _oserror:
+            is_dir = False
+        if is_dir:  # a directory descriptor would let dir_fd= paths escape the check
+            raise _refuse(f"opening the directory {where[:200]!r} is not allowed in the "
+                          f"sandbox")
+    if writing:
+        if _inside(where, _root):
+            _counter[0] += 1
+            if _counter[0] > 256:
+                raise _refuse("the sandbox allows at most 256 file writes")
             return
-        raise _refuse(f"reading {where[:200]!r} is not allowed in the sandbox")
+        raise _refuse(f"writing {where[:200]!r} is not allowed in the sandbox (only in "
+                      f"its own folder, the current directory)")
+    if where in _devices or _inside(where, _root) or _rule(where, _rules):
+        return
+    raise _refuse(f"reading {where[:200]!r} is not allowed in the sandbox")
+
+
+def _check_paths(event, args, _canonical=_canonical, _rule=_rule, _inside=_inside,
+                 _rules=_READ_RULES, _root=_WRITE_ROOT, _writes=_WRITE_EVENTS, _refuse=_refusal,
+                 _type=type, _int=int, _len=len):
+    """Changes (remove, mkdir, rename, ...) only in the box's folder; listings only there or
+    under the readable roots."""
+    if event in _writes:
+        paths, dirfds = _writes[event]
+        for i in dirfds:  # CPython passes dir_fd=-1 for "no dir_fd"
+            if i < _len(args) and args[i] is not None and args[i] != -1:
+                raise _refuse(f"{event} with dir_fd is not allowed in the sandbox")
+        for i in paths:
+            if i >= _len(args) or args[i] is None:
+                continue
+            if _type(args[i]) is _int and event == "os.truncate":
+                continue  # an open descriptor (opened for writing through this hook)
+            where = _canonical(args[i])
+            if where is None or not _inside(where, _root):
+                raise _refuse(f"{event} outside the sandbox's own folder is not allowed")
+        return
+    p = args[0] if args else None
+    if p is None or _type(p) is _int:
+        return
+    where = _canonical(p)
+    if where is None or not (_inside(where, _root) or _rule(where, _rules)):
+        raise _refuse(f"listing {(where or _type(p).__name__)[:200]!r} is not allowed in "
+                      f"the sandbox")
+
+
+def _audit(event, args, _open=_check_open, _paths=_check_paths, _denied=_DENIED_MODULES,
+           _no=_NO_EVENTS, _writes=_WRITE_EVENTS, _reads=_READ_EVENTS, _refuse=_refusal,
+           _frames=_FRAME_ATTRIBUTES, _quiet=SandboxRefused, _stack=FramesRefused,
+           _notfound=ModuleNotFoundError, _offered=", ".join(sorted(
+               m for m in _cfg["preload"] if "." not in m and m != "numpy")),
+           _type=type, _str=str, _function=types.FunctionType):
+    if event == "open":
+        return _open(args)
     if event == "import":
         # Everything the child offers was imported before the hook: a NEW import is either
         # forbidden (logged) or simply not offered (not logged: an honest `import scipy`).
@@ -333,6 +422,13 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
                           f"NumPy and the standard library are)", ImportError)
         raise _notfound(f"module {_str(args[0])[:100]!r} is not available in the sandbox "
                         f"(it offers NumPy and the standard modules {_offered})")
+    if event == "object.__getattr__":
+        if args[1] in _frames:  # not logged: traceback.print_exc() in honest code gets here
+            raise _quiet(f"reading {args[1]} is not allowed in the sandbox (stack frames "
+                         f"cannot be inspected; the sandbox reports tracebacks itself)")
+        return
+    if event == "sys._getframe":  # not logged: namedtuple, enum, typing ask for it
+        raise _stack("stack frames cannot be inspected in the sandbox")
     if event in _no or event.startswith("ctypes.") or event.startswith("_posixsubprocess"):
         raise _refuse(f"{event} is not allowed in the sandbox")
     if event == "object.__setattr__":
@@ -340,43 +436,51 @@ def _audit(event, args, _canonical=_canonical, _rule=_rule, _rules=_READ_RULES,
                                                         "__kwdefaults__", "__globals__"):
             raise _refuse("changing a function's code is not allowed in the sandbox")
         return
-    if event in _writes:
-        paths, dirfds = _writes[event]
-        for i in dirfds:
-            if i < _len(args) and args[i] is not None:
-                raise _refuse(f"{event} with dir_fd is not allowed in the sandbox")
-        for i in paths:
-            if i >= _len(args) or args[i] is None:
+    if event in _writes or event in _reads:
+        _paths(event, args)
+
+
+def _no_loader(*args, _refuse=_refusal):
+    raise _refuse("loading a module through _imp is not allowed in the sandbox", ImportError)
+
+
+# 6. The user's module and the calls.
+_source_lines = []
+_filename = "user.py"
+
+
+def _user_frames(text, _lines=_source_lines):
+    """[(lineno, "  File ... line N, in f\\n    source\\n")] of the user's file in the LAST
+    exception of a traceback printed by CPython's C code (which reads no frame attribute)."""
+    for sep in ("\nDuring handling of the above exception, another exception occurred:\n",
+                "\nThe above exception was the direct cause of the following exception:\n"):
+        text = text.rsplit(sep, 1)[-1]
+    head = f'  File "{_filename}", line '
+    out = []
+    for line in text.splitlines():
+        if line.startswith(head):
+            try:
+                n = int(line[len(head):].split(",", 1)[0])
+            except ValueError:
                 continue
-            if _type(args[i]) is _int and event == "os.truncate":
-                continue  # an open descriptor (opened for writing through this hook)
-            where = _canonical(args[i])
-            if where is None or not (where == _write_root
-                                     or where.startswith(_write_root + "/")):
-                raise _refuse(f"{event} outside the sandbox's own folder is not allowed")
-        return
-    if event in _reads:
-        p = args[0] if args else None
-        if p is None or _type(p) is _int:
-            return
-        where = _canonical(p)
-        if where is None or not (where == _write_root or where.startswith(_write_root + "/")
-                                 or _rule(where, _rules)):
-            raise _refuse(f"listing {(where or _type(p).__name__)[:200]!r} is not allowed in "
-                          f"the sandbox")
+            src = _lines[0][n - 1].strip() if 0 < n <= len(_lines[0]) else ""
+            out.append((n, line + "\n" + (f"    {src}\n" if src else "")))
+    return out
 
 
-# 6. The user's module.
-_source, _filename = _job["source"], _job["filename"]
-_modname = _job["module"]
-linecache.cache[_filename] = (len(_source), None, _source.splitlines(True), _filename)
+def _c_traceback(exc, _hook=sys.__excepthook__, _sys=sys, _StringIO=io.StringIO):
+    buf, old = _StringIO(), _sys.stderr
+    _sys.stderr = buf
+    try:
+        _hook(type(exc), exc, exc.__traceback__)
+    except BaseException:  # noqa: BLE001 — a __str__ that raises
+        pass
+    finally:
+        _sys.stderr = old
+    return buf.getvalue()
 
 
-def _user_frames(tb):
-    return [f for f in traceback.extract_tb(tb) if f.filename == _filename]
-
-
-def _describe(exc):
+def _describe(exc, _only=traceback.format_exception_only):
     """{"type", "message", "lineno", "traceback"} of an exception raised by user code."""
     try:
         text = str(exc)
@@ -385,19 +489,19 @@ def _describe(exc):
     kind = type(exc).__name__
     if isinstance(exc, SyntaxError) and exc.filename == _filename:
         lineno = exc.lineno
-        tb_text = "".join(traceback.format_exception_only(type(exc), exc))
+        tb_text = "".join(_only(type(exc), exc))
     else:
-        frames = _user_frames(exc.__traceback__)
-        lineno = frames[-1].lineno if frames else None
-        tb_text = "".join(traceback.format_list(frames[-8:])) if frames else ""
+        frames = _user_frames(_c_traceback(exc))
+        lineno = frames[-1][0] if frames else None
+        tb_text = "".join(f for _, f in frames[-8:])
     return {"type": kind[:200], "message": f"{kind}: {text}"[:4000] if text else kind[:200],
             "lineno": lineno, "traceback": tb_text[-6000:],
             "exit_code": str(exc.code)[:200] if isinstance(exc, SystemExit) else None,
             "base": [c.__name__ for c in type(exc).__mro__][:12]}
 
 
-def _reply_error(info, what, token):
-    _send(encode({"ok": False, "what": what, "error": info, "id": token}))
+def _error(info, what):
+    return encode({"ok": False, "what": what, "error": info})
 
 
 def _flush():
@@ -408,68 +512,89 @@ def _flush():
             pass
 
 
-_max_reply = int(_limits["result_bytes"])
+def _import(request, _lines=_source_lines):
+    """Compile and run the user's module; the reply body (its callable names, or the error)."""
+    global _filename
+    source, _filename = str(request["source"]), str(request["filename"])
+    _lines.append(source.splitlines())
+    module = types.ModuleType(str(request["module"]))
+    module.__file__ = _filename
+    module.__builtins__ = __builtins__
+    sys.modules[module.__name__] = module
+    try:
+        exec(compile(source, _filename, "exec", dont_inherit=True), module.__dict__)
+    except BaseException as exc:  # noqa: BLE001 — whatever the import does is the user's
+        _flush()
+        return None, _error(_describe(exc), "import")
+    names = sorted(k for k, v in list(vars(module).items())
+                   if type(k) is str and not k.startswith("__") and callable(v))[:2000]
+    _flush()
+    return module, encode({"ok": True, "what": "import"}, [k[:200] for k in names])
+
+
+def _call(module, request, value, _max_reply=int(_limits["result_bytes"])):
+    """Run one call of the user's function; the reply body."""
+    name = request.get("call")
+    fn = getattr(module, name, None) if type(name) is str else None
+    if not callable(fn):
+        return _error({"type": "NameError", "message": f"your code does not define "
+                       f"`{name}`", "lineno": None, "traceback": "", "exit_code": None,
+                       "base": ["NameError"]}, "missing")
+    cpu = float(request.get("cpu_seconds") or 0)
+    if cpu > 0:
+        use = resource.getrusage(resource.RUSAGE_SELF)
+        soft = min(int(use.ru_utime + use.ru_stime + cpu) + 1, _CPU_LIFETIME)
+        try:
+            resource.setrlimit(resource.RLIMIT_CPU, (soft, _CPU_LIFETIME))
+        except (ValueError, OSError):
+            pass
+    args, kwargs = value if value is not None else ((), {})
+    try:
+        result = fn(*args, **(vars(kwargs) if isinstance(kwargs, Namespace) else {}))
+        body = encode({"ok": True, "what": "call"}, result, max_bytes=_max_reply,
+                      namespace_types=(Namespace, types.SimpleNamespace),
+                      shm=_SHM[1] if _SHM else None)
+    except BaseException as exc:  # noqa: BLE001 — sys.exit() too: costs this call only
+        if isinstance(exc, WireError):
+            info = {"type": "WireError", "message": f"the value returned by `{name}` "
+                    f"cannot be sent back: {exc}", "lineno": None, "traceback": "",
+                    "exit_code": None, "base": ["WireError"]}
+        else:
+            info = _describe(exc)
+        body = _error(info, "call")
+    _flush()
+    return body
+
+
+def _serve(_frame=_read_frame, _send=_send, _decode=decode, _namespace=_namespace,
+           _shm=_SHM[0] if _SHM else None, _import=_import, _call=_call):
+    """Answer requests until the parent closes the pipe. ``ident`` (each request's id) lives
+    only in this frame, which the hook keeps out of the user code's reach."""
+    module = None
+    while True:
+        ident, body = _frame()
+        request, value = _decode(body, _namespace, shm=_shm, copy_shared=True)
+        del body
+        if module is None:
+            module, reply = _import(request)
+            _send(ident, reply)
+            if module is None:
+                os._exit(0)
+            continue
+        reply = _call(module, request, value)
+        del request, value
+        _send(ident, reply)
+
+
 for _name in [m for m in sys.modules if m.split(".")[0] in _DENIED_MODULES]:
     del sys.modules[_name]  # loaded by NumPy or above; user code cannot import them again
+for _name in ("create_builtin", "create_dynamic", "exec_builtin", "exec_dynamic"):
+    setattr(_imp, _name, _no_loader)  # they load a module without an import event
 if _cfg.get("guard", True):  # False only in the tests of the OS layers underneath
     sys.addaudithook(_audit)
 # The hook stays installed; nothing of it stays reachable from the harness's namespace.
-_token = _job.get("id")
-del _audit, _canonical, _rule, _refusal, _job, _READ_RULES, _DENIED_MODULES, _NO_EVENTS, _WRITE_EVENTS
-module = types.ModuleType(_modname)
-module.__file__ = _filename
-module.__builtins__ = __builtins__
-sys.modules[_modname] = module
-try:
-    exec(compile(_source, _filename, "exec", dont_inherit=True), module.__dict__)
-except BaseException as _exc:  # noqa: BLE001 — whatever the import does is the user's
-    _flush()
-    _reply_error(_describe(_exc), "import", _token)
-    os._exit(0)
-_defines = sorted(k for k, v in list(vars(module).items())
-                  if type(k) is str and not k.startswith("__") and callable(v))[:2000]
-_flush()
-_send(encode({"ok": True, "what": "import", "id": _token}, [k[:200] for k in _defines]))
-
-
-def _serve():
-    getrusage, setrlimit, RUSAGE_SELF = resource.getrusage, resource.setrlimit, resource.RUSAGE_SELF
-    while True:
-        request, value = _read_message(_namespace)
-        name, token = request.get("call"), request.get("id")
-        cpu = float(request.get("cpu_seconds") or 0)
-        fn = getattr(module, name, None) if type(name) is str else None
-        if not callable(fn):
-            _reply_error({"type": "NameError", "message": f"your code does not define "
-                          f"`{name}`", "lineno": None, "traceback": "", "exit_code": None,
-                          "base": ["NameError"]}, "missing", token)
-            continue
-        args, kwargs = value if value is not None else ((), {})
-        if cpu > 0:
-            use = getrusage(RUSAGE_SELF)
-            soft = min(int(use.ru_utime + use.ru_stime + cpu) + 1, _CPU_LIFETIME)
-            try:
-                setrlimit(resource.RLIMIT_CPU, (soft, _CPU_LIFETIME))
-            except (ValueError, OSError):
-                pass
-        try:
-            result = fn(*args, **(vars(kwargs) if isinstance(kwargs, Namespace) else {}))
-            data = encode({"ok": True, "what": "call", "id": token}, result,
-                          max_bytes=_max_reply,
-                          namespace_types=(Namespace, types.SimpleNamespace),
-                          shm=_SHM[1] if _SHM else None)
-        except BaseException as exc:  # noqa: BLE001 — sys.exit() too: costs this call only
-            if isinstance(exc, WireError):
-                info = {"type": "WireError", "message": f"the value returned by `{name}` "
-                        f"cannot be sent back: {exc}", "lineno": None, "traceback": "",
-                        "exit_code": None, "base": ["WireError"]}
-            else:
-                info = _describe(exc)
-            _flush()
-            _reply_error(info, "call", token)
-            continue
-        _flush()
-        _send(data)
-
-
+del _audit, _check_open, _check_paths, _canonical, _rule, _refusal, _READ_RULES
+del _DENIED_MODULES, _NO_EVENTS, _WRITE_EVENTS
+_send(_ident, encode({"ok": True, "what": "ready", "walls": _WALLS}))
+del _ident
 _serve()

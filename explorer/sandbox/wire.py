@@ -6,9 +6,11 @@ only the standard library and NumPy.
 
 A message is
 
-    8-byte little-endian body length L | body
+    8-byte little-endian body length L | 8-byte id | body        (``HEAD``: the first 16 bytes)
 
-and a body is
+The id is the request's (random, chosen by the parent): a reply must carry its request's id.
+It travels only in that head, never in the body, so no code that builds or parses a body (code
+the user's module could have patched) ever sees it. A body is
 
     4-byte little-endian header length J | J bytes of JSON header | raw array bytes
 
@@ -18,9 +20,11 @@ The header is a JSON object. Values travel in ``header["v"]`` as a tagged tree: 
 i-th array of ``header["arrays"]``, whose entries are ``[dtype, shape, nbytes, offset]``: offset
 -1 means the bytes follow the header (in order), otherwise they are at that offset of a shared
 memory region both sides mapped (one half for requests, one for replies: large arrays then cost
-one copy each way instead of three through the pipe). Only plain little-endian numeric dtypes
-(and bool) are accepted, every size and offset is checked against the message or the region,
-so decoding never runs code and never allocates more than the message holds.
+one copy into the region and one out of it, instead of three through the pipe). Only plain
+little-endian numeric dtypes (and bool) are accepted, every size and offset is checked against
+the message or the region, and the JSON header is bounded in bytes (``MAX_HEADER_BYTES``) and
+in structure (``MAX_NODES``, counted in its text BEFORE it is parsed), so decoding never runs
+code and never allocates much more than the message holds.
 """
 import json
 import struct
@@ -34,6 +38,10 @@ DTYPES = frozenset(["|b1", "|i1", "<i2", "<i4", "<i8", "|u1", "<u2", "<u4", "<u8
 MAX_DEPTH = 32
 MAX_NODES = 100_000
 MAX_NDIM = 8
+#: Largest JSON header of one message (the arrays' bytes are not part of it).
+MAX_HEADER_BYTES = 4 << 20
+#: The head of every message: body length, request id.
+HEAD = struct.Struct("<Q8s")
 
 
 class WireError(Exception):
@@ -128,98 +136,134 @@ class _Encoder:
 
 
 def encode(header, value=None, max_bytes=1 << 30, namespace_types=(), shm=None):
-    """Bytes of one message: ``header`` (a dict of JSON scalars) plus ``value`` as
-    ``header["v"]``. ``namespace_types``: extra types encoded like dicts (their ``vars()``).
-    ``shm``: (writable memoryview, start, end): large arrays are copied there instead."""
+    """The body of one message (without its ``HEAD``): ``header`` (a dict of JSON scalars)
+    plus ``value`` as ``header["v"]``. ``namespace_types``: extra types encoded like dicts
+    (their ``vars()``). ``shm``: (writable memoryview, start, end): large arrays are copied there
+    instead. Raises WireError for a value the wire does not carry or a message too large."""
     enc = _Encoder(max_bytes, shm)
     head = dict(header)
     head["v"] = enc.value(value, 0, namespace_types)
     head["arrays"] = enc.arrays
     raw = json.dumps(head, allow_nan=True, separators=(",", ":")).encode()
+    if len(raw) > MAX_HEADER_BYTES:
+        raise WireError(f"the message's structure takes more than {MAX_HEADER_BYTES >> 20} MB "
+                        f"of text (send large data as NumPy arrays)")
     size = 4 + len(raw) + sum(a.nbytes for a in enc.blobs)
     if size > max_bytes:
         raise WireError(f"the message exceeds the limit of {max_bytes} bytes")
-    parts = [struct.pack("<QI", size, len(raw)), raw]
+    parts = [struct.pack("<I", len(raw)), raw]
     parts.extend(memoryview(a).cast("B") for a in enc.blobs if a.nbytes)
     return b"".join(parts)
 
 
+def message(body, ident: bytes) -> bytes:
+    """``body`` with its ``HEAD`` (length and the request id ``ident``, 8 bytes)."""
+    return HEAD.pack(len(body), ident) + body
+
+
 def decode(body, make_dict=dict, shm=None, copy_shared=True):
-    """(header, value) of one message ``body`` (bytes or bytearray, WITHOUT its 8-byte length).
+    """(header, value) of one message ``body`` (bytes or bytearray, WITHOUT its ``HEAD``).
     Inline arrays are views of ``body`` (writable when it is a bytearray). ``make_dict(pairs)``
     builds each dict (the child uses an attribute-access namespace). ``shm``: (memoryview,
     start, end), the only part of the shared region arrays may lie in; ``copy_shared``: copy
-    them out (the parent does: the other side could change the region later) or keep views
-    (the child's arguments). Raises WireError."""
+    them out (True: the other side writes that region again with its next message) or keep
+    views. Raises WireError, and only WireError, for anything malformed."""
+    header, offset = _header(body)
+    entries = header.pop("arrays", [])
+    if type(entries) is not list or len(entries) > MAX_NODES:
+        raise WireError("'arrays' is not a list")
+    arrays = []
+    for entry in entries:
+        arr, offset = _array(entry, body, offset, shm, copy_shared)
+        arrays.append(arr)
+    if offset != len(body):
+        raise WireError("trailing bytes after the last array")
+    return header, _Tree(arrays, make_dict).build(header.pop("v", None), 0)
+
+
+def _header(body):
+    """(the JSON header as a dict, offset of the first inline array): bounded in bytes and in
+    structure before ``json.loads`` allocates anything."""
     if len(body) < 4:
         raise WireError("message too short")
     (jlen,) = struct.unpack_from("<I", body, 0)
     if jlen > len(body) - 4:
         raise WireError("header length exceeds the message")
+    if jlen > MAX_HEADER_BYTES:
+        raise WireError(f"the header is larger than {MAX_HEADER_BYTES >> 20} MB")
+    raw = bytes(body[4:4 + jlen])
+    # Every value node costs at least one of these characters: a cheap upper bound of what
+    # json.loads would build (strings holding them only make it stricter).
+    if raw.count(b"[") + raw.count(b"{") + raw.count(b",") > 4 * MAX_NODES:
+        raise WireError(f"the header holds more than {MAX_NODES} values")
     try:
-        header = json.loads(bytes(body[4:4 + jlen]).decode("utf-8"))
+        header = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError, RecursionError, MemoryError) as exc:
-        raise WireError(f"bad header: {exc}") from None
+        raise WireError(f"bad header: {str(exc)[:200]}") from None
     if type(header) is not dict:
         raise WireError("the header is not a JSON object")
-    entries = header.pop("arrays", [])
-    if type(entries) is not list or len(entries) > MAX_NODES:
-        raise WireError("'arrays' is not a list")
-    arrays = []
-    offset = 4 + jlen
-    for entry in entries:
-        if (type(entry) is not list or len(entry) != 4 or entry[0] not in DTYPES
-                or type(entry[1]) is not list or len(entry[1]) > MAX_NDIM
-                or type(entry[2]) is not int or type(entry[3]) is not int):
-            raise WireError(f"bad array entry {str(entry)[:80]}")
-        dtype, shape, nbytes, where = np.dtype(entry[0]), entry[1], entry[2], entry[3]
-        count = 1
-        for s in shape:
-            if type(s) is not int or s < 0:
-                raise WireError(f"bad array shape {shape}")
-            count *= s
-        if count * dtype.itemsize != nbytes:
-            raise WireError(f"array of shape {shape} {dtype} does not match its {nbytes} bytes")
-        if count == 0:
-            arr = np.empty(0, dtype=dtype)
-            offset += 0 if where != -1 else nbytes
-        elif where == -1:
-            if offset + nbytes > len(body):
-                raise WireError("an array runs past the end of the message")
-            arr = np.frombuffer(body, dtype=dtype, count=count, offset=offset)
-            offset += nbytes
-        else:
-            if shm is None or where < shm[1] or where + nbytes > shm[2] or where % 64:
-                raise WireError("an array lies outside the shared region it may use")
-            arr = np.frombuffer(shm[0], dtype=dtype, count=count, offset=where)
-            if copy_shared:
-                arr = arr.copy()
-        arrays.append(arr.reshape(tuple(shape)))
-    if offset != len(body):
-        raise WireError("trailing bytes after the last array")
-    nodes = [0]
+    return header, 4 + jlen
 
-    def build(node, depth):
-        nodes[0] += 1
-        if depth > MAX_DEPTH or nodes[0] > MAX_NODES:
+
+def _array(entry, body, offset, shm, copy_shared):
+    """(the array an ``arrays`` entry describes, the next inline offset), every number checked."""
+    if (type(entry) is not list or len(entry) != 4 or entry[0] not in DTYPES
+            or type(entry[1]) is not list or len(entry[1]) > MAX_NDIM
+            or type(entry[2]) is not int or type(entry[3]) is not int):
+        raise WireError(f"bad array entry {str(entry)[:80]}")
+    dtype, shape, nbytes, where = np.dtype(entry[0]), entry[1], entry[2], entry[3]
+    count = 1
+    for s in shape:
+        if type(s) is not int or not 0 <= s < 1 << 40:
+            raise WireError(f"bad array shape {str(shape)[:80]}")
+        count *= s
+    if count * dtype.itemsize != nbytes:
+        raise WireError(f"array of shape {str(shape)[:80]} {dtype} does not match its "
+                        f"{nbytes} bytes")
+    if count == 0:
+        arr = np.empty(0, dtype=dtype)
+        offset += 0 if where != -1 else nbytes
+    elif where == -1:
+        if offset + nbytes > len(body):
+            raise WireError("an array runs past the end of the message")
+        arr = np.frombuffer(body, dtype=dtype, count=count, offset=offset)
+        offset += nbytes
+    else:
+        if shm is None or where < shm[1] or where + nbytes > shm[2] or where % 64:
+            raise WireError("an array lies outside the shared region it may use")
+        arr = np.frombuffer(shm[0], dtype=dtype, count=count, offset=where)
+        if copy_shared:
+            arr = arr.copy()
+    try:
+        return arr.reshape(tuple(shape)), offset
+    except (ValueError, TypeError, OverflowError, MemoryError) as exc:
+        raise WireError(f"bad array shape {str(shape)[:80]}: {exc}") from None
+
+
+class _Tree:
+    """Builds the value tree of ``header["v"]``, bounded in depth and in nodes."""
+
+    def __init__(self, arrays, make_dict):
+        self.arrays, self.make_dict, self.nodes = arrays, make_dict, 0
+
+    def build(self, node, depth):
+        self.nodes += 1
+        if depth > MAX_DEPTH or self.nodes > MAX_NODES:
             raise WireError("value tree too deep or too large")
         if node is None or type(node) in (bool, int, float, str):
             return node
         if type(node) is dict and len(node) == 1:
             ((tag, inner),) = node.items()
-            if tag == "a" and type(inner) is int and 0 <= inner < len(arrays):
-                return arrays[inner]
+            if tag == "a" and type(inner) is int and 0 <= inner < len(self.arrays):
+                return self.arrays[inner]
             if tag in ("l", "t") and type(inner) is list:
-                items = [build(v, depth + 1) for v in inner]
+                items = [self.build(v, depth + 1) for v in inner]
                 return items if tag == "l" else tuple(items)
             if tag == "d" and type(inner) is list:
                 pairs = []
                 for pair in inner:
                     if type(pair) is not list or len(pair) != 2 or type(pair[0]) is not str:
                         raise WireError("bad dict entry")
-                    pairs.append((pair[0], build(pair[1], depth + 1)))
-                return make_dict(pairs)
+                    pairs.append((pair[0], self.build(pair[1], depth + 1)))
+                return self.make_dict(pairs)
         raise WireError(f"bad value node {str(node)[:80]}")
-
-    value = build(header.pop("v", None), 0)
-    return header, value
