@@ -29,8 +29,9 @@ strings and the ``Material``, so it can be sent to another process and rebuilt t
 With a shader, the substituted term functions of ``overrides`` (ambient, diffuse, specular)
 are not called — the shader is the model; a substituted ``light_vector`` still gives ``l``.
 
-The shader's result is checked — a tuple or array of numbers, shape (K, 3), finite — and every
-problem, an exception inside the shader included, raises ``StageError`` with stage "shader".
+The shader's result is checked — a tuple or array of real numbers (at most 3K of them, counted
+before anything converts it), shape (K, 3), finite — and every problem, an exception inside the
+shader included, raises ``StageError`` with stage "shader".
 """
 from __future__ import annotations
 
@@ -38,6 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .returned import as_numbers
 from .scene import Material
 from .shade import power, to_pixels
 from .stages_error import StageError
@@ -119,14 +121,7 @@ def checked_call(shader, s: ShadingSites) -> np.ndarray:
         out = shader(s)
     except Exception as exc:  # the user's bug, reported as theirs
         raise StageError("shader", f"{name} raised {type(exc).__name__}: {exc}") from exc
-    try:
-        arr = np.asarray(out)
-    except Exception as exc:
-        raise StageError("shader", f"{name} returned {type(out).__name__}, not an array") from exc
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number)
-                                   or arr.dtype == bool) or np.iscomplexobj(arr):
-        raise StageError("shader", f"{name} returned an array of dtype {arr.dtype}, not real "
-                                   f"numbers")
+    arr = as_numbers(out, "shader", 3 * K, name, "real numbers")  # checked before anything converts it
     if arr.shape != (K, 3):
         raise StageError("shader", f"{name} returned shape {arr.shape}, expected ({K}, 3): one "
                                    f"RGB colour per {s.kind} site")

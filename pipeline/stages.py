@@ -18,6 +18,7 @@ Shading stages (shade.py):
 from __future__ import annotations
 
 from . import depth, rasterize, shade
+from .returned import as_numbers, result_limit
 from .stages_error import StageError
 
 RASTER_STAGES = ("edge_function", "owns_edge", "perspective_barycentrics", "depth_test")
@@ -49,7 +50,9 @@ def resolve(overrides: dict | None) -> dict:
 
 
 def _checked(name: str, fn):
-    """Wrap a substituted stage so that its exceptions and bad outputs name the stage."""
+    """Wrap a substituted stage so that its exceptions and bad outputs name the stage. What
+    it returned is checked to be numbers of a size its arguments allow BEFORE it is converted
+    (``returned.as_numbers``: a list of strings must not become a huge array first)."""
     import numpy as np
 
     def wrapper(*args, **kwargs):
@@ -57,13 +60,7 @@ def _checked(name: str, fn):
             out = fn(*args, **kwargs)
         except Exception as exc:  # the student's bug, reported as theirs
             raise StageError(name, f"raised {type(exc).__name__}: {exc}") from exc
-        try:
-            arr = np.asarray(out)
-        except Exception as exc:
-            raise StageError(name, f"returned {type(out).__name__}, not an array") from exc
-        if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number)
-                                       or arr.dtype == bool):
-            raise StageError(name, f"returned an array of dtype {arr.dtype}, not numbers")
+        arr = as_numbers(out, name, result_limit(list(args) + list(kwargs.values())))
         if np.issubdtype(arr.dtype, np.floating) and not np.all(np.isfinite(arr)):
             raise StageError(name, f"returned {int((~np.isfinite(arr)).sum())} NaN/inf values")
         return arr

@@ -336,7 +336,8 @@ class ShaderEditor:
             err.message else ""
         self.message.object = (
             f"<div class='pe-shader-error' role='alert' data-line='{err.lineno or ''}' "
-            f"style='color:#b42318;white-space:pre-wrap'><b>Shader error{where}:</b> "
+            f"style='color:#b42318;white-space:pre-wrap'><b>"
+            f"{'Server problem' if err.operator else 'Shader error' + where}:</b> "
             f"{html.escape(err.message)}<br><i>The images below are from the last shader that "
             f"ran.</i></div>")
         self.editor.annotations = ([{"row": err.lineno - 1, "column": 0, "text": err.message,

@@ -15,6 +15,8 @@ import threading
 import numpy as np
 
 from explorer.shaders import load_preset, preset_source
+from pipeline.returned import as_numbers
+from pipeline.stages_error import StageError
 from explorer.shaders.compare import LIT_MODES
 
 log = logging.getLogger("explorer.app.shader")
@@ -26,15 +28,19 @@ LOAD_SECONDS = 10.0
 #: Address space of the sandbox's process (NumPy itself takes ~150 MB; a 768x768 frame's sites
 #: are ~10 arrays of up to 14 MB).
 MEMORY_MB = 1024
+#: Largest reply of one call: the (K, 3) float64 colours of a 768x768 frame are 14 MB.
+RESULT_BYTES = 24 << 20
 FILENAME = "shader.py"
 
 
 class ShaderRunError(Exception):
-    """The visitor's shader failed; ``message`` is for the page, ``lineno`` its line (or None)."""
+    """The visitor's shader failed; ``message`` is for the page, ``lineno`` its line (or None).
+    ``operator``: not the visitor's doing (the sandbox cannot run on this server, or every
+    sandbox it may run is busy): the page says so instead of blaming the shader."""
 
-    def __init__(self, message: str, lineno: int | None = None):
+    def __init__(self, message: str, lineno: int | None = None, operator: bool = False):
         super().__init__(message)
-        self.message, self.lineno = message, lineno
+        self.message, self.lineno, self.operator = message, lineno, operator
 
 
 #: Appended to the visitor's source in the sandbox (after it, so the visitor's line numbers are
@@ -145,23 +151,16 @@ class SandboxShader:
     def _ensure(self):
         if self._box is not None:
             return self._box
-        from explorer.sandbox import (Sandbox, SandboxCrashed, SandboxError, SandboxLimits,
-                                      SandboxTimeout, UserCodeError)
+        from explorer.sandbox import Sandbox, SandboxError, SandboxLimits
 
         limits = SandboxLimits(memory_mb=self.memory_mb, call_seconds=self.timeout,
-                               import_seconds=LOAD_SECONDS)
+                               import_seconds=LOAD_SECONDS, result_bytes=RESULT_BYTES)
         try:
             box = Sandbox(self.source + CHILD_HELPER, filename=self.filename, limits=limits)
-        except UserCodeError as exc:
-            raise self._fail(_user_message(exc, self.filename), _lineno(exc)) from None
-        except SandboxTimeout:
-            raise self._fail(f"loading {self.filename} took longer than {LOAD_SECONDS:g} s and "
-                             f"was stopped (an endless loop at the top level?)") from None
-        except SandboxCrashed as exc:
-            raise self._fail(f"the shader's process died while loading {self.filename}: "
-                             f"{_one_line(exc)}") from None
         except SandboxError as exc:
-            raise self._fail(f"the sandbox could not start: {_one_line(exc)}") from None
+            if _operator_problem(exc):
+                raise self._fail(_operator_message(exc), operator=True) from None
+            raise self._load_error(exc) from None
         if not box.defines("fragment"):
             box.close()
             raise self._fail(f"{self.filename} defines no function fragment(s): the shader's "
@@ -170,6 +169,20 @@ class SandboxShader:
         self._restarts = box.restarts
         self._sender.forget()
         return box
+
+    def _load_error(self, exc) -> "ShaderRunError":
+        """The page's message for a shader that failed to load (the visitor's doing)."""
+        from explorer.sandbox import SandboxCrashed, SandboxTimeout, UserCodeError
+
+        if isinstance(exc, UserCodeError):
+            return self._fail(_user_message(exc, self.filename), _lineno(exc))
+        if isinstance(exc, SandboxTimeout):
+            return self._fail(f"loading {self.filename} took longer than {LOAD_SECONDS:g} s and "
+                              f"was stopped (an endless loop at the top level?)")
+        if isinstance(exc, SandboxCrashed):
+            return self._fail(f"the shader's process died while loading {self.filename}: "
+                              f"{_one_line(exc)}")
+        return self._fail(f"the sandbox could not start: {_one_line(exc)}")
 
     @property
     def output(self) -> str:
@@ -186,8 +199,9 @@ class SandboxShader:
             except Exception:  # closing must never break the page
                 log.exception("closing a sandbox failed")
 
-    def _fail(self, message: str, lineno: int | None = None) -> ShaderRunError:
-        self.error = ShaderRunError(message, lineno)
+    def _fail(self, message: str, lineno: int | None = None, operator: bool = False
+              ) -> ShaderRunError:
+        self.error = ShaderRunError(message, lineno, operator)
         return self.error
 
     # -- the engine's side -----------------------------------------------------------------------
@@ -217,14 +231,35 @@ class SandboxShader:
                                  f"render)") from None
             except SandboxError as exc:
                 self._sender.forget()
+                if _operator_problem(exc):
+                    raise self._fail(_operator_message(exc), operator=True) from None
                 raise self._fail(f"the sandbox failed: {_one_line(exc)}") from None
-        try:
-            rgb = np.asarray(out, dtype=np.float64)
-        except (TypeError, ValueError):
+        try:  # numbers of the right count, checked before anything converts them
+            rgb = as_numbers(out, "shader", 3 * packed["K"], "fragment", "real numbers")
+        except StageError:
             raise self._fail(f"fragment(s) must return a (K, 3) array of RGB floats, got "
                              f"{type(out).__name__}") from None
         self.error = None
         return rgb
+
+
+def _operator_problem(exc) -> bool:
+    from explorer.sandbox import SandboxBusy, SandboxUnavailable
+
+    return isinstance(exc, (SandboxUnavailable, SandboxBusy))
+
+
+def _operator_message(exc) -> str:
+    """What the page says when the server, not the shader, is the problem (logged too)."""
+    from explorer.sandbox import SandboxUnavailable
+
+    if isinstance(exc, SandboxUnavailable):
+        log.error("the sandbox cannot run on this server: %s", exc.reason)
+        return (f"The sandbox cannot run on this server: {exc.reason}. This is the server's "
+                f"problem, not your shader's: tell whoever runs it.")
+    log.warning("sandbox capacity: %s", exc)
+    return (f"The server is busy: {_one_line(exc)}. Your shader is not at fault; press Run "
+            f"again in a minute.")
 
 
 def _lineno(exc) -> int | None:
