@@ -19,6 +19,7 @@ import json
 import os
 import re
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -29,31 +30,88 @@ from pathlib import Path
 from .sandbox import Limits
 
 
+class Refused(Exception):
+    """A submission that is not graded: a symbolic link, a file that is not a regular file, a
+    file with other names (hard links). The message says which, for the summary."""
+
+
+def _regular(path: Path) -> os.stat_result:
+    """lstat of ``path`` if it is a regular file with one name, else Refused."""
+    st = os.lstat(path)
+    if stat.S_ISLNK(st.st_mode):
+        raise Refused(f"`{path.name}` is a symbolic link: submissions must be regular files "
+                      f"(nothing was read)")
+    if not stat.S_ISREG(st.st_mode):
+        raise Refused(f"`{path.name}` is not a regular file (nothing was read)")
+    if st.st_nlink > 1:
+        raise Refused(f"`{path.name}` has {st.st_nlink} names (a hard link): copy the file "
+                      f"instead (nothing was read)")
+    return st
+
+
+def _walk(folder: Path):
+    """Every entry under ``folder`` (sorted), symbolic links included but never followed."""
+    for root, dirs, files in os.walk(folder, followlinks=False):
+        dirs.sort()
+        for name in sorted(dirs + files):
+            yield Path(root) / name
+
+
 def find_submission(path: Path, assignment: str) -> Path | None:
     """The .py file of a submission: ``path`` itself, or inside a folder ``<starter name>``
-    (e.g. shading.py), else the only .py file (searched recursively)."""
+    (e.g. shading.py), else the only .py file (searched recursively). Symbolic links are
+    refused at every level (``Refused``), never followed: a link named like a submission, or
+    a link anywhere in a submission's folder."""
     from .assignments import get
 
     path = Path(path)
-    if path.is_file():
+    st = os.lstat(path)
+    if stat.S_ISLNK(st.st_mode):
+        raise Refused(f"`{path.name}` is a symbolic link: submissions must be regular files "
+                      f"or folders (nothing was read)")
+    if not stat.S_ISDIR(st.st_mode):
+        _regular(path)
         return path if path.suffix == ".py" else None
+    entries = list(_walk(path))
+    links = [e for e in entries if e.is_symlink()]
+    if links:
+        raise Refused(f"`{links[0].relative_to(path.parent)}` is a symbolic link: a "
+                      f"submission's folder may hold only regular files (nothing was read)")
     starter = get(assignment).starter
-    direct = sorted(p for p in path.rglob(starter) if p.is_file() and not p.is_symlink())
+    direct = [e for e in entries if e.name == starter and e.is_file()]
     if direct:
         return direct[0]
-    files = sorted(p for p in path.rglob("*.py") if p.is_file() and not p.is_symlink())
+    files = [e for e in entries if e.suffix == ".py" and e.is_file()]
     return files[0] if len(files) == 1 else None
 
 
 def list_submissions(folder: Path) -> list[tuple[str, Path]]:
-    """(student, path) for every .py file and sub-folder of ``folder``, sorted by name."""
+    """(student, path) for every .py file, sub-folder and symbolic link (refused when graded)
+    of ``folder``, sorted by name."""
     out = []
     for p in sorted(Path(folder).iterdir()):
         if p.name.startswith(".") or p.name == "__pycache__":
             continue
-        if p.is_dir() or p.suffix == ".py":
+        if p.is_symlink():
+            out.append((p.stem if p.suffix == ".py" else p.name, p))
+        elif p.is_dir() or p.suffix == ".py":
             out.append((p.stem if p.is_file() else p.name, p))
     return out
+
+
+def read_submission(path: Path, limit: int) -> bytes:
+    """At most ``limit`` + 1 bytes of a regular file, opened without following a link and
+    checked again once open (a file swapped for a link meanwhile is refused)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or st.st_nlink > 1:
+            raise Refused(f"`{path.name}` is not a regular file with one name (nothing was "
+                          f"read)")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            return f.read(limit + 1)
+    finally:
+        os.close(fd)
 
 
 def safe_name(student: str) -> str:
@@ -80,14 +138,16 @@ def _snapshot(subs, assignment, private: Path):
         while name in used:
             name = f"{name}_{i}"
         used.add(name)
-        sub = find_submission(path, assignment)
-        if sub is None:
-            out.append((student, name, None, f"no Python file found in `{path.name}` "
-                        f"(expected `{assignment}.py` or exactly one .py file)"))
-            continue
         try:
-            with open(sub, "rb") as f:
-                data = f.read(MAX_SOURCE_BYTES + 1)
+            sub = find_submission(path, assignment)
+            if sub is None:
+                out.append((student, name, None, f"no Python file found in `{path.name}` "
+                            f"(expected `{assignment}.py` or exactly one .py file)"))
+                continue
+            data = read_submission(sub, MAX_SOURCE_BYTES)
+        except Refused as exc:
+            out.append((student, name, None, f"not graded: {exc}"))
+            continue
         except OSError as exc:
             out.append((student, name, None, f"the submission could not be read: {exc}"))
             continue

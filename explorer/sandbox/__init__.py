@@ -10,7 +10,7 @@ bubblewrap's namespaces (its own PID, network, mount, IPC and UTS namespaces; a 
 only the interpreter, its standard library and NumPy), a system-call filter, its own uid (as
 root), resource limits, tied to the parent's life (walls.py, syscalls.py, launcher.py). Its
 arguments and results are plain values (wire.py: arrays, numbers, str, lists, tuples, dicts;
-no pickle), bounded before they are parsed. ``walls()`` says which walls stand on this machine
+no pickle), bounded before they are parsed. ``current_walls()`` says which walls stand on this machine
 (``explorer sandbox check`` shows them). The threat model and the attacks that prove each
 guarantee: docs/grading.md.
 """
@@ -20,9 +20,9 @@ from .errors import (SandboxBusy, SandboxCrashed, SandboxError, SandboxTimeout,
                      SandboxUnavailable, UserCodeError)
 from .procs import reap_orphans
 from .walls import Walls
-from .walls import current as walls
+from .walls import current as current_walls
 from .wire import WireError
 
 __all__ = ["Sandbox", "SandboxLimits", "SandboxError", "UserCodeError", "SandboxTimeout",
            "SandboxCrashed", "SandboxUnavailable", "SandboxBusy", "WireError", "PRELOAD",
-           "DENIED_MODULES", "reap_orphans", "walls", "Walls"]
+           "DENIED_MODULES", "reap_orphans", "current_walls", "Walls"]

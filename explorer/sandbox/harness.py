@@ -588,9 +588,9 @@ def _serve(_frame=_read_frame, _send=_send, _decode=decode, _namespace=_namespac
 
 for _name in [m for m in sys.modules if m.split(".")[0] in _DENIED_MODULES]:
     del sys.modules[_name]  # loaded by NumPy or above; user code cannot import them again
-for _name in ("create_builtin", "create_dynamic", "exec_builtin", "exec_dynamic"):
-    setattr(_imp, _name, _no_loader)  # they load a module without an import event
 if _cfg.get("guard", True):  # False only in the tests of the OS layers underneath
+    for _name in ("create_builtin", "create_dynamic", "exec_builtin", "exec_dynamic"):
+        setattr(_imp, _name, _no_loader)  # they load a module without an import event
     sys.addaudithook(_audit)
 # The hook stays installed; nothing of it stays reachable from the harness's namespace.
 del _audit, _check_open, _check_paths, _canonical, _rule, _refusal, _READ_RULES
