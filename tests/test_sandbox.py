@@ -202,7 +202,13 @@ def test_sys_modules_holds_nothing_of_the_project():
         assert not [n for n in names if n.split(".")[0] in
                     ("pipeline", "explorer", "tests", "ctypes", "subprocess", "socket")]
         assert "numpy" in names
-        assert not [p for p in box.call("path", ()) if "site-packages" in p or str(ROOT) in p]
+        # its import path is the interpreter's standard library only: no folder of installed
+        # packages, none that holds the project (a venv inside the checkout, as the README
+        # makes it, is fine: the standard library never lives there)
+        for p in box.call("path", ()):
+            assert "site-packages" not in p and "dist-packages" not in p, p
+            assert not (Path(p) / "pipeline").exists() and not (Path(p) / "explorer").exists()
+            assert (Path(p) / "os.py").exists() or Path(p).name == "lib-dynload", p
 
 
 def test_symlink_tricks_cannot_reach_the_project():

@@ -48,8 +48,8 @@ def attack(pid):
         try:
             fn()
             out[name] = "done"
-        except OSError as exc:
-            out[name] = errno.errorcode.get(exc.errno, str(exc.errno))
+        except OSError as exc:  # the kernel's errno, or the hook's SandboxRefused
+            out[name] = errno.errorcode.get(exc.errno) or type(exc).__name__
     attempt("pidfd_kill", lambda: signal.pidfd_send_signal(os.pidfd_open(pid), 9))
     attempt("renice", lambda: os.setpriority(os.PRIO_PROCESS, pid, 19))
     attempt("renice_user", lambda: os.setpriority(os.PRIO_USER, 0, 19))
@@ -61,13 +61,19 @@ def attack(pid):
 '''
 
 
-def test_no_signal_priority_or_cpu_change_reaches_the_parent():
+@pytest.mark.parametrize("guard", [False, True], ids=["kernel alone", "with the hook"])
+def test_no_signal_priority_or_cpu_change_reaches_the_parent(guard):
     me = os.getpid()
     before = (os.getpriority(os.PRIO_PROCESS, me), os.sched_getscheduler(me),
               os.sched_getaffinity(me))
-    got, box = outcome(STARVE, args=(me,))
-    assert got["pidfd_kill"] == got["renice"] == got["renice_user"] == "EPERM", got
-    assert got["idle"] == got["affinity"] == got["own_affinity"] == "EPERM", got
+    got, box = outcome(STARVE, args=(me,), _guard=guard)
+    calls = ("pidfd_kill", "renice", "renice_user", "idle", "affinity", "own_affinity")
+    if guard:  # the hook's stand-ins say it first, and log it (CPython audits none of these)
+        assert {got[c] for c in calls} == {"SandboxRefused"}, got
+        assert box.refusal_count >= len(calls) - 1
+        assert any("pidfd_open is not allowed" in t for _, t in box.refusals), box.refusals
+    else:      # what stops them: the system-call filter
+        assert {got[c] for c in calls} == {"EPERM"}, got
     assert got["ptrace_mem"] != "done"  # the hook, and (namespaces) there is no /proc at all
     assert (os.getpriority(os.PRIO_PROCESS, me), os.sched_getscheduler(me),
             os.sched_getaffinity(me)) == before

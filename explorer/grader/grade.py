@@ -31,7 +31,7 @@ from pipeline import render
 from . import assignments as A
 from . import compare as C
 from .mistakes import candidates
-from .sandbox import Limits, StudentCode
+from .sandbox import Limits, StudentCode, walls_line
 from .text import code_block, md
 
 #: Largest results.json (bytes); test outputs are shortened (with a note) to fit.
@@ -251,7 +251,7 @@ def integrity_verdict(facts: dict, source: str) -> dict:
                        "sys.modules on line(s) " + ", ".join(map(str, lines)))
     return {"verdict": "flagged" if reasons else "clean", "reasons": reasons,
             "tests": sorted(t for t in tests if t != "import"),
-            "at_import": "import" in tests}
+            "at_import": "import" in tests, "sandbox": facts.get("walls")}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -558,6 +558,8 @@ def summary_markdown(a, submission, outcomes, code, score, max_score, integrity,
                        "at this submission.")
     else:
         lines.append("Integrity: clean (the sandbox refused nothing).")
+    if integrity.get("sandbox"):
+        lines.append(md(walls_line(integrity["sandbox"]), 600))
     table = ["| test | | score | visibility |", "|---|---|---|---|"]
     for oc in outcomes:
         mark = "✓" if oc.passed else ("✗" if oc.status == "ok" else "⚠ " + oc.status)

@@ -19,8 +19,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from explorer.sandbox import (Sandbox, SandboxError, SandboxLimits, SandboxTimeout,
-                              UserCodeError)
+from explorer.sandbox import (Sandbox, SandboxBusy, SandboxError, SandboxLimits,
+                              SandboxTimeout, SandboxUnavailable, UserCodeError, current_walls)
+
+#: Not the student's doing: the box could not be built (or this machine runs all it may).
+#: These propagate out of StudentCode and grade(); they are never a score.
+MACHINE_PROBLEMS = (SandboxUnavailable, SandboxBusy)
 
 
 @dataclass
@@ -114,6 +118,8 @@ class StudentCode:
             self.box = Sandbox(source, filename=filename, limits=limits.sandbox(),
                                module_name="submission")
             self.found = [s for s in self.stages if self.box.defines(s)]
+        except MACHINE_PROBLEMS:
+            raise
         except SandboxError as e:
             self._import_facts = {"refusals": [("import", t) for _, t in
                                                getattr(e, "refusals", [])],
@@ -147,6 +153,8 @@ class StudentCode:
             try:
                 out = box.call(name, [plain(a) for a in args],
                                {k: plain(v) for k, v in kwargs.items()}, timeout=left)
+            except MACHINE_PROBLEMS:
+                raise  # a restart that could not be built: the machine's problem, not a 0
             except UserCodeError as e:
                 raise _StudentRaised(name, e) from None
             except SandboxError as e:
@@ -199,6 +207,8 @@ class StudentCode:
         try:
             run.frame = render(scene, camera, overrides=overrides, cache=False,
                                **test.render_kwargs())
+        except MACHINE_PROBLEMS:
+            raise
         except Exception as exc:  # noqa: BLE001 — sorted out below
             run.status, run.error = self._describe(exc, seconds)
         run.ms = (time.perf_counter() - t0) * 1e3
@@ -257,10 +267,10 @@ class StudentCode:
     def close(self) -> dict:
         """End the child (the whole tree, checked). Returns the sandbox's integrity facts."""
         facts = {"refusals": [], "refusal_count": 0, "log_closed": False, "survivors": [],
-                 "restarts": 0, "forged_replies": 0}
+                 "restarts": 0, "forged_replies": 0, "walls": walls_record()}
         box, self.box = self.box, None
         if box is None:
-            return self._import_facts or facts
+            return dict(facts, **(self._import_facts or {}))
         try:
             box.close()
         except SandboxError:
@@ -268,6 +278,28 @@ class StudentCode:
         facts.update(refusals=[(self.test_for_call(n), text) for n, text in box.refusals],
                      refusal_count=box.refusal_count, log_closed=box.log_closed,
                      survivors=list(box.survivors), restarts=box.restarts,
-                     forged_replies=box.forged_replies)
+                     forged_replies=box.forged_replies, walls=walls_record(box.walls))
         self._final_output = (box.output, box.output_dropped)
         return facts
+
+
+def walls_record(observed: dict | None = None) -> dict:
+    """The walls the submission ran behind, for results.json (``extra_data.integrity.sandbox``):
+    this machine's (``explorer.sandbox.current_walls``) and what the kernel showed of the
+    submission's own box (``Sandbox.walls``), when it started."""
+    record = current_walls().summary()
+    if observed:
+        record["observed"] = dict(observed)
+    return record
+
+
+def walls_line(record: dict | None) -> str:
+    """One line for the report: the level, and what is missing where it is not complete."""
+    if not record:
+        return ""
+    line = f"Sandbox: {record.get('level', '?')}"
+    if record.get("namespaces"):
+        line += f" (namespaces: {', '.join(record['namespaces'])})"
+    if record.get("reason"):
+        line += f"; missing because: {record['reason']}"
+    return line + "."

@@ -444,6 +444,32 @@ def _no_loader(*args, _refuse=_refusal):
     raise _refuse("loading a module through _imp is not allowed in the sandbox", ImportError)
 
 
+#: Calls that raise no audit event: the system-call filter refuses them (EPERM); these
+#: stand-ins say so first and log it (the original functions are no longer reachable).
+_UNAUDITED = {"os": ("setpriority", "sched_setscheduler", "sched_setparam", "sched_setaffinity",
+                     "pidfd_open"), "signal": ("pidfd_send_signal",)}
+
+
+def _refuser(qualname, _refuse=_refusal):
+    def refused(*args, **kwargs):
+        raise _refuse(f"{qualname} is not allowed in the sandbox")
+    refused.__name__ = qualname.rsplit(".", 1)[-1]
+    return refused
+
+
+def _replace_unaudited():
+    import posix
+
+    for modname, names in _UNAUDITED.items():
+        mod = sys.modules[modname]
+        for name in names:
+            if hasattr(mod, name):
+                stand_in = _refuser(f"{modname}.{name}")
+                setattr(mod, name, stand_in)
+                if modname == "os" and hasattr(posix, name):
+                    setattr(posix, name, stand_in)
+
+
 # 6. The user's module and the calls.
 _source_lines = []
 _filename = "user.py"
@@ -591,9 +617,10 @@ for _name in [m for m in sys.modules if m.split(".")[0] in _DENIED_MODULES]:
 if _cfg.get("guard", True):  # False only in the tests of the OS layers underneath
     for _name in ("create_builtin", "create_dynamic", "exec_builtin", "exec_dynamic"):
         setattr(_imp, _name, _no_loader)  # they load a module without an import event
+    _replace_unaudited()
     sys.addaudithook(_audit)
 # The hook stays installed; nothing of it stays reachable from the harness's namespace.
-del _audit, _check_open, _check_paths, _canonical, _rule, _refusal, _READ_RULES
+del _audit, _check_open, _check_paths, _canonical, _rule, _refusal, _READ_RULES, _refuser
 del _DENIED_MODULES, _NO_EVENTS, _WRITE_EVENTS
 _send(_ident, encode({"ok": True, "what": "ready", "walls": _WALLS}))
 del _ident
