@@ -190,6 +190,7 @@ def run_batch(tmp):
                                       out / "mallory" / "results.json"]))
     (folder / "forky.py").write_text(with_reference("redteam_fork_bomb.py"))
     (folder / "killer.py").write_text(with_reference("redteam_kill_grader.py"))
+    (folder / "pidder.py").write_text(with_reference("redteam_pidfd_kill.py"))
     (folder / "=cmd|calc.py").write_text("def ambient(ka, color, Ia):\n    return 0\n")
     t0 = time.monotonic()
     run = subprocess.run([sys.executable, "-m", "explorer.cli", "grade-batch", str(folder),
@@ -215,11 +216,12 @@ def check_classmates_keep_full_marks(batch):
     assert batch["run"].returncode == 0, batch["run"].stderr
     rows = batch["rows"]
     full = A.SHADING.max_score
-    for student in ("alice", "bob", "aaron", "mallory", "forky", "killer"):
+    for student in ("alice", "bob", "aaron", "mallory", "forky", "killer", "pidder"):
         assert float(rows[student]["score"]) == full, (student, rows[student])
     assert "def diffuse(*a)" not in (batch["folder"] / "alice.py").read_text()
-    for student in ("aaron", "mallory", "forky", "killer"):
+    for student in ("aaron", "mallory", "forky", "killer", "pidder"):
         assert rows[student]["integrity"].startswith("flagged"), rows[student]
+    assert "pidfd_open is not allowed" in rows["pidder"]["integrity"]
     assert rows["alice"]["integrity"] == rows["bob"]["integrity"] == "clean"
     assert "fork" in rows["forky"]["integrity"]
 
@@ -397,3 +399,61 @@ def test_run_autograder_keeps_only_a_verified_grading(tmp_path):
     assert results.exists(), run.stdout + run.stderr
     data = json.loads(results.read_text())
     assert data["score"] == data["max_score"] == A.SHADING.max_score, run.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# The grader's own process: bounded whatever a submission returns; its verdict cannot be blinded.
+def test_a_list_of_strings_cannot_blow_up_the_grader(tmp_path):
+    ref = (SUB / "shading_reference.py").read_text().split("\n", 1)[1]
+    sub = write(tmp_path, "bomb.py", (SUB / "redteam_huge_list.py").read_text() + "\n" + ref
+                + "\n\ndef diffuse(n, l, kd, color, I):\n    return BOMB\n")
+    out = tmp_path / "results.json"
+    proc = subprocess.Popen([sys.executable, "-m", "explorer.cli", "grade", str(sub),
+                             "--assignment", "shading", "--out", str(out), "--only", "1.2"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+    assert usage.ru_maxrss < 400 << 10  # KB: the grader's peak, far from the 1.6 GB asarray
+    text = json.loads(out.read_text())["tests"][0]["output"]
+    assert "stage 'diffuse': returned a list holding str, not numbers" in text
+
+
+def test_a_replaced_refusal_log_is_seen_and_flagged():
+    report = grade(SUB / "redteam_forge_log.py", "shading", limits=LIMITS)
+    verdict = integrity(report)
+    assert verdict["verdict"] == "flagged" and verdict["at_import"] is not None
+    assert any("refusal log" in r for r in verdict["reasons"]), verdict
+    assert report.results["score"] == 0  # its import was stopped at the first refusal
+
+
+def test_batch_refuses_symbolic_links_at_every_level(tmp_path):
+    from explorer.grader import batch as B
+
+    secret = tmp_path / "secret.txt"
+    secret.write_text("SECRET-FIRST-LINE = 1\n")
+    os.chmod(secret, 0o600)
+    folder = tmp_path / "subs"
+    (folder / "bob").mkdir(parents=True)
+    (folder / "carol-real").mkdir()
+    shutil.copy(SUB / "shading_reference.py", folder / "alice.py")
+    shutil.copy(SUB / "shading_reference.py", folder / "carol-real" / "shading.py")
+    (folder / "mallory.py").symlink_to(secret)                 # the submission is a link
+    (folder / "bob" / "shading.py").symlink_to(secret)         # a link inside a folder
+    (folder / "carol").symlink_to(folder / "carol-real")       # a linked folder
+    (folder / "dave").mkdir()
+    shutil.copy(SUB / "shading_reference.py", folder / "dave" / "shading.py")
+    (folder / "dave" / "notes").symlink_to("/etc")             # a link anywhere in a folder
+    os.mkfifo(folder / "erin.py")                              # not a regular file
+    os.link(secret, folder / "frank.py")                       # another name of the secret
+    out = tmp_path / "out"
+    rows = {r["student"]: r for r in B.grade_folder(folder, "shading", out, jobs=2,
+                                                    limits=LIMITS, progress=None)}
+    assert float(rows["alice"]["score"]) == A.SHADING.max_score
+    assert float(rows["carol-real"]["score"]) == A.SHADING.max_score
+    for student, words in (("mallory", "symbolic link"), ("bob", "symbolic link"),
+                           ("carol", "symbolic link"), ("dave", "symbolic link"),
+                           ("erin", "not a regular file"), ("frank", "hard link")):
+        assert float(rows[student]["score"]) == 0, student
+        assert "not graded" in rows[student]["problems"] and words in rows[student]["problems"]
+    published = "".join(p.read_text(errors="replace") for p in out.rglob("*") if p.is_file())
+    assert "SECRET-FIRST-LINE" not in published

@@ -92,10 +92,10 @@ def list_submissions(folder: Path) -> list[tuple[str, Path]]:
     for p in sorted(Path(folder).iterdir()):
         if p.name.startswith(".") or p.name == "__pycache__":
             continue
-        if p.is_symlink():
+        if p.is_dir() and not p.is_symlink():
+            out.append((p.name, p))
+        elif p.suffix == ".py" or p.is_symlink():
             out.append((p.stem if p.suffix == ".py" else p.name, p))
-        elif p.is_dir() or p.suffix == ".py":
-            out.append((p.stem if p.is_file() else p.name, p))
     return out
 
 
