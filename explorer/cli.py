@@ -21,9 +21,9 @@ from pathlib import Path
 
 from pipeline import MAX_IMAGE_SIDE, MODES, render
 
-#: Modules that add subcommands (compare/strip/grid, serve, homework/grade, bench).
+#: Modules that add subcommands (compare/strip/grid, serve, homework/grade, bench, sandbox).
 PLUGINS = ("explorer.pictures", "explorer.serve", "explorer.grader.cli", "explorer.bench",
-           "explorer.shaders.cli")
+           "explorer.shaders.cli", "explorer.sandbox.check")
 
 DESCRIPTION = ("The pipeline explorer's command line: render any buffer of the NumPy engine, "
                "compare it with the PyVista reference, draw the lecture's pictures, serve the "

@@ -88,6 +88,34 @@ def supervise(cmd: list[str], env: dict) -> int:
             forward(signal.SIGINT, None)
 
 
+def is_loopback(address: str) -> bool:
+    """Only this machine can reach ``address`` (localhost, 127.x, ::1)."""
+    import ipaddress
+
+    if address in ("localhost", "localhost.localdomain"):
+        return True
+    try:
+        return ipaddress.ip_address(address).is_loopback
+    except ValueError:
+        return False
+
+
+def visitor_code_allowed(address: str, allow_weak: bool) -> bool:
+    """Print which walls stand around visitors' shaders (lesson 14) and decide whether their
+    code may run: always behind namespaces and the system-call filter; without them only on a
+    loopback address, or when the operator says so (``--allow-weak-sandbox``)."""
+    from explorer.sandbox import current_walls
+
+    walls = current_walls()
+    print("\n".join(walls.lines()), flush=True)
+    if walls.strong or is_loopback(address) or allow_weak:
+        return True
+    print(f"visitor code is OFF: the sandbox's walls are incomplete on this machine "
+          f"({walls.level}) and {address} is reachable from other machines; pass "
+          f"--allow-weak-sandbox to run visitors' shaders anyway", flush=True)
+    return False
+
+
 def cmd_serve(args) -> int:
     from explorer.app.lessons import LessonError, lesson_names, safe_name
 
@@ -100,11 +128,13 @@ def cmd_serve(args) -> int:
         if args.lesson not in lesson_names():
             raise ValueError(f"no lesson {args.lesson!r}; lessons: {', '.join(lesson_names())}")
         env["EXPLORER_LESSON"] = args.lesson
-    if args.no_user_code:  # lesson 14's editor off: no visitor code runs (shader_lesson.py)
-        env["EXPLORER_NO_USER_CODE"] = "1"
     if args.num_procs < 0:
         raise ValueError(f"--num-procs {args.num_procs}: must be 0 (one per core) or more")
     check_port(args.address, args.port)
+    if args.no_user_code:
+        print("visitor code is off (--no-user-code): lesson 14 runs only the presets", flush=True)
+    if args.no_user_code or not visitor_code_allowed(args.address, args.allow_weak_sandbox):
+        env["EXPLORER_NO_USER_CODE"] = "1"  # lesson 14's editor off (shader_lesson.py)
     host = "localhost" if args.address in ("0.0.0.0", "::", "127.0.0.1") else args.address
     print(f"Lesson app: open http://{host}:{args.port}/app  (Ctrl+C stops it)", flush=True)
     if APP_FILE.is_file():
@@ -144,4 +174,8 @@ def register(subparsers) -> None:
     p.add_argument("--no-user-code", action="store_true",
                    help="turn off the shader editor (lesson 14): visitors cannot run code, only "
                         "the preset shaders")
+    p.add_argument("--allow-weak-sandbox", action="store_true",
+                   help="run visitors' shaders on a non-loopback --address even where the "
+                        "sandbox has no namespaces or no system-call filter (explorer sandbox "
+                        "check shows them; by default visitor code is then off)")
     p.set_defaults(func=cmd_serve)
