@@ -490,3 +490,36 @@ def test_walls_are_reported():
     with Sandbox("def f():\n    return 1\n", limits=FAST) as box:
         assert box.walls["level"] == w.level and box.walls["no_new_privs"]
         assert box.walls["seccomp"] == w.seccomp
+
+
+# ---------------------------------------------------------------------------------------------
+# Lesson 14 through the app's own path (SandboxShader, its site sender and helper): the shader's
+# image after a light move is the in-process image, bit for bit.
+@pytest.mark.parametrize("preset", ["toon", "blinn_phong"])
+def test_lesson14_after_a_light_move_equals_an_in_process_render(preset):
+    import dataclasses
+
+    from explorer.app.lessons import load_lesson
+    from explorer.app.shader_run import SandboxShader, render_with_shader
+    from explorer.app.state import LessonState
+    from explorer.shaders import load_preset, preset_source
+    from pipeline import PointLight
+
+    st = LessonState.from_lesson(load_lesson("14-programmable-shading"))
+    scene = st.scene
+    sandboxed = SandboxShader(preset_source(preset)).start()
+    here = load_preset(preset)
+    moves = [lambda: None,
+             lambda: scene.lights.__setitem__(0, dataclasses.replace(
+                 scene.lights[0], direction=(-0.3, -0.8, -0.5))),
+             lambda: scene.lights.append(PointLight(position=(2.0, 3.0, 4.0))),
+             lambda: scene.lights.__setitem__(1, PointLight(position=(-2.0, 1.0, 3.0)))]
+    try:
+        for move in moves:
+            move()
+            got = render_with_shader(scene, st.camera, "phong", 160, st.specular, sandboxed)
+            want = render_with_shader(scene, st.camera, "phong", 160, st.specular, here)
+            assert np.array_equal(got.terms["shader"], want.terms["shader"])
+            assert np.array_equal(got.rgb8(), want.rgb8())
+    finally:
+        sandboxed.close()

@@ -46,8 +46,10 @@ class ShaderRunError(Exception):
 #: Appended to the visitor's source in the sandbox (after it, so the visitor's line numbers are
 #: unchanged). The sites arrive as what changed since the last call: an array, a (3,) row that
 #: stands for the same value at every site (a directional light's l), or None for "the same
-#: as last time" (a k_s slider move changes no vector). The arrays are read-only, as the
-#: engine's are: a shader that writes into s.n gets an error instead of spoiling the next call.
+#: as last time" (a k_s slider move changes no vector). What it keeps it copies (the arrays it
+#: receives lie in the shared region, which the next request writes again), and the arrays are
+#: read-only, as the engine's are: a shader that writes into s.n gets an error instead of
+#: spoiling the next call.
 CHILD_HELPER = """
 
 # -- appended by the lesson app: rebuilds s from what changed since the last call -------------
@@ -57,6 +59,7 @@ def __explorer_fragment__(packed, _cache={}):
     K = packed.K
     for key, value in vars(packed.arrays).items():
         if value is not None:
+            value = value.copy()
             if key in packed.rows:
                 value = _np.broadcast_to(value, (K, 3))
             value.flags.writeable = False

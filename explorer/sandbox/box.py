@@ -205,14 +205,17 @@ class Sandbox:
                 self.stop()
                 raise SandboxTimeout(self.limits.import_seconds, "import")
         launcher.CAPACITY.touch(self)
+        child = self._child
+        # a slot of the shared region the child holds no arrays of (else: through the pipe)
+        slot = next((i for i in range(2) if child.map and not child.pinned >> i & 1), None)
         try:
             body = wire.encode({"call": str(name), "cpu_seconds": timeout + 1.0}, [
                 list(args), dict(kwargs or {})], max_bytes=self.limits.request_bytes,
-                shm=self._child.regions[0] if self._child.map else None)
+                shm=child.slots[slot] if slot is not None else None)
         except wire.WireError as exc:
             raise SandboxError(f"the arguments of {name!r} cannot be sent: {exc}") from None
         self.calls += 1
-        header, value = self._exchange(body, timeout, "call")
+        header, value = self._exchange(body, timeout, "call", 0 if slot is None else slot + 1)
         child = self._child
         if child is not None and not self.plan.namespaces:
             self._check_folder()
@@ -335,12 +338,12 @@ class Sandbox:
         text = " ".join(self.output.split())[-600:]
         return f": {text}" if text else ""
 
-    def _exchange(self, body: bytes, timeout: float, phase: str):
+    def _exchange(self, body: bytes, timeout: float, phase: str, flags: int = 0):
         ident = secrets.token_bytes(8)
         limit = (self.limits.result_bytes if phase == "call" else 1 << 20) + (1 << 16)
         before = self.refusal_count
-        header, value = Exchange(self, self._child, wire.message(body, ident), ident, timeout,
-                                 phase, limit).run()
+        header, value = Exchange(self, self._child, wire.message(body, ident, flags), ident,
+                                 timeout, phase, limit).run()
         error = header.get("error") if isinstance(header.get("error"), dict) else {}
         if error.get("type") == "SandboxRefused" and self.refusal_count == before:
             self.log_closed = True  # refused, and the log heard nothing: it was silenced

@@ -18,7 +18,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from . import launcher, procs, walls
+from . import launcher, procs, walls, wire
 
 _HERE = Path(__file__).resolve().parent
 _PROGRAM: list = []  # wire.py + harness.py, read once
@@ -56,6 +56,7 @@ class Child:
         self.in_namespaces = w.namespaces
         self.info_fd = self.pid = self.top = None
         self.namespaces, self.demoted = {}, False
+        self.pinned = 0  # bit i: request slot i holds arrays the child still uses
         req_r, req_w = _pipe(1 << 20)
         resp_r, resp_w = _pipe(1 << 20)
         out_r, out_w = _pipe()
@@ -68,8 +69,10 @@ class Child:
             shm_fd = os.memfd_create("explorer-sandbox", os.MFD_CLOEXEC)
             os.ftruncate(shm_fd, size)
             self.map = mmap.mmap(shm_fd, size)
-            half = size // 2
-            self.regions = ((memoryview(self.map), 0, half), (memoryview(self.map), half, size))
+            view = memoryview(self.map)
+            *slots, reply = wire.regions(size)
+            self.slots = tuple((view, a, b) for a, b in slots)
+            self.reply_region = (view, *reply)
             inherit.append(shm_fd)
         box.config["shm_fd"], box.config["shm_size"] = shm_fd, size if shm_fd else 0
         child_ends = [req_r, resp_w, out_w, log_w] + ([shm_fd] if shm_fd is not None else [])
@@ -200,7 +203,7 @@ class Child:
                 pass
         self.fds = []
         if self.map is not None:
-            self.regions = None
+            self.slots = self.reply_region = None
             try:
                 self.map.close()
             except BufferError:  # a view is still alive somewhere: the GC unmaps it later

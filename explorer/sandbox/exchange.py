@@ -118,7 +118,7 @@ class Exchange:
                     raise Problem("eof", eof=True)
                 self.head += chunk
                 if len(self.head) == wire.HEAD.size:
-                    n, ident = wire.HEAD.unpack(self.head)
+                    n, ident, flags = wire.HEAD.unpack(self.head)
                     if ident != self.ident:
                         raise Problem("a reply that does not answer this request (written by "
                                       "the user code itself?)", forged=True)
@@ -126,6 +126,7 @@ class Exchange:
                         raise Problem(f"the reply is larger than the limit of "
                                       f"{self.limit >> 20} MB")
                     self.body = bytearray(n)
+                    self.child.pinned = flags & 3
             elif self.got < len(self.body):
                 k = os.readv(fd, [memoryview(self.body)[self.got:]])
                 if not k:
@@ -140,6 +141,6 @@ class Exchange:
         self.box.read_log(self.child)  # lines written before the reply
         self.box.drain_output(self.child)
         try:
-            return wire.decode(self.body, shm=self.child.regions[1] if self.child.map else None)
+            return wire.decode(self.body, shm=self.child.reply_region if self.child.map else None)
         except Exception as exc:  # noqa: BLE001 — WireError, or anything a crafted frame causes
             raise Problem(f"the reply is garbled: {str(exc)[:300]}") from None

@@ -53,8 +53,8 @@ def _read_exact(n, _read=os.read, _exit=os._exit, _join=b"".join, _min=min, _len
 
 def _read_frame(_head=HEAD, _exact=_read_exact, _readv=os.readv, _exit=os._exit,
                 _bytearray=bytearray, _memoryview=memoryview):
-    """(id, body) of the next request: the id stays in the caller's frame."""
-    n, ident = _head.unpack(_exact(_head.size))
+    """(id, flags, body) of the next request: the id stays in the caller's frame."""
+    n, ident, flags = _head.unpack(_exact(_head.size))
     body = _bytearray(n)
     view = _memoryview(body)
     got = 0
@@ -63,11 +63,11 @@ def _read_frame(_head=HEAD, _exact=_read_exact, _readv=os.readv, _exit=os._exit,
         if k <= 0:
             _exit(0)
         got += k
-    return ident, body
+    return ident, flags, body
 
 
-def _send(ident, body, _head=HEAD, _write=os.write, _memoryview=memoryview, _len=len):
-    view = _memoryview(_head.pack(_len(body), ident))
+def _send(ident, body, flags=0, _head=HEAD, _write=os.write, _memoryview=memoryview, _len=len):
+    view = _memoryview(_head.pack(_len(body), ident, flags))
     while view:
         view = view[_write(_RESP_FD, view[:1 << 22]):]
     view = _memoryview(body)
@@ -75,7 +75,7 @@ def _send(ident, body, _head=HEAD, _write=os.write, _memoryview=memoryview, _len
         view = view[_write(_RESP_FD, view[:1 << 22]):]
 
 
-_ident, _body = _read_frame()
+_ident, _, _body = _read_frame()
 _job, _ = decode(_body)
 _cfg = _job["config"]
 _SHM_FD, _SHM_SIZE = _cfg.get("shm_fd"), int(_cfg.get("shm_size") or 0)
@@ -102,6 +102,7 @@ import resource  # noqa: E402
 import signal  # noqa: E402
 import traceback  # noqa: E402
 import types  # noqa: E402
+import weakref  # noqa: E402
 
 
 class Namespace(types.SimpleNamespace):
@@ -125,12 +126,12 @@ def _namespace(pairs):
 
 
 # The shared region for large arrays (mapped now: the hook refuses new maps later).
-_SHM = None  # (request region, reply region): (memoryview, start, end) of the shared map
+_MAP = _REPLY = None  # the map; (memoryview, start, end) of the replies' half
+_SLOTS = regions(_SHM_SIZE)[:2]  # (start, end) of the two request slots
 if _SHM_FD is not None and _SHM_SIZE:
-    _map = memoryview(mmap.mmap(_SHM_FD, _SHM_SIZE))
+    _MAP = mmap.mmap(_SHM_FD, _SHM_SIZE)
     os.close(_SHM_FD)
-    _half = _SHM_SIZE // 2
-    _SHM = ((_map, 0, _half), (_map, _half, _SHM_SIZE))
+    _REPLY = (memoryview(_MAP), *regions(_SHM_SIZE)[2])
 
 # 3. Limits. Hard limits equal soft ones (they can only be lowered again), except the CPU limit,
 # whose soft value is moved before every call (hard = the whole life of the child).
@@ -578,8 +579,7 @@ def _call(module, request, value, _max_reply=int(_limits["result_bytes"])):
     try:
         result = fn(*args, **(vars(kwargs) if isinstance(kwargs, Namespace) else {}))
         body = encode({"ok": True, "what": "call"}, result, max_bytes=_max_reply,
-                      namespace_types=(Namespace, types.SimpleNamespace),
-                      shm=_SHM[1] if _SHM else None)
+                      namespace_types=(Namespace, types.SimpleNamespace), shm=_REPLY)
     except BaseException as exc:  # noqa: BLE001 — sys.exit() too: costs this call only
         if isinstance(exc, WireError):
             info = {"type": "WireError", "message": f"the value returned by `{name}` "
@@ -593,14 +593,23 @@ def _call(module, request, value, _max_reply=int(_limits["result_bytes"])):
 
 
 def _serve(_frame=_read_frame, _send=_send, _decode=decode, _namespace=_namespace,
-           _shm=_SHM[0] if _SHM else None, _import=_import, _call=_call):
+           _map=_MAP, _slots=_SLOTS, _import=_import, _call=_call, _ref=weakref.ref):
     """Answer requests until the parent closes the pipe. ``ident`` (each request's id) lives
-    only in this frame, which the hook keeps out of the user code's reach."""
-    module = None
+    only in this frame, which the hook keeps out of the user code's reach.
+
+    A request's arrays in the shared region are views of it (no copy); after the call, one of
+    them still alive means the user's code kept it (or a view of it): the reply's flags tell
+    the parent to leave that slot alone until it is let go."""
+    module, held = None, [[], []]
     while True:
-        ident, body = _frame()
-        request, value = _decode(body, _namespace, shm=_shm, copy_shared=True)
-        del body
+        ident, flags, body = _frame()
+        slot = flags - 1 if _map is not None and 1 <= flags <= 2 else None
+        made = []
+        request, value = _decode(body, _namespace, copy_shared=False, made=made,
+                                 shm=(_map, *_slots[slot]) if slot is not None else None)
+        if slot is not None:
+            held[slot] = [_ref(a) for a in made]
+        del body, made
         if module is None:
             module, reply = _import(request)
             _send(ident, reply)
@@ -609,7 +618,8 @@ def _serve(_frame=_read_frame, _send=_send, _decode=decode, _namespace=_namespac
             continue
         reply = _call(module, request, value)
         del request, value
-        _send(ident, reply)
+        pinned = sum(1 << i for i in range(2) if any(r() is not None for r in held[i]))
+        _send(ident, reply, pinned)
 
 
 for _name in [m for m in sys.modules if m.split(".")[0] in _DENIED_MODULES]:

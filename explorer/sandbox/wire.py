@@ -6,11 +6,14 @@ only the standard library and NumPy.
 
 A message is
 
-    8-byte little-endian body length L | 8-byte id | body        (``HEAD``: the first 16 bytes)
+    8-byte body length L | 8-byte id | 8-byte flags | body        (``HEAD``: the first 24 bytes)
 
 The id is the request's (random, chosen by the parent): a reply must carry its request's id.
 It travels only in that head, never in the body, so no code that builds or parses a body (code
-the user's module could have patched) ever sees it. A body is
+the user's module could have patched) ever sees it. The flags say, in a request, which slot of
+the shared region its arrays lie in (slot + 1; 0: none), and in a reply, which slots the child
+still holds views into (bit i: slot i): the parent writes the next request into a slot the child
+does not hold, so an argument the user's code keeps is never overwritten under it. A body is
 
     4-byte little-endian header length J | J bytes of JSON header | raw array bytes
 
@@ -19,8 +22,9 @@ The header is a JSON object. Values travel in ``header["v"]`` as a tagged tree: 
 ``{"t": [...]}`` a tuple, ``{"d": [[key, value], ...]}`` a dict with str keys, ``{"a": i}`` the
 i-th array of ``header["arrays"]``, whose entries are ``[dtype, shape, nbytes, offset]``: offset
 -1 means the bytes follow the header (in order), otherwise they are at that offset of a shared
-memory region both sides mapped (one half for requests, one for replies: large arrays then cost
-one copy into the region and one out of it, instead of three through the pipe). Only plain
+memory region both sides mapped (``regions``: two request slots, used in turn, and the replies'
+half: large arrays then cost one copy into the region, and for a reply one out of it, instead of
+three through the pipe). Only plain
 little-endian numeric dtypes (and bool) are accepted, every size and offset is checked against
 the message or the region, and the JSON header is bounded in bytes (``MAX_HEADER_BYTES``) and
 in structure (``MAX_NODES``, counted in its text BEFORE it is parsed), so decoding never runs
@@ -40,8 +44,15 @@ MAX_NODES = 100_000
 MAX_NDIM = 8
 #: Largest JSON header of one message (the arrays' bytes are not part of it).
 MAX_HEADER_BYTES = 4 << 20
-#: The head of every message: body length, request id.
-HEAD = struct.Struct("<Q8s")
+#: The head of every message: body length, request id, flags.
+HEAD = struct.Struct("<Q8sQ")
+
+
+def regions(size):
+    """((start, end) of request slot 0, of request slot 1, of the replies' half) of a shared
+    region of ``size`` bytes."""
+    q = size // 4
+    return (0, q), (q, 2 * q), (2 * q, size)
 
 
 class WireError(Exception):
@@ -156,25 +167,26 @@ def encode(header, value=None, max_bytes=1 << 30, namespace_types=(), shm=None):
     return b"".join(parts)
 
 
-def message(body, ident: bytes) -> bytes:
-    """``body`` with its ``HEAD`` (length and the request id ``ident``, 8 bytes)."""
-    return HEAD.pack(len(body), ident) + body
+def message(body, ident: bytes, flags: int = 0) -> bytes:
+    """``body`` with its ``HEAD`` (length, the request id ``ident`` (8 bytes), ``flags``)."""
+    return HEAD.pack(len(body), ident, flags) + body
 
 
-def decode(body, make_dict=dict, shm=None, copy_shared=True):
+def decode(body, make_dict=dict, shm=None, copy_shared=True, made=None):
     """(header, value) of one message ``body`` (bytes or bytearray, WITHOUT its ``HEAD``).
     Inline arrays are views of ``body`` (writable when it is a bytearray). ``make_dict(pairs)``
     builds each dict (the child uses an attribute-access namespace). ``shm``: (memoryview,
     start, end), the only part of the shared region arrays may lie in; ``copy_shared``: copy
     them out (True: the other side writes that region again with its next message) or keep
-    views. Raises WireError, and only WireError, for anything malformed."""
+    views (``made``: a list that gets every array made on the region, to tell later whether
+    any is still alive). Raises WireError, and only WireError, for anything malformed."""
     header, offset = _header(body)
     entries = header.pop("arrays", [])
     if type(entries) is not list or len(entries) > MAX_NODES:
         raise WireError("'arrays' is not a list")
     arrays = []
     for entry in entries:
-        arr, offset = _array(entry, body, offset, shm, copy_shared)
+        arr, offset = _array(entry, body, offset, shm, copy_shared, made)
         arrays.append(arr)
     if offset != len(body):
         raise WireError("trailing bytes after the last array")
@@ -205,7 +217,7 @@ def _header(body):
     return header, 4 + jlen
 
 
-def _array(entry, body, offset, shm, copy_shared):
+def _array(entry, body, offset, shm, copy_shared, made=None):
     """(the array an ``arrays`` entry describes, the next inline offset), every number checked."""
     if (type(entry) is not list or len(entry) != 4 or entry[0] not in DTYPES
             or type(entry[1]) is not list or len(entry[1]) > MAX_NDIM
@@ -234,6 +246,8 @@ def _array(entry, body, offset, shm, copy_shared):
         arr = np.frombuffer(shm[0], dtype=dtype, count=count, offset=where)
         if copy_shared:
             arr = arr.copy()
+        elif made is not None:
+            made.append(arr)
     try:
         return arr.reshape(tuple(shape)), offset
     except (ValueError, TypeError, OverflowError, MemoryError) as exc:
