@@ -21,7 +21,7 @@ from pathlib import Path
 from . import launcher, procs, walls, wire
 
 _HERE = Path(__file__).resolve().parent
-_PROGRAM: list = []  # wire.py + harness.py, read once
+_PROGRAM: list = []  # wire.py + paths.py + harness.py, read once
 
 
 def program() -> str:
@@ -29,8 +29,8 @@ def program() -> str:
         # argv: request fd, reply fd, the import path of the start (JSON): set before wire.py's
         # ``import numpy``.
         prelude = "import sys, json\nsys.path[:] = json.loads(sys.argv[3])\n"
-        _PROGRAM.append(prelude + (_HERE / "wire.py").read_text() + "\n\n"
-                        + (_HERE / "harness.py").read_text())
+        _PROGRAM.append(prelude + "\n\n".join((_HERE / name).read_text() for name in (
+            "wire.py", "paths.py", "harness.py")))
     return _PROGRAM[0]
 
 

@@ -1,6 +1,6 @@
 """The sandboxed child's program: the only code that runs next to untrusted user code.
 
-Never imported by the parent: ``box.py`` sends its SOURCE (after wire.py's) to
+Never imported by the parent: ``child.py`` sends its SOURCE (after wire.py's and paths.py's) to
 ``python -I -S -B -c``, so the child has no project directory on ``sys.path``, no site-packages
 (no ``.pth`` files, no editable installs), and imports only the standard library and NumPy.
 Where bubblewrap runs it (``walls.py``) it starts already inside its namespaces, with the
@@ -219,65 +219,8 @@ os.environ.update({"HOME": _cfg["workdir"], "TMPDIR": _cfg["workdir"], "LANG": "
 
 # 5. The audit hook. It uses no global name at run time (everything it needs is bound as a
 # default argument to C functions and immutable tuples), so user code cannot re-bind a module
-# attribute to blind it; builtin types and C functions cannot be patched.
-def _canonical(path, _getcwd=os.getcwd, _lstat=os.lstat, _readlink=os.readlink,
-               _str=str, _bytes=bytes, _type=type):
-    """The absolute path with every symlink resolved (C calls only), or None. Only an exact
-    str or bytes is accepted: a subclass or a PathLike object could answer differently here
-    than to the open() that follows (its __fspath__ is called again), so it is refused."""
-    try:
-        if _type(path) is _bytes:
-            path = path.decode("utf-8", "surrogateescape")
-        if _type(path) is not _str:
-            return None
-        if not path.startswith("/"):
-            path = _getcwd() + "/" + path
-        parts = [p for p in path.split("/") if p]
-        done = []
-        hops = 0
-        while parts:
-            part = parts.pop(0)
-            if part == ".":
-                continue
-            if part == "..":
-                if done:
-                    done.pop()
-                continue
-            candidate = "/" + "/".join(done + [part])
-            try:
-                st = _lstat(candidate)
-            except OSError:
-                done.append(part)  # does not exist (yet): keep the name
-                continue
-            if (st.st_mode & 0o170000) == 0o120000:
-                hops += 1
-                if hops > 40:
-                    return None
-                target = _readlink(candidate)
-                if target.startswith("/"):
-                    done = []
-                parts = [p for p in target.split("/") if p] + parts
-                continue
-            done.append(part)
-        return "/" + "/".join(done)
-    except Exception:  # noqa: BLE001
-        return None
-
-
-def _rule(path, rules, _len=len):
-    """True if ``path`` is readable: the longest matching root of ``rules`` decides."""
-    best, allow = -1, False
-    for root, ok in rules:
-        if path == root or path.startswith(root if root.endswith("/") else root + "/"):
-            if _len(root) > best:
-                best, allow = _len(root), ok
-    return allow
-
-
-def _inside(path, root):
-    return path == root or path.startswith(root + "/")
-
-
+# attribute to blind it; builtin types and C functions cannot be patched. Paths are resolved and
+# judged by paths.py's functions (sent before this file).
 _READ_RULES = tuple((str(r), bool(ok)) for r, ok in _cfg["read_rules"])
 _WRITE_ROOT = os.path.realpath(_cfg["workdir"])
 _DENIED_MODULES = frozenset(_cfg["denied_modules"])
