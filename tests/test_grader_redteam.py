@@ -403,18 +403,26 @@ def test_run_autograder_keeps_only_a_verified_grading(tmp_path):
 
 # ---------------------------------------------------------------------------------------------
 # The grader's own process: bounded whatever a submission returns; its verdict cannot be blinded.
+PEAK = """
+import json, sys
+from explorer.grader.grade import grade
+from explorer.grader.sandbox import Limits
+report = grade(sys.argv[1], "shading", limits=Limits(test_seconds=5, import_seconds=20),
+               only=["1.2"])
+peak = next(int(ln.split()[1]) for ln in open("/proc/self/status") if ln.startswith("VmHWM"))
+print(json.dumps([peak, report.results["tests"][0]["output"]]))
+"""
+
+
 def test_a_list_of_strings_cannot_blow_up_the_grader(tmp_path):
     ref = (SUB / "shading_reference.py").read_text().split("\n", 1)[1]
     sub = write(tmp_path, "bomb.py", (SUB / "redteam_huge_list.py").read_text() + "\n" + ref
                 + "\n\ndef diffuse(n, l, kd, color, I):\n    return BOMB\n")
-    out = tmp_path / "results.json"
-    proc = subprocess.Popen([sys.executable, "-m", "explorer.cli", "grade", str(sub),
-                             "--assignment", "shading", "--out", str(out), "--only", "1.2"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    _, status, usage = os.wait4(proc.pid, 0)
-    assert os.waitstatus_to_exitcode(status) == 0
-    assert usage.ru_maxrss < 400 << 10  # KB: the grader's peak, far from the 1.6 GB asarray
-    text = json.loads(out.read_text())["tests"][0]["output"]
+    run = subprocess.run([sys.executable, "-c", PEAK, str(sub)], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    peak_kb, text = json.loads(run.stdout.splitlines()[-1])
+    assert peak_kb < 400 << 10  # the grader's own peak (VmHWM), far from the 1.6 GB asarray
     assert "stage 'diffuse': returned a list holding str, not numbers" in text
 
 

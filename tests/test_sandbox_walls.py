@@ -404,8 +404,9 @@ def test_a_long_call_drops_its_box_to_the_lowest_priority():
         assert _nice(quick._child.pid) == 0 and _nice(slow._child.pid) == 19
 
 
-def test_live_boxes_are_capped_with_a_clear_message(monkeypatch):
-    cap = launcher.Capacity(max_boxes=2, memory_mb=1 << 20, idle_seconds=3600)
+def test_live_boxes_are_capped_with_a_clear_message(monkeypatch, tmp_path):
+    cap = launcher.Capacity(max_boxes=2, memory_mb=1 << 20, idle_seconds=3600,
+                            ledger=tmp_path / "boxes")
     monkeypatch.setattr(launcher, "CAPACITY", cap)
     src = "def f():\n    return 1\n"
     with Sandbox(src, limits=FAST), Sandbox(src, limits=FAST):
@@ -419,12 +420,35 @@ def test_live_boxes_are_capped_with_a_clear_message(monkeypatch):
             assert c.call("f", ()) == 1 and not a.alive and b.alive
             assert a.call("f", ()) == 1 and a.restarts == 1  # transparently back
     memory = launcher.Capacity(max_boxes=10, memory_mb=FAST.footprint_mb() + 1,
-                               idle_seconds=3600)
+                               idle_seconds=3600, ledger=tmp_path / "boxes")
     monkeypatch.setattr(launcher, "CAPACITY", memory)
     with Sandbox(src, limits=FAST):
         with pytest.raises(SandboxBusy) as info:
             Sandbox(src, limits=FAST)
         assert f"{FAST.footprint_mb()} MB" in str(info.value)
+    assert memory.used() == (0, 0)
+
+
+def test_the_cap_counts_every_process_of_the_machine(tmp_path, monkeypatch):
+    # another server process's box (an entry of a live process in the ledger) counts too
+    ledger = tmp_path / "boxes"
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        ledger.write_text(f"{other.pid} {launcher.process_start(other.pid)} 1 100\n"
+                          f"999999999 0 2 100\n")  # a dead process's entry: dropped
+        cap = launcher.Capacity(max_boxes=2, memory_mb=1 << 20, idle_seconds=3600,
+                                ledger=ledger)
+        assert cap.used() == (1, 100)
+        monkeypatch.setattr(launcher, "CAPACITY", cap)
+        src = "def f():\n    return 1\n"
+        with Sandbox(src, limits=FAST):
+            assert cap.used() == (2, 100 + FAST.footprint_mb())
+            with pytest.raises(SandboxBusy):
+                Sandbox(src, limits=FAST)
+        assert cap.used() == (1, 100)
+    finally:
+        other.kill()
+        other.wait()
 
 
 # ---------------------------------------------------------------------------------------------

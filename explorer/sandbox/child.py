@@ -168,23 +168,30 @@ class Child:
 
     # -- the end -------------------------------------------------------------------------------
     def kill(self) -> None:
-        """SIGKILL the box's first process (in a PID namespace that ends all of it) and the
-        process the parent started; reap the latter."""
-        for pid in (self.top, self.proc.pid if self.proc else None):
-            if pid:
-                try:
-                    os.kill(pid, signal.SIGKILL)
-                except OSError:
-                    pass
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        except (OSError, AttributeError):
-            pass
-        if self.proc is not None:
+        """SIGKILL the box's first process (in a PID namespace that ends all of it), let the
+        process the parent started reap it and exit (no zombie is left to anyone else), and
+        kill that one too if it does not."""
+        if self.top and self.top != getattr(self.proc, "pid", None):
             try:
-                self.proc.wait(timeout=5.0)
+                os.kill(self.top, signal.SIGKILL)
+            except OSError:
+                pass
+            try:
+                self.proc.wait(timeout=1.0)
+                return
             except subprocess.TimeoutExpired:
                 pass
+        if self.proc is None:
+            return
+        for kill in (lambda: self.proc.kill(), lambda: os.killpg(self.proc.pid, signal.SIGKILL)):
+            try:
+                kill()
+            except OSError:
+                pass
+        try:
+            self.proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            pass
 
     def survivors(self, uid, deadline) -> list[int]:
         """Kill what is left of this child until nothing is (or the deadline): every process

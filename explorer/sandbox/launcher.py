@@ -12,19 +12,25 @@ namespace the kernel ends all the others). A process forked from this one (Panel
 
 **Capacity.** ``CAPACITY`` admits a child only while the live ones number fewer than
 ``max_boxes`` and their footprints (``SandboxLimits.footprint_mb``: address space + folder +
-shared region, the most each may hold) add up to at most ``memory_mb``. When it is full, the
-least recently used box that has been idle for ``idle_seconds`` is stopped (its owner's next
-call starts a fresh child, as after a timeout); if none is, ``SandboxBusy`` says so. Defaults:
-64 boxes and the machine's memory (``EXPLORER_SANDBOX_MAX_BOXES``, ``EXPLORER_SANDBOX_MEMORY_MB``).
+shared region, the most each may hold) add up to at most ``memory_mb`` — counted over every
+process of this uid on the machine (a ledger file under /dev/shm, locked while it is read and
+written, so that ``explorer serve --num-procs 8`` has one cap, not eight; entries of processes
+that died are dropped). When it is full, the least recently used box of this process that has
+been idle for ``idle_seconds`` is stopped (its owner's next call starts a fresh child, as after a
+timeout); if none is, ``SandboxBusy`` says so. Defaults: 64 boxes and the machine's memory
+(``EXPLORER_SANDBOX_MAX_BOXES``, ``EXPLORER_SANDBOX_MEMORY_MB``).
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import queue
+import tempfile
 import threading
 import time
 import weakref
 from concurrent.futures import Future
+from pathlib import Path
 
 from .errors import SandboxBusy
 
@@ -87,36 +93,91 @@ def _env_int(name, default) -> int:
         return default
 
 
+def ledger_path() -> Path:
+    """This uid's ledger of live boxes (one per machine)."""
+    base = Path("/dev/shm") if os.path.isdir("/dev/shm") else Path(tempfile.gettempdir())
+    return base / f"explorer-sandbox-boxes-{os.geteuid()}"
+
+
+def process_start(pid) -> str:
+    """A process's start time (field 22 of /proc/PID/stat): a reused pid is another process."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            return f.read().rsplit(b")", 1)[1].split()[19].decode()
+    except (OSError, IndexError):
+        return ""
+
+
+class _Ledger:
+    """Lines "pid start box footprint_mb" of live boxes, in a file only this uid may use."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.me = f"{os.getpid()} {process_start(os.getpid())}"
+
+    def update(self, change):
+        """``change(entries) -> (entries, result)`` under the file's lock; ``result``."""
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+        try:
+            if os.fstat(fd).st_uid != os.geteuid():
+                raise OSError(f"{self.path} belongs to another user")
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            text = os.pread(fd, 1 << 20, 0).decode("ascii", "replace")
+            entries = [ln.split() for ln in text.splitlines() if len(ln.split()) == 4]
+            entries = [e for e in entries if process_start(e[0]) == e[1]]  # drop the dead
+            entries, result = change(entries)
+            data = "".join(" ".join(e) + "\n" for e in entries).encode()
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, data, 0)
+            return result
+        finally:
+            os.close(fd)
+
+    def entry(self, key, mb):
+        return self.me.split() + [str(key), str(int(mb))]
+
+
 class Capacity:
-    """The live children of this process's boxes, bounded in number and in memory."""
+    """The live children of this uid's boxes on this machine, bounded in number and memory."""
 
     def __init__(self, max_boxes: int | None = None, memory_mb: int | None = None,
-                 idle_seconds: float = 60.0):
+                 idle_seconds: float = 60.0, ledger: Path | None = None):
         self.max_boxes = max_boxes or _env_int(BOXES_ENV, 64)
         self.memory_mb = memory_mb or _env_int(MEMORY_ENV, _memory_total_mb())
         self.idle_seconds = idle_seconds
+        self.ledger = _Ledger(ledger or ledger_path())
         self._lock = threading.Lock()
         self._live = {}   # id(box) -> [weakref(box), footprint MB, last use (monotonic)]
 
     def used(self) -> tuple[int, int]:
-        """(live boxes, their footprint in MB)."""
-        with self._lock:
-            return len(self._live), sum(v[1] for v in self._live.values())
+        """(live boxes, their footprint in MB) on this machine (this uid)."""
+        return self.ledger.update(lambda e: (e, (len(e), sum(int(x[3]) for x in e))))
 
     def admit(self, box, footprint_mb: int) -> None:
-        """Count ``box``'s new child, making room by stopping idle boxes; SandboxBusy if
-        there is none to make."""
+        """Count ``box``'s new child, making room by stopping idle boxes of this process;
+        SandboxBusy if there is none to make."""
+        key = id(box)
+        mine = self.ledger.entry(key, footprint_mb)
+
+        def take(entries):
+            entries = [e for e in entries if e[:3] != mine[:3]]
+            n, mb = len(entries), sum(int(e[3]) for e in entries)
+            if n < self.max_boxes and mb + footprint_mb <= self.memory_mb:
+                return entries + [mine], None
+            return entries, (n, mb)
+
         for _ in range(self.max_boxes + 1):
+            full = self.ledger.update(take)
+            if full is None:
+                with self._lock:
+                    self._live[key] = [weakref.ref(box), footprint_mb, time.monotonic()]
+                return
             with self._lock:
-                self._live.pop(id(box), None)
-                n, mb = len(self._live), sum(v[1] for v in self._live.values())
-                if n < self.max_boxes and mb + footprint_mb <= self.memory_mb:
-                    self._live[id(box)] = [weakref.ref(box), footprint_mb, time.monotonic()]
-                    return
                 idle = sorted((v[2], k, v[0]) for k, v in self._live.items()
-                              if time.monotonic() - v[2] >= self.idle_seconds)
+                              if k != key and time.monotonic() - v[2] >= self.idle_seconds)
             if not idle or not self._stop_one([ref for _, _, ref in idle]):
                 break
+        n, mb = full
         raise SandboxBusy(
             f"the server runs as many sandboxes as it may ({n} of {self.max_boxes} boxes, "
             f"{mb} of {self.memory_mb} MB, each counted at its limit of {footprint_mb} MB): "
@@ -125,11 +186,7 @@ class Capacity:
     def _stop_one(self, refs) -> bool:
         for ref in refs:
             other = ref()
-            if other is None:
-                with self._lock:
-                    self._live = {k: v for k, v in self._live.items() if v[0] is not ref}
-                return True
-            if other.evict():
+            if other is not None and other.evict():
                 return True
         return False
 
@@ -142,8 +199,11 @@ class Capacity:
     def release(self, box) -> None:
         with self._lock:
             entry = self._live.get(id(box))
-            if entry is not None and entry[0]() is box:
-                del self._live[id(box)]
+            if entry is None or entry[0]() is not box:
+                return
+            del self._live[id(box)]
+        key = self.ledger.entry(id(box), 0)[:3]
+        self.ledger.update(lambda e: ([x for x in e if x[:3] != key], None))
 
 
 CAPACITY = Capacity()
