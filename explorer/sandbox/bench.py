@@ -16,7 +16,8 @@ same-run ratio (the machine is shared: quote medians and ratios, with the load b
 - **fairness**: lesson 14's render with a sandboxed preset (``SandboxShader``, the app's path,
   one k_s step per render) alone, and while two other sessions' shaders spin in their boxes
   just under the 2 s deadline, call after call: the ratio is how much one visitor slows another;
-- **memory**: resident memory of one box (all its processes) after a 384 x 384 lesson-14 render.
+- **memory**: resident memory of one box (all its processes: RSS, so shared libraries count in
+  full) just started, and after a 384 x 384 and a 768 x 768 lesson-14 render (toon preset).
 """
 from __future__ import annotations
 
@@ -62,13 +63,14 @@ from explorer.shaders import preset_source
 
 SPIN = "import time\\ndef fragment(s):\\n    t = time.time()\\n    while time.time() - t < 1.9:\\n        pass\\n    return s.P * 0\\n"
 st = LessonState.from_lesson(load_lesson("14-programmable-shading"))
-mesh = st.scene.meshes[0]
 mine = SandboxShader(preset_source("toon")).start()
+step = [0]
 
 def renders(n):
     out = []
     for i in range(n):
-        mesh.material = replace(mesh.material, ks=0.2 + 0.001 * (i % 300))
+        step[0] += 1  # a k_s never rendered before: shading runs again, with the shader
+        st.material = replace(st.material, ks=0.2 + 0.0005 * step[0])
         t = time.perf_counter()
         render_with_shader(st.scene, st.camera, "phong", 384, st.specular, mine)
         out.append(time.perf_counter() - t)
@@ -127,11 +129,15 @@ def rss(pids):
     return total / 1024
 
 st = LessonState.from_lesson(load_lesson("14-programmable-shading"))
-shader = SandboxShader(preset_source("toon")).start()
-render_with_shader(st.scene, st.camera, "phong", 384, st.specular, shader)
-child = shader._box._child
-print(json.dumps({{"box_mb": rss(tree(child.proc.pid))}}))
-shader.close()
+out = {{}}
+for size in (384, 768):
+    shader = SandboxShader(preset_source("toon")).start()
+    pids = tree(shader._box._child.proc.pid)
+    out["box_idle_mb"] = rss(pids)
+    render_with_shader(st.scene, st.camera, "phong", size, st.specular, shader)
+    out[f"box_{{size}}_mb"] = rss(pids)
+    shader.close()
+print(json.dumps(out))
 """
 
 
@@ -162,7 +168,8 @@ def measure(checkouts: dict, rounds: int, repeat: int) -> dict:
             fair = _run(path, FAIRNESS.format(repeat=repeat))
             for key, value in fair.items():
                 r.setdefault(key, []).append(value)
-            r.setdefault("box_mb", []).append(_run(path, MEMORY.format())["box_mb"])
+            for key, value in _run(path, MEMORY.format()).items():
+                r.setdefault(key, []).append(value)
     results["_loads"] = loads
     return results
 
@@ -179,7 +186,7 @@ def report(results: dict, checkouts: dict, command: str) -> str:
              "",
              "| checkout | call overhead, 384² (ms) | call total (ms) | in-process (ms) | box start "
              "(ms) | benign render alone (ms) | with 2 spinning boxes (ms) | slowdown | box "
-             "memory (MB) |",
+             "memory: idle / after a 384² / 768² render (MB) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for name in names:
         r = results[name]
@@ -187,7 +194,8 @@ def report(results: dict, checkouts: dict, command: str) -> str:
         lines.append(f"| {name} (`{checkouts[name]}`) | {med(r['overhead']):.1f} | "
                      f"{med(r['median']):.1f} | {med(r['direct']):.1f} | "
                      f"{1e3 * med(r['start']):.0f} | {med(r['alone']):.1f} | "
-                     f"{med(r['loaded']):.1f} | {slow:.2f}x | {med(r['box_mb']):.0f} |")
+                     f"{med(r['loaded']):.1f} | {slow:.2f}x | {med(r['box_idle_mb']):.0f} / "
+                     f"{med(r['box_384_mb']):.0f} / {med(r['box_768_mb']):.0f} |")
     if len(names) == 2:
         a, b = (results[n] for n in names)
         lines += ["", f"Same-run ratios {names[0]} / {names[1]}: call overhead "

@@ -288,8 +288,10 @@ class Sandbox:
         t0 = time.monotonic()
         if self.host_workdir:  # a new child finds its folder empty
             for p in Path(self.host_workdir).iterdir():
-                shutil.rmtree(p, ignore_errors=True) if p.is_dir() and not p.is_symlink() \
-                    else p.unlink(missing_ok=True)
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    p.unlink(missing_ok=True)
         launcher.CAPACITY.admit(self, self.limits.footprint_mb())
         try:
             self._child = Child(self, self.plan)

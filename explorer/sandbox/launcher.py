@@ -113,7 +113,6 @@ class _Ledger:
 
     def __init__(self, path: Path):
         self.path = path
-        self.me = f"{os.getpid()} {process_start(os.getpid())}"
 
     def update(self, change):
         """``change(entries) -> (entries, result)`` under the file's lock; ``result``."""
@@ -134,7 +133,9 @@ class _Ledger:
             os.close(fd)
 
     def entry(self, key, mb):
-        return self.me.split() + [str(key), str(int(mb))]
+        """This process's entry (its pid now: a process forked from ours is another one)."""
+        pid = os.getpid()
+        return [str(pid), process_start(pid), str(key), str(int(mb))]
 
 
 class Capacity:
