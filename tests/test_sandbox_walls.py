@@ -396,12 +396,25 @@ def _nice(pid) -> int:
         return int(f.read().rsplit(")", 1)[1].split()[16])
 
 
-def test_a_long_call_drops_its_box_to_the_lowest_priority():
-    source = "import time\ndef spin(t):\n    t0 = time.time()\n    while time.time() - t0 < t:\n        pass\n"
+def _policy(pid) -> int:
+    with open(f"/proc/{pid}/stat") as f:
+        return int(f.read().rsplit(")", 1)[1].split()[38])
+
+
+def test_a_call_that_burns_cpu_drops_its_box_to_the_lowest_priority():
+    source = ("import time\ndef spin(t):\n    t0 = time.process_time()\n"
+              "    while time.process_time() - t0 < t:\n        pass\n"
+              "def nap(t):\n    time.sleep(t)\n")
     with Sandbox(source, limits=FAST) as quick, Sandbox(source, limits=FAST) as slow:
         quick.call("spin", (0.01,))
-        slow.call("spin", (0.6,))
-        assert _nice(quick._child.pid) == 0 and _nice(slow._child.pid) == 19
+        quick.call("nap", (0.6,))  # long, but no CPU: keeps its priority
+        slow.call("spin", (0.6,))  # 0.6 s of CPU
+        assert _nice(quick._child.pid) == 0 and _policy(quick._child.pid) == 0
+        assert _nice(slow._child.pid) == 19 and _policy(slow._child.pid) == os.SCHED_IDLE
+        slow._child.kill()  # its next child starts demoted too
+        slow.stop()
+        slow.call("spin", (0.0,))
+        assert _policy(slow._child.pid) == os.SCHED_IDLE and slow.restarts == 1
 
 
 def test_live_boxes_are_capped_with_a_clear_message(monkeypatch, tmp_path):

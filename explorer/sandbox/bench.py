@@ -14,8 +14,9 @@ same-run ratio (the machine is shared: quote medians and ratios, with the load b
 - **start**: constructing a ``Sandbox`` (the box's process, NumPy and the preloaded modules,
   the import of a small module), median of several;
 - **fairness**: lesson 14's render with a sandboxed preset (``SandboxShader``, the app's path,
-  one k_s step per render) alone, and while two other sessions' shaders spin in their boxes
-  just under the 2 s deadline, call after call: the ratio is how much one visitor slows another;
+  one k_s step per render) while two other sessions' shaders spin in their boxes just under
+  the 2 s deadline, call after call, and while they are quiet, in six windows each, in turn
+  (the machine's other load drifts): the ratio is how much one visitor slows another;
 - **memory**: resident memory of one box (all its processes: RSS, so shared libraries count in
   full) just started, and after a 384 x 384 and a 768 x 768 lesson-14 render (toon preset).
 """
@@ -76,13 +77,16 @@ def renders(n):
         out.append(time.perf_counter() - t)
     return out
 
-renders(3)
-alone = renders({repeat})
-stop = []
+spinning, done = threading.Event(), []
 def spinner():
     other = LessonState.from_lesson(load_lesson("14-programmable-shading"))
     shader = SandboxShader(SPIN).start()
-    while not stop:
+    k = 0
+    while not done:
+        if not spinning.wait(0.1):
+            continue
+        k += 1  # a new k_s each time, as a visitor dragging a slider: the shader runs again
+        other.material = replace(other.material, ks=0.2 + 0.0005 * k)
         try:
             render_with_shader(other.scene, other.camera, "phong", 96, other.specular, shader)
         except Exception:
@@ -91,9 +95,17 @@ def spinner():
 threads = [threading.Thread(target=spinner) for _ in range(2)]
 for t in threads:
     t.start()
-time.sleep(3.0)  # both spin
-loaded = renders({repeat})
-stop.append(1)
+renders(3)
+alone, loaded = [], []
+# Windows in turn (the machine's other load drifts): spinning, then quiet, {repeat} each.
+for _ in range(6):
+    spinning.set()
+    time.sleep(0.6)          # both boxes are in their spin
+    loaded += renders(max(1, {repeat} // 6))
+    spinning.clear()
+    time.sleep(2.3)          # their last spin is over
+    alone += renders(max(1, {repeat} // 6))
+done.append(1)
 for t in threads:
     t.join()
 mine.close()

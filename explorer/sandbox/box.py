@@ -96,6 +96,7 @@ class Sandbox:
         self.log_closed = False       # the user code closed, replaced or silenced the log
         self.forged_replies = 0       # replies that did not carry their request's id
         self.walls: dict = {}         # what the last child stood in (Child.settle)
+        self.demoted = False          # a call used more CPU than demote_after: nice 19 from now on
         self._log_tail = b""
         self._child: Child | None = None
         self._closed = False
@@ -219,8 +220,10 @@ class Sandbox:
         child = self._child
         if child is not None and not self.plan.namespaces:
             self._check_folder()
-        if child is not None and child.cpu_seconds() > 0.5 * self.limits.cpu_lifetime_seconds:
-            self.stop()  # retire it before the lifetime CPU limit kills it mid-call
+        if child is not None:
+            child.cpu_before = child.cpu_seconds()  # (idle until the next call)
+            if child.cpu_before > 0.5 * self.limits.cpu_lifetime_seconds:
+                self.stop()  # retire it before the lifetime CPU limit kills it mid-call
         if header.get("ok"):
             return value
         raise self._user_error(header)
@@ -309,6 +312,7 @@ class Sandbox:
         if not header.get("ok"):
             self.stop()
             raise self._user_error(header)
+        self._child.cpu_before = self._child.cpu_seconds()
         self.names = tuple(v for v in (value or []) if isinstance(v, str))
 
     def _handshake(self, seconds: float) -> None:
@@ -329,6 +333,7 @@ class Sandbox:
             self.stop()
             raise SandboxUnavailable("the box answered its start with something else")
         self.walls = dict(child.settle(), level=self.plan.level)
+        child.cpu_before = child.cpu_seconds()
         if self.plan.namespaces and not (self.walls["namespaces"] and (
                 self.walls["seccomp"] or not self.plan.seccomp)):
             self.stop()

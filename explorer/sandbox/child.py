@@ -13,6 +13,7 @@ import fcntl
 import json
 import mmap
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -57,6 +58,7 @@ class Child:
         self.info_fd = self.pid = self.top = None
         self.namespaces, self.demoted = {}, False
         self.pinned = 0  # bit i: request slot i holds arrays the child still uses
+        self.cpu_before = 0.0  # its CPU seconds when its current call began
         req_r, req_w = _pipe(1 << 20)
         resp_r, resp_w = _pipe(1 << 20)
         out_r, out_w = _pipe()
@@ -105,6 +107,10 @@ class Child:
         layout = python_layout()
         tail = [layout.executable, "-I", "-S", "-B", "-c", program(), str(req_r), str(resp_w),
                 json.dumps(self.box.config["import_paths"])]
+        chrt = shutil.which("chrt")
+        if self.box.demoted and chrt:  # its code ran long before: it restarts demoted
+            self.demoted = True
+            tail = [chrt, "--idle", "0"] + tail
         if not w.namespaces:
             return tail, []
         from .syscalls import bpf
@@ -122,6 +128,8 @@ class Child:
         argv = walls.bwrap_argv(walls.bwrap_path(), layout, root=w.root,
                                 folder_mb=self.box.limits.folder_mb, seccomp_fd=seccomp_fd,
                                 info_fd=info_w)
+        if self.demoted:
+            argv, tail = tail[:3] + argv, tail[3:]
         return argv + tail, extra
 
     # -- after "ready" -------------------------------------------------------------------------
@@ -156,15 +164,20 @@ class Child:
             return 0.0
 
     def demote(self) -> None:
-        """The lowest CPU priority for the rest of this child's life (a call that runs long
-        must not slow other boxes or the server: they stay at nice 0)."""
+        """The lowest CPU priority for the rest of this child's life, and for every later
+        child of its box: SCHED_IDLE (and nice 19), which runs only where nothing else wants
+        the CPU and yields at once to any other process that wakes up (a call that burns CPU
+        must not slow other boxes or the server: they stay at SCHED_OTHER, nice 0)."""
+        self.box.demoted = True
         if self.demoted or not self.pid:
             return
         self.demoted = True
-        try:
-            os.setpriority(os.PRIO_PROCESS, self.pid, 19)
-        except OSError:
-            pass
+        for change in (lambda: os.sched_setscheduler(self.pid, os.SCHED_IDLE, os.sched_param(0)),
+                       lambda: os.setpriority(os.PRIO_PROCESS, self.pid, 19)):
+            try:
+                change()
+            except OSError:
+                pass
 
     # -- the end -------------------------------------------------------------------------------
     def kill(self) -> None:

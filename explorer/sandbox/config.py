@@ -32,7 +32,7 @@ class SandboxLimits:
     result_bytes: int = 64 << 20      # largest reply of one call
     request_bytes: int = 512 << 20    # largest request the parent sends
     shared_mb: int = 128              # shared region for large arrays (half each way; 0: pipes)
-    demote_after: float = 0.25        # an exchange running longer: the box drops to nice 19
+    demote_after: float = 0.25        # CPU seconds of one call beyond which the box: nice 19
 
     def footprint_mb(self) -> int:
         """Memory one live box may hold at most: its address space, its folder, its shared

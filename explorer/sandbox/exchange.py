@@ -6,8 +6,10 @@ The parent writes the request and reads the reply, the child's output and its re
 id that is not this request's ends the child without reading further; only then is the body
 read (into a buffer of exactly that size) and decoded (``wire.decode`` bounds the JSON header in
 bytes and in values before parsing it). Anything malformed ends the child: its next call starts
-a fresh one. A call that runs longer than ``SandboxLimits.demote_after`` drops the child to the
-lowest CPU priority (``Child.demote``), so that it cannot slow other boxes or the server.
+a fresh one. A call that uses more than ``SandboxLimits.demote_after`` seconds of CPU (checked
+every ``CHECK_CPU`` seconds while it runs) drops the box to the lowest CPU priority
+(``Child.demote``), so that it cannot slow other boxes or the server. CPU, not wall time: a
+call that is merely slow because the machine is busy keeps its priority.
 """
 from __future__ import annotations
 
@@ -17,6 +19,9 @@ import time
 
 from . import wire
 from .errors import SandboxCrashed, SandboxTimeout
+
+#: Seconds between two looks at a running call's CPU time.
+CHECK_CPU = 0.1
 
 
 class Problem(Exception):
@@ -44,8 +49,8 @@ class Exchange:
         """(header, value) of the reply; SandboxTimeout/SandboxCrashed (the child stopped)."""
         box, child = self.box, self.child
         deadline = time.monotonic() + self.timeout
-        demote_at = (time.monotonic() + box.limits.demote_after
-                     if box.limits.demote_after and self.phase != "start" else None)
+        watch = bool(box.limits.demote_after) and self.phase != "start" and not child.demoted
+        demote_at = time.monotonic() + CHECK_CPU if watch else None
         poller = select.poll()
         poller.register(child.resp, select.POLLIN)
         poller.register(child.out, select.POLLIN)
@@ -60,8 +65,10 @@ class Exchange:
                     raise SandboxTimeout(self.timeout, "import" if self.phase == "start"
                                          else self.phase)
                 if demote_at is not None and now >= demote_at:
-                    child.demote()
-                    demote_at = None
+                    demote_at = now + CHECK_CPU
+                    if child.cpu_seconds() - child.cpu_before > box.limits.demote_after:
+                        child.demote()
+                        demote_at = None
                 wake = deadline if demote_at is None else min(deadline, demote_at)
                 try:
                     events = poller.poll(max(1, int((wake - now) * 1000)))
