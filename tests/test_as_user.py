@@ -49,12 +49,15 @@ def needed_paths() -> list[Path]:
 
 
 def closed_folders(paths) -> dict[Path, set[str]]:
-    """{folder others may not enter: the names below it that the run needs}."""
+    """{folder others may not enter: the names below it that the run needs} (a needed folder
+    that is itself closed, e.g. a checkout made with mktemp -d, needs all its names)."""
     out: dict[Path, set[str]] = {}
     for path in paths:
-        for parent in reversed(path.parents):
-            if not os.stat(parent).st_mode & 0o001:
-                out.setdefault(parent, set()).add(path.relative_to(parent).parts[0])
+        for folder in [*reversed(path.parents), path]:
+            if folder.is_dir() and not os.stat(folder).st_mode & 0o001:
+                names = ({path.relative_to(folder).parts[0]} if folder != path
+                         else set(os.listdir(folder)))
+                out.setdefault(folder, set()).update(names)
                 break
     return out
 

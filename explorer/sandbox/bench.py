@@ -162,6 +162,12 @@ def _run(checkout: Path, code: str, timeout=600) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _commit(checkout: Path) -> str:
+    out = subprocess.run(["git", "-C", str(checkout), "log", "-1", "--format=%h %s"],
+                         capture_output=True, text=True)
+    return f"`{out.stdout.strip()[:60]}`" if out.returncode == 0 else checkout.name
+
+
 def _load() -> str:
     return " / ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -189,11 +195,12 @@ def measure(checkouts: dict, rounds: int, repeat: int) -> dict:
 def report(results: dict, checkouts: dict, command: str) -> str:
     med = statistics.median
     names = list(checkouts)
-    lines = [f"# Sandbox: cost and fairness",
+    lines = ["# Sandbox: cost and fairness",
              "",
              f"Rerun: `{command}`",
              "",
-             f"{os.cpu_count()} cores; load average (1 / 5 / 15 min) at each round's start: "
+             f"{time.strftime('%Y-%m-%d')}; {os.cpu_count()} cores; Python "
+             f"{sys.version.split()[0]}; load average (1 / 5 / 15 min) at each round's start: "
              + "; ".join(results["_loads"]) + ".",
              "",
              "| checkout | call overhead, 384² (ms) | call total (ms) | in-process (ms) | box start "
@@ -203,7 +210,7 @@ def report(results: dict, checkouts: dict, command: str) -> str:
     for name in names:
         r = results[name]
         slow = med(r["loaded"]) / med(r["alone"])
-        lines.append(f"| {name} (`{checkouts[name]}`) | {med(r['overhead']):.1f} | "
+        lines.append(f"| {name} ({_commit(checkouts[name])}) | {med(r['overhead']):.1f} | "
                      f"{med(r['median']):.1f} | {med(r['direct']):.1f} | "
                      f"{1e3 * med(r['start']):.0f} | {med(r['alone']):.1f} | "
                      f"{med(r['loaded']):.1f} | {slow:.2f}x | {med(r['box_idle_mb']):.0f} / "
