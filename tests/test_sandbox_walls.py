@@ -90,19 +90,32 @@ def attack():
             return "done"
         except OSError as exc:
             return errno.errorcode.get(exc.errno, str(exc.errno))
+    def ls(path):
+        try:
+            return sorted(os.listdir(path))
+        except OSError:
+            return []
     return {{"shadow": err(lambda: os.stat("/etc/shadow")),
              "project": err(lambda: os.stat({str(ROOT / "pipeline")!r})),
              "proc": err(lambda: os.readlink("/proc/1/exe")),
              "pidfd": err(lambda: os.pidfd_open(1)),
-             "tmp": err(lambda: os.stat("/tmp")),
+             "checkout": ls({str(ROOT)!r}),
              "root": sorted(os.listdir("/")),
              "pid": os.getpid(), "ppid": os.getppid()}}
 '''
     got, box = outcome(source, _guard=False)  # the OS's view, without the hook's refusals
-    assert got["shadow"] == got["project"] == got["proc"] == got["tmp"] == "ENOENT", got
+    assert got["shadow"] == got["project"] == got["proc"] == "ENOENT", got
     assert got["pidfd"] == "EPERM"
-    assert set(got["root"]) <= {"usr", "lib", "lib64", "lib32", "libx32", "root", "home",
-                                "work", "opt", "dev", "box", "tmp"} - {"tmp"}, got["root"]
+    # only the folders on the way to what is bound: the interpreter, NumPy, the libraries
+    from explorer.sandbox.config import python_layout
+
+    layout = python_layout()
+    bound = [layout.executable, layout.stdlib, *layout.numpy]
+    assert set(got["root"]) <= {"usr", "lib", "lib64", "lib32", "libx32", "dev", "box"} | {
+        Path(p).parts[1] for p in bound}, got["root"]
+    # of the checkout, at most the way to NumPy (a venv inside it, as the README makes it)
+    assert set(got["checkout"]) <= {Path(p).relative_to(ROOT).parts[0] for p in bound
+                                    if Path(p).is_relative_to(ROOT)}, got["checkout"]
     assert got["pid"] == 2 and got["ppid"] == 1  # its own PID namespace (bwrap is 1)
     seen = box.walls
     assert seen["pid_namespace_depth"] >= 2 and seen["seccomp"] and seen["no_new_privs"]
