@@ -91,6 +91,8 @@ def home():
     os.chown(path, UID, UID)
     yield path
     shutil.rmtree(path, ignore_errors=True)
+    for ledger in Path("/dev/shm").glob(f"explorer-sandbox-boxes-{UID}"):
+        ledger.unlink(missing_ok=True)  # that uid's ledger of live boxes (launcher.py)
 
 
 def test_the_attack_suites_pass_as_a_normal_user(home):
