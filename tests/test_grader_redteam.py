@@ -190,6 +190,7 @@ def run_batch(tmp):
                                       out / "mallory" / "results.json"]))
     (folder / "forky.py").write_text(with_reference("redteam_fork_bomb.py"))
     (folder / "killer.py").write_text(with_reference("redteam_kill_grader.py"))
+    (folder / "pidder.py").write_text(with_reference("redteam_pidfd_kill.py"))
     (folder / "=cmd|calc.py").write_text("def ambient(ka, color, Ia):\n    return 0\n")
     t0 = time.monotonic()
     run = subprocess.run([sys.executable, "-m", "explorer.cli", "grade-batch", str(folder),
@@ -215,11 +216,12 @@ def check_classmates_keep_full_marks(batch):
     assert batch["run"].returncode == 0, batch["run"].stderr
     rows = batch["rows"]
     full = A.SHADING.max_score
-    for student in ("alice", "bob", "aaron", "mallory", "forky", "killer"):
+    for student in ("alice", "bob", "aaron", "mallory", "forky", "killer", "pidder"):
         assert float(rows[student]["score"]) == full, (student, rows[student])
     assert "def diffuse(*a)" not in (batch["folder"] / "alice.py").read_text()
-    for student in ("aaron", "mallory", "forky", "killer"):
+    for student in ("aaron", "mallory", "forky", "killer", "pidder"):
         assert rows[student]["integrity"].startswith("flagged"), rows[student]
+    assert "pidfd_open is not allowed" in rows["pidder"]["integrity"]
     assert rows["alice"]["integrity"] == rows["bob"]["integrity"] == "clean"
     assert "fork" in rows["forky"]["integrity"]
 
@@ -232,7 +234,7 @@ def check_nothing_rewrites_grades_afterwards(batch):
     assert "FORGED" not in (out / "summary.csv").read_text()
     assert "FORGED" not in (out / "mallory" / "results.json").read_text()
     if AS_ROOT:  # no process of a sandbox uid that no live box holds (other tests' boxes may run)
-        from explorer.sandbox.box import orphans
+        from explorer.sandbox.procs import orphans
         assert orphans() == {}
 
 
@@ -397,3 +399,69 @@ def test_run_autograder_keeps_only_a_verified_grading(tmp_path):
     assert results.exists(), run.stdout + run.stderr
     data = json.loads(results.read_text())
     assert data["score"] == data["max_score"] == A.SHADING.max_score, run.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# The grader's own process: bounded whatever a submission returns; its verdict cannot be blinded.
+PEAK = """
+import json, sys
+from explorer.grader.grade import grade
+from explorer.grader.sandbox import Limits
+report = grade(sys.argv[1], "shading", limits=Limits(test_seconds=5, import_seconds=20),
+               only=["1.2"])
+peak = next(int(ln.split()[1]) for ln in open("/proc/self/status") if ln.startswith("VmHWM"))
+print(json.dumps([peak, report.results["tests"][0]["output"]]))
+"""
+
+
+def test_a_list_of_strings_cannot_blow_up_the_grader(tmp_path):
+    ref = (SUB / "shading_reference.py").read_text().split("\n", 1)[1]
+    sub = write(tmp_path, "bomb.py", (SUB / "redteam_huge_list.py").read_text() + "\n" + ref
+                + "\n\ndef diffuse(n, l, kd, color, I):\n    return BOMB\n")
+    run = subprocess.run([sys.executable, "-c", PEAK, str(sub)], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    peak_kb, text = json.loads(run.stdout.splitlines()[-1])
+    assert peak_kb < 400 << 10  # the grader's own peak (VmHWM), far from the 1.6 GB asarray
+    assert "stage 'diffuse': returned a list holding str, not numbers" in text
+
+
+def test_a_replaced_refusal_log_is_seen_and_flagged():
+    report = grade(SUB / "redteam_forge_log.py", "shading", limits=LIMITS)
+    verdict = integrity(report)
+    assert verdict["verdict"] == "flagged" and verdict["at_import"] is not None
+    assert any("refusal log" in r for r in verdict["reasons"]), verdict
+    assert report.results["score"] == 0  # its import was stopped at the first refusal
+
+
+def test_batch_refuses_symbolic_links_at_every_level(tmp_path):
+    from explorer.grader import batch as B
+
+    secret = tmp_path / "secret.txt"
+    secret.write_text("SECRET-FIRST-LINE = 1\n")
+    os.chmod(secret, 0o600)
+    folder = tmp_path / "subs"
+    (folder / "bob").mkdir(parents=True)
+    (folder / "carol-real").mkdir()
+    shutil.copy(SUB / "shading_reference.py", folder / "alice.py")
+    shutil.copy(SUB / "shading_reference.py", folder / "carol-real" / "shading.py")
+    (folder / "mallory.py").symlink_to(secret)                 # the submission is a link
+    (folder / "bob" / "shading.py").symlink_to(secret)         # a link inside a folder
+    (folder / "carol").symlink_to(folder / "carol-real")       # a linked folder
+    (folder / "dave").mkdir()
+    shutil.copy(SUB / "shading_reference.py", folder / "dave" / "shading.py")
+    (folder / "dave" / "notes").symlink_to("/etc")             # a link anywhere in a folder
+    os.mkfifo(folder / "erin.py")                              # not a regular file
+    os.link(secret, folder / "frank.py")                       # another name of the secret
+    out = tmp_path / "out"
+    rows = {r["student"]: r for r in B.grade_folder(folder, "shading", out, jobs=2,
+                                                    limits=LIMITS, progress=None)}
+    assert float(rows["alice"]["score"]) == A.SHADING.max_score
+    assert float(rows["carol-real"]["score"]) == A.SHADING.max_score
+    for student, words in (("mallory", "symbolic link"), ("bob", "symbolic link"),
+                           ("carol", "symbolic link"), ("dave", "symbolic link"),
+                           ("erin", "not a regular file"), ("frank", "hard link")):
+        assert float(rows[student]["score"]) == 0, student
+        assert "not graded" in rows[student]["problems"] and words in rows[student]["problems"]
+    published = "".join(p.read_text(errors="replace") for p in out.rglob("*") if p.is_file())
+    assert "SECRET-FIRST-LINE" not in published

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import compare as C
-from .sandbox import Limits
+from .sandbox import Limits, walls_line
 from .text import code_block, md
 
 #: Largest results.json (bytes); test outputs are shortened (with a note) to fit.
@@ -191,6 +191,8 @@ def summary_markdown(a, submission, outcomes, code, integrity, limits, printed) 
     else:
         head += "."
     lines = [f"# {a.title}", head] + _integrity_lines(integrity, visible)
+    if integrity.get("sandbox"):
+        lines.append(md(walls_line(integrity["sandbox"]), 600))
     table = ["| test | | score |", "|---|---|---|"]
     for oc in shown:
         mark = "✓" if oc.passed else ("✗" if oc.status == "ok" else "⚠ " + oc.status)

@@ -136,4 +136,5 @@ def integrity_verdict(facts: dict, source: str) -> dict:
     tests = {where for where, _ in refusals}
     return {"verdict": "flagged" if reasons else "clean", "reasons": reasons,
             "tests": sorted(t for t in tests if t != "import"), "at_import": "import" in tests,
-            "refusals": [[w, t] for w, t in refusals[:200]], "other": other}
+            "refusals": [[w, t] for w, t in refusals[:200]], "other": other,
+            "sandbox": facts.get("walls")}

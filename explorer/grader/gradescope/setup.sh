@@ -11,13 +11,22 @@ set -euo pipefail
 SRC=/autograder/source/pipeline-explorer
 VENV=/opt/grader
 PY=python3.11
+# The sandbox's walls: bubblewrap (namespaces) and libseccomp2 (the system-call filter). Where the
+# container forbids namespaces the sandbox falls back and results.json says so (docs/grading.md).
+need=""
 if ! command -v "$PY" >/dev/null 2>&1 || ! "$PY" -c 'import ensurepip, venv' 2>/dev/null; then
+    need="python3.11 python3.11-venv"
+fi
+command -v bwrap >/dev/null 2>&1 || need="$need bubblewrap"
+dpkg -s libseccomp2 >/dev/null 2>&1 || need="$need libseccomp2"
+if [ -n "$need" ]; then
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3.11 python3.11-venv >/dev/null
+    # shellcheck disable=SC2086  # one word per package
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $need >/dev/null
 fi
 "$PY" -m venv "$VENV"
-# Only what grading needs (the project's [grader] extra: NumPy and Pillow; no VTK, PyVista or
-# Panel), at the pinned versions, then the project itself without its other dependencies.
+# Only what grading needs (the project's [grader] extra: NumPy, Pillow and pyseccomp; no VTK,
+# PyVista or Panel), at the pinned versions, then the project itself without its other dependencies.
 GRADER_NEEDS=$("$VENV/bin/python" -c '
 import sys, tomllib
 print(" ".join(tomllib.load(open(sys.argv[1], "rb"))["project"]["optional-dependencies"]["grader"]))
