@@ -5,7 +5,10 @@ that asks the student to tell the TA; ``grade-batch`` refuses before grading or 
 submission NOT GRADED (never a 0); run_autograder keeps no score either.
 
 The end-to-end case is real: TMPDIR in a folder only root may enter (0700, as per-user temporary
-folders are on many systems), where the box's own uid cannot reach its folder."""
+folders are on many systems). On the fallback walls (``EXPLORER_SANDBOX=fallback``: no namespaces)
+the box's folder lives there and its own uid cannot reach it: a refusal, not a zero. Inside
+bubblewrap's namespaces the box's folder is a tmpfs of its own, so the same TMPDIR grades as
+usual (full marks for a correct file)."""
 import csv
 import json
 import os
@@ -18,7 +21,7 @@ import pytest
 from explorer.grader import assignments as A
 from explorer.grader.grade import grade
 from explorer.grader.sandbox import Limits
-from explorer.sandbox import SandboxUnavailable
+from explorer.sandbox import SandboxUnavailable, current_walls
 
 SUB = Path(__file__).parent / "submissions"
 ROOT_ONLY = pytest.mark.skipif(os.geteuid() != 0, reason="the box has a uid of its own only "
@@ -31,12 +34,29 @@ def explorer(*args, env=None, **kw):
                           timeout=300, **kw)
 
 
-@pytest.fixture
-def private_tmp(tmp_path):
+def private_tmpdir(tmp_path) -> str:
     d = tmp_path / "private-tmp"
     d.mkdir(mode=0o700)
     os.chmod(d, 0o700)
-    return {"TMPDIR": str(d)}
+    return str(d)
+
+
+@pytest.fixture
+def private_tmp(tmp_path):
+    """A 0700 TMPDIR, on the fallback walls (where the box's folder is made in TMPDIR)."""
+    return {"TMPDIR": private_tmpdir(tmp_path), "EXPLORER_SANDBOX": "fallback"}
+
+
+@ROOT_ONLY
+@pytest.mark.skipif(not current_walls().namespaces, reason="bubblewrap's namespaces are not "
+                    "available here (explorer sandbox check)")
+def test_inside_namespaces_a_private_tmpdir_grades_as_usual(tmp_path):
+    out = tmp_path / "results.json"
+    run = explorer("grade", SUB / "shading_reference.py", "--assignment", "shading", "--out",
+                   out, env={"TMPDIR": private_tmpdir(tmp_path), "EXPLORER_SANDBOX": "namespaces"})
+    assert run.returncode == 0, run.stdout + run.stderr
+    results = json.loads(out.read_text())
+    assert results["score"] == results["max_score"] == 49
 
 
 def no_score(results: dict) -> bool:

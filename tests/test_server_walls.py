@@ -113,7 +113,12 @@ class ShaderSession(LightSession):
 
 
 def run(coro):
-    return asyncio.new_event_loop().run_until_complete(coro)
+    """Run ``coro`` to the end on a loop of its own, in a thread of its own: the test process may
+    hold a running loop already (the browser tests' sync Playwright keeps one in this thread)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1) as pool:
+        return pool.submit(asyncio.run, coro).result()
 
 
 @pytest.fixture(scope="module")
