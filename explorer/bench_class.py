@@ -82,6 +82,23 @@ def pressed_value(i: int, start: float) -> float:
 
 
 # -- the server ------------------------------------------------------------------------------
+def wait_for_app(url: str, lesson: str = LESSON, seconds: float = 90.0, proc=None) -> None:
+    """Wait until ``url``/app answers (that first request also imports and warms up the app,
+    as a first visitor would); RuntimeError after ``seconds`` or if ``proc`` exits."""
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError("the server exited: " + proc.stdout.read().decode(
+                errors="replace")[-2000:])
+        try:
+            with urllib.request.urlopen(f"{url}/app?lesson={lesson}", timeout=30) as r:
+                r.read()
+            return
+        except OSError:
+            time.sleep(0.3)
+    raise RuntimeError(f"the server did not answer at /app within {seconds:g} s")
+
+
 def _children(pid: int) -> list[int]:
     try:
         with open(f"/proc/{pid}/task/{pid}/children") as f:
@@ -477,44 +494,6 @@ def _status_ks(page) -> float:
     return float(json.loads(raw)["ks"])
 
 
-# -- where one press's server time goes ---------------------------------------------------------
-def profile_press(presses: int = 40, lesson: str = LESSON) -> dict:
-    """ms per press inside the server's handler of ``value`` (in this process, no network):
-    the whole handler, the engine's render, the PNG encode, and the rest (Panel's and param's
-    model updates, the status line). cProfile's cumulative times, per press."""
-    import cProfile
-    import pstats
-
-    from bokeh.document import Document
-
-    from explorer.app.views import LessonApp
-
-    app = LessonApp(lesson)
-    app.layout.server_doc(Document())
-    start = app.ks.value
-    for i in range(5):                                   # warm caches
-        app.ks.value = pressed_value(i, start)
-    prof, wall = cProfile.Profile(), []
-    for i in range(presses):
-        t0 = time.perf_counter()
-        prof.enable()
-        app.ks.value = pressed_value(i + 5, start)
-        prof.disable()
-        wall.append((time.perf_counter() - t0) * 1e3)
-    stats = pstats.Stats(prof).stats
-
-    def cum(name, file_part):
-        return sum(v[3] for (f, _, n), v in stats.items() if n == name and file_part in f) \
-            * 1e3 / presses
-
-    out = {"handler (profiled)": statistics.median(wall),
-           "engine render": cum("render", "pipeline"),
-           "PNG encode (+ base64)": cum("data_url", "widgets")}
-    out["the rest (Panel, status)"] = (out["handler (profiled)"] - out["engine render"]
-                                       - out["PNG encode (+ base64)"])
-    return out
-
-
 # -- a run, and the report ---------------------------------------------------------------------
 def pct(values, q):
     if not values:
@@ -659,15 +638,20 @@ def main(argv=None) -> int:
                     help="before each run, wait (up to 2 min) until the 1-min load average is "
                          "below LOAD (a shared machine: measure when it is quiet)")
     ap.add_argument("--profile", action="store_true",
-                    help="only profile one press's handler in this process (no server)")
+                    help="only measure the server's CPU per k_s press, split into engine, PNG "
+                         "encoding and Panel/Bokeh (the app served in this process, one light "
+                         "client; explorer/bench_press.py)")
+    ap.add_argument("--presses", type=int, default=60, help="presses of --profile (default 60)")
+    ap.add_argument("--cprofile", type=int, default=0, metavar="N",
+                    help="with --profile: also list the N functions with the most cumulative "
+                         "time on the server thread")
+    ap.add_argument("--lesson", default=LESSON, help=f"lesson to drive (default {LESSON})")
     ap.add_argument("--out", help="also write the Markdown report to this file")
     args = ap.parse_args(argv)
     if args.profile:
-        prof = profile_press()
-        print(f"one k_s press, lesson {LESSON}, handler of 'value' (ms per press, median of 40; "
-              f"load {os.getloadavg()[0]:.2f}):")
-        for k, v in prof.items():
-            print(f"  {k:<24} {v:6.1f}")
+        from explorer.bench_press import print_profile, profile_presses
+
+        print_profile(profile_presses(args.presses, args.lesson, args.cprofile))
         return 0
     if min(args.sessions) < 1 or args.seconds <= 0 or args.repeats < 1:
         ap.error("--sessions, --seconds and --repeats must be positive")

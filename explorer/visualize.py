@@ -49,6 +49,20 @@ def buffer_names(frame) -> list[str]:
     return list(BUFFERS[:9]) + list(frame.terms.keys()) + ["invalid"]
 
 
+#: A value range whose spread is at most this fraction of its magnitude (at least of 1) is
+#: rounding: a float64 computation's noise is ~1e-16 of the value, any real variation over a
+#: picture of a few hundred pixels far more than this.
+ROUNDING = 1e-9
+
+
+def rounding_constant(lo: float, hi: float) -> float | None:
+    """The one value a range stands for if its spread is rounding (``ROUNDING``), else None
+    (the depth of a plane seen face-on varies by ~1e-16: shown as constant, not stretched)."""
+    if hi - lo <= ROUNDING * max(1.0, abs(lo), abs(hi)):
+        return (lo + hi) / 2
+    return None
+
+
 def buffer_image(frame, name: str, vrange=None) -> np.ndarray:
     covered = frame.face >= 0
     if name == "color":
@@ -57,6 +71,9 @@ def buffer_image(frame, name: str, vrange=None) -> np.ndarray:
         d = frame.depth
         if vrange is None:
             vrange = (float(d[covered].min()), float(d[covered].max())) if covered.any() else (0, 1)
+            c = rounding_constant(*vrange)
+            if c is not None:   # constant: the middle of the scale, not rounding noise stretched
+                vrange = (c - 1.0, c + 1.0)
         return apply_colormap(d, *vrange, "magma", covered)
     if name == "coverage":
         c = frame.coverage

@@ -47,15 +47,18 @@ def app():
 @pytest.mark.parametrize("name", ["01-minimal-pipeline", "08-phong-specular", "11-multiple-lights"])
 def test_first_frame_shows_real_stage_times(name):
     a = views.LessonApp(name)
+    a.tabs.active = views.TAB_TIMINGS          # (rendered when its tab is opened)
     cached = [r.name for r in a.state.frame.stages if r.skipped and "cached" in r.skipped]
     assert cached == [], f"first frame of {name}: {cached} reported as cached"
     assert "cached" not in a.timings.object
     for r in a.state.frame.stages:
         if r.skipped is None:
             assert r.ms > 0.0 and f"{r.ms:.2f} ms" in a.timings.object
-    # the same after a lesson switch through the menu
+    # the same after a lesson switch through the menu, and the open tab follows it
     a.lesson_select.value = "05-phong-shading"
     assert not [r for r in a.state.frame.stages if r.skipped and "cached" in r.skipped]
+    assert a.tabs.active == views.TAB_TIMINGS
+    assert f"{a.state.frame.stages[0].ms:.2f} ms" in a.timings.object
 
 
 # -- honest controls ----------------------------------------------------------------------------

@@ -216,12 +216,18 @@ def test_no_user_code_runs_presets_only(state, monkeypatch):
         ed.close()
 
 
-def test_unlit_mode_asks_for_a_lit_one(editor, state):
+def test_unlit_mode_disables_the_sites_and_says_why(editor, state):
     editor.refresh()
     state.mode = "zbuffer"
     state.render()
     editor.refresh()
-    assert "unlit" in error_text(editor)
+    assert editor.sites.disabled and editor.sites_note.visible
+    assert "No shader runs in zbuffer mode" in editor.sites_note.object
+    state.mode = "gouraud"
+    state.render()
+    editor.refresh()
+    assert not editor.sites.disabled and not editor.sites_note.visible
+    assert editor.sites.value == "gouraud"
 
 
 def test_proxy_error_without_sandbox_message_is_the_engines(state):
@@ -268,9 +274,9 @@ def test_serve_no_user_code_reaches_the_server_environment(monkeypatch):
 
 
 def test_lesson_14_in_the_lesson_app(monkeypatch):
-    """The app's hook: lesson 14 (``panel = "shader"``) gets the editor below its images, the
-    sidebar drives it, its site selector drives the app's mode, and opening another lesson
-    closes its sandbox."""
+    """The app's hook: lesson 14 (``panel = "shader"``) gets the editor as its workspace (in the
+    images' place), the sidebar drives it, its site selector drives the app's mode, and opening
+    another lesson closes its sandbox."""
     from explorer.app import shader_lesson, views
 
     made = []
@@ -283,7 +289,8 @@ def test_lesson_14_in_the_lesson_app(monkeypatch):
     monkeypatch.setattr(shader_lesson, "ShaderEditor", Recorded)
     app = views.LessonApp("14-programmable-shading")
     (ed,) = made
-    assert app.extra.visible and app.extra.objects == [ed.panel]
+    assert app.workspace.visible and app.workspace.objects == [ed.panel]
+    assert not app.images.visible and not app.extra.visible
     assert ed.version >= 1 and ed.state is app.state
     box = ed.shader._box
     before = ed.version
@@ -294,4 +301,195 @@ def test_lesson_14_in_the_lesson_app(monkeypatch):
     assert "data-mode='gouraud'" in ed.status.object
     assert box.alive
     app.lesson_select.value = "05-phong-shading"
-    assert not app.extra.visible and not box.alive      # its sandbox closed with the panel
+    assert not app.workspace.visible and app.images.visible
+    assert not box.alive                                # its sandbox closed with the panel
+
+
+# -- lesson 14 as a workspace ------------------------------------------------------------------
+BROKEN = GOOD.replace("return", "return undefined_name +", 1)
+
+
+def test_an_error_stays_until_a_run_succeeds(editor, state):
+    from dataclasses import replace
+
+    run(editor, GOOD)
+    run(editor, BROKEN)
+    assert "pe-shader-error" in error_text(editor) and "undefined_name" in error_text(editor)
+    version = editor.version
+    # a slider move: the picture follows it, made by the last good code, and the page says so
+    state.material = replace(state.material, kd=0.3)
+    state.render()
+    editor.refresh()
+    assert editor.version == version + 1
+    assert np.array_equal(shown(editor.shader_image), expected(state, "half_lambert"))
+    msg = error_text(editor)
+    assert "undefined_name" in msg and "data-stale='1'" in msg
+    assert "last code that ran without an error" in msg
+    assert editor.editor.annotations, "the error line is still marked"
+    run(editor, GOOD)                  # back to the good code: a Run that works clears it
+    assert error_text(editor) == "" and editor.editor.annotations == []
+
+
+def test_one_run_per_run_press(editor):
+    editor.refresh()
+    runs = editor.runs
+    text = preset_source("toon")
+    # pressing Run: the editor first commits its text as it loses the focus, then the click
+    editor.editor.value_input = text
+    editor.editor.value = text
+    editor._on_run()
+    assert editor.runs == runs + 1
+    box = editor.shader._box
+    editor._on_run()                                    # the same press's echo: no new run
+    assert editor.runs == runs + 1 and editor.shader._box is box
+    editor._requested_at -= 5                           # a real second press runs again
+    editor._on_run()
+    assert editor.runs == runs + 2
+    # Ctrl+Enter after an edit: one run; leaving the editor afterwards: none
+    other = preset_source("gooch")
+    editor.editor.value = other
+    assert editor.runs == runs + 3
+    editor.editor.param.trigger("value")
+    assert editor.runs == runs + 3
+
+
+def test_the_preset_menu_names_the_code_in_the_editor(editor):
+    from explorer.app.shader_lesson import CUSTOM
+
+    editor.refresh()
+    assert editor.preset.value == "blinn_phong"
+    mine = preset_source("toon").replace("BANDS = 4", "BANDS = 3")
+    run(editor, mine)
+    assert editor.preset.value == CUSTOM
+    editor.preset.value = "gooch"
+    assert editor.editor.value == preset_source("gooch")
+    editor.preset.value = CUSTOM                        # your own code comes back
+    assert editor.editor.value == mine and editor.good_source == mine
+    run(editor, preset_source("rim"))
+    assert editor.preset.value == "rim"
+
+
+def test_print_output_is_shown_escaped_and_bounded(editor):
+    from explorer.app.shader_link import OUTPUT_LINES
+
+    source = ("import numpy as np\nprint('loading')\n\n"
+              "def fragment(s):\n    for i in range(99):\n        print('line', i)\n"
+              "    print('<script>alert(1)</script>')\n    return s.n * 0.5 + 0.5\n")
+    run(editor, source)
+    out = editor.output.object
+    assert "&lt;script&gt;" in out and "<script>" not in out
+    assert "line 98" in out and "line 10\n" not in out and "loading" not in out
+    assert out.count("line ") == OUTPUT_LINES - 1 and "of 101" in out
+    run(editor, GOOD)
+    assert editor.output.object == ""
+
+
+def test_download_and_open_a_shader_file(editor, state):
+    editor.refresh()
+    editor.editor.value_input = "# typed, not yet run\n" + GOOD
+    assert editor.download.callback().getvalue().decode() == editor.editor.value_input
+    assert editor.download.filename == "shader.py"
+    editor.open_file.filename = "mine.py"
+    editor.open_file.value = preset_source("normals").encode()
+    assert editor.editor.value == preset_source("normals")
+    assert np.array_equal(shown(editor.shader_image), expected(state, "normals"))
+    editor.open_file.value = b"\xff\xfe not utf-8"
+    assert "cannot open" in error_text(editor)
+
+
+def test_the_shader_is_in_the_address_and_a_link_brings_it_back():
+    from explorer.app import shader_lesson, views  # noqa: F401
+
+    app = views.LessonApp("14-programmable-shading")
+    try:
+        assert "shader" not in app.query()              # the lesson's own code: not written
+        ed = app.extra_handle.editor
+        mine = preset_source("toon").replace("BANDS = 4", "BANDS = 5")
+        ed.editor.value = mine
+        q = app.query()
+        assert q["shader"].startswith("z:") and len(q["shader"]) < 1500
+        ed.preset.value = "gooch"
+        assert app.query()["shader"] == "gooch"
+    finally:
+        app.close()
+    again = views.LessonApp("14-programmable-shading", query={"shader": q["shader"],
+                                                              "ks": "0.2"})
+    try:
+        ed = again.extra_handle.editor
+        assert ed.editor.value == mine and ed.good_source == mine
+        assert again.state.material.ks == 0.2 and not again.alert.visible
+    finally:
+        again.close()
+    bad = views.LessonApp("14-programmable-shading", query={"shader": "z:%%%"})
+    try:
+        assert bad.alert.visible and "shader=" in bad.alert.object
+        assert bad.extra_handle.editor.good_source == preset_source("blinn_phong")
+    finally:
+        bad.close()
+
+
+def test_a_link_is_decoded_within_bounds():
+    import base64
+    import zlib
+
+    from explorer.app import shader_link as link
+
+    source = preset_source("toon")
+    assert link.decode(link.encode(source)) == source
+    assert link.encode(source) == "toon"
+    mine = "def fragment(s):\n    return s.n  # é ✓\n"
+    assert link.decode(link.encode(mine)) == mine
+    assert link.encode("#" * (link.LINK_SOURCE_BYTES + 1)) is None
+
+    def packed(raw: bytes) -> str:
+        return "z:" + base64.urlsafe_b64encode(zlib.compress(raw, 9)).decode().rstrip("=")
+
+    for value, words in ((packed(b"\0" * 5_000_000), "more than"),        # a zip bomb
+                         ("z:" + "A" * (link.LINK_CHARS + 1), "characters long"),
+                         (packed("x = 1\x00".encode()), "NUL"),
+                         (packed(b"\xff\xfe"), "UTF-8"),
+                         ("z:not*base64", "not a valid"),
+                         (packed(b"abc")[:-4], "cut off"),
+                         ("../../etc/passwd", "neither a preset")):
+        with pytest.raises(link.LinkError, match=words):
+            link.decode(value)
+
+
+def test_reset_keeps_the_students_code():
+    from explorer.app import shader_lesson, views  # noqa: F401
+
+    app = views.LessonApp("14-programmable-shading")
+    try:
+        mine = preset_source("toon").replace("BANDS = 4", "BANDS = 6")
+        app.extra_handle.editor.editor.value = mine
+        old_box = app.extra_handle.editor.shader._box
+        app.ks.value = 0.9
+        app.reset_lesson()
+        ed = app.extra_handle.editor
+        assert app.state.material.ks == 0.5                # the lesson's settings again
+        assert ed.editor.value == mine and ed.good_source == mine
+        assert "kept your code" in ed.notice.object
+        assert not old_box.alive and ed.shader._box.alive
+    finally:
+        app.close()
+    assert not ed.shader or not ed.shader._box
+
+
+def test_a_click_on_the_shaders_image_tells_its_story_in_the_dock():
+    from explorer.app import shader_lesson, views  # noqa: F401
+
+    app = views.LessonApp("14-programmable-shading")
+    try:
+        ed = app.extra_handle.editor
+        ed.preset.value = "toon"
+        ed.shader_image.clicked = [150, 140, 1]
+        assert app.dock.visible and "of your shader" in app.dock_title.object
+        assert "your shader returned" in app.inspector.object
+        story = ed.frame.explain(150, 140)
+        assert f"{story.rgb8}" in app.inspector.object
+        text = app.dl_story.callback().getvalue().decode()
+        assert "shader fragment ran per pixel" in text
+        ed.builtin_image.clicked = [150, 140, 2]
+        assert "built-in model" in app.dock_title.object and "n·l" in app.inspector.object
+    finally:
+        app.close()

@@ -25,29 +25,25 @@ def probe_value(lesson: Lesson, probe: dict) -> float:
     value = probe["value"]
     if value == "lobe":  # the engine's own x^n, at cos(angle)
         n = probe.get("n", lesson.setup.get("material", {}).get("n", 32.0))
-        c = np.array([math.cos(math.radians(probe["angle"]))])
-        return float(shade.power(np.maximum(c, 0.0), float(n))[0])
+        return lobe_value(probe["angle"], n)
+    if value == "half_width":
+        return half_width(probe["n"])
     setup = dict(probe["setup"])
     if "material" in setup:
         setup["material"] = {**lesson.setup.get("material", {}), **setup["material"]}
     setup.setdefault("size", PROBE_SIZE if "pixel" not in probe else lesson.setup["size"])
     state = LessonState.from_lesson(lesson, **setup)
-    frame = state.render()
+    frame = _render(state, probe.get("shader"))
     base = re.sub(r"\[\d+\]$", "", value)
     ch = probe.get("channel", 0)
     if value == "max_coverage":
         return float(frame.coverage.max())
     if value == "visible_pixels":
         return float((frame.face >= 0).sum())
-    if base in ("n.l", "n.h", "v.r", "fragments"):
-        x, y = probe["pixel"]
-        story = frame.explain(x, y)
-        if value == "fragments":
-            return float(len(story.fragments))
-        if not story.sites:
-            raise LessonError(f"probe {value} at pixel {x, y}: the pixel has no shading site "
-                              f"(background or unlit mode)")
-        return float(story.sites[0]["lights"][probe.get("light", 0)][value])
+    if value == "shading_sites":
+        return float(next(r.counts["sites"] for r in frame.stages if r.name == "lighting"))
+    if base in ("n.l", "n.h", "v.r", "n.r", "fragments"):
+        return _story_value(frame, probe)
     if base in ("ambient", "diffuse", "specular"):
         if value not in frame.terms:
             raise LessonError(f"probe: no term {value!r} (terms: {', '.join(frame.terms)})")
@@ -73,6 +69,49 @@ def probe_value(lesson: Lesson, probe: dict) -> float:
     if not mask.any():
         raise LessonError(f"probe {value}: no pixel shows the selected faces")
     return float(img[mask].mean())
+
+
+def _render(state, shader=None):
+    if shader is None:
+        return state.render()
+    from explorer.shaders import load_preset
+    from pipeline import render
+
+    side = int(state.size)
+    return render(state.scene, state.camera, mode=state.mode, size=(side, side),
+                  specular=state.specular, shader=load_preset(shader))
+
+
+def _story_value(frame, probe) -> float:
+    value = probe["value"]
+    x, y = probe["pixel"]
+    story = frame.explain(x, y)
+    if value == "fragments":
+        return float(len(story.fragments))
+    if not story.sites:
+        raise LessonError(f"probe {value} at pixel {x, y}: the pixel has no shading site "
+                          f"(background or unlit mode)")
+    site = story.sites[0]
+    light = site["lights"][probe.get("light", 0)]
+    if value == "n.r":   # n·(2(n·l)n − l), from the vectors the story shows
+        return float(np.dot(site["n"], light["r"]))
+    return float(light[value])
+
+
+def lobe_value(angle: float, n: float) -> float:
+    """The engine's own max(0, cos angle)^n (``shade.power``), angle in degrees."""
+    c = np.array([math.cos(math.radians(angle))])
+    return float(shade.power(np.maximum(c, 0.0), float(n))[0])
+
+
+def half_width(n: float) -> float:
+    """The angle (degrees) where the engine's cos^n falls to one half (bisection on
+    ``shade.power``; the lobe plot's dotted line)."""
+    lo, hi = 0.0, 90.0
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if lobe_value(mid, n) > 0.5 else (lo, mid)
+    return (lo + hi) / 2
 
 
 def compute_answer(lesson: Lesson, check: Check) -> float:

@@ -15,7 +15,9 @@ A lesson is DATA (no Python): ``lessons/NN-name.md``::
     unlit = "material"           # material | face: colour of the unlit modes
     lobe = true                  # show the cos^n lobe plot
     reference = false            # open the PyVista reference pane
-    panel = "shader"             # an extra panel below the images (views.EXTRA_PANELS)
+    panel = "shader"             # the lesson's own panel (views.EXTRA_PANELS)
+    core = true                  # on the 50-minute lab path (else optional)
+    minutes = 6                  # how long it takes in a lab (the picker shows it)
     prompts = ["Try this ..."]
 
     [material]                   # any of color, ka, kd, ks, n, specular_color
@@ -40,8 +42,10 @@ A lesson is DATA (no Python): ``lessons/NN-name.md``::
 
 A check's answer is a probe or a ratio of two probes. A probe renders the lesson's setup (with
 any of ``scene``, ``mode``, ``specular``, ``eye``, ``size``, ``material``, ``lights``, ``ambient``
-overridden) and reads one number from the Frame (see ``PROBE_VALUES``) — or evaluates the
-engine's own ``shade.power`` for a lobe value (``value = "lobe"``, ``angle`` degrees, ``n``).
+overridden, and ``shader = "<preset>"`` to render with one of ``explorer.shaders``' presets)
+and reads one number from the Frame (see ``PROBE_VALUES``) — or evaluates the engine's own
+``shade.power`` for a lobe value (``value = "lobe"``, ``angle`` degrees, ``n``; ``value =
+"half_width"``: the angle in degrees where cos^n falls to one half).
 
 Every error raises ``LessonError`` naming the file and the problem; the app shows it as a message.
 """
@@ -70,16 +74,16 @@ _SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,80}$")
 PROBE_VALUES = {
     "ambient": "term", "diffuse": "term", "specular": "term",        # + "diffuse[i]" etc.
     "color": "image", "depth": "image", "face": "image", "coverage": "image",
-    "max_coverage": "scalar", "visible_pixels": "scalar",
-    "fragments": "story", "n.l": "story", "n.h": "story", "v.r": "story",
-    "lobe": "lobe",
+    "max_coverage": "scalar", "visible_pixels": "scalar", "shading_sites": "scalar",
+    "fragments": "story", "n.l": "story", "n.h": "story", "v.r": "story", "n.r": "story",
+    "lobe": "lobe", "half_width": "lobe",
 }
 _SETUP_KEYS = ("scene", "mode", "specular", "eye", "fov", "size", "material", "lights",
                "ambient", "unlit", "tessellation")
 _MATERIAL_KEYS = ("color", "ka", "kd", "ks", "n", "specular_color")
 _LIGHT_KEYS = ("type", "direction", "position", "color", "intensity", "on")
 _TOP_KEYS = _SETUP_KEYS + ("title", "buffers", "lobe", "reference", "prompts", "checks", "order",
-                           "panel")
+                           "panel", "core", "minutes")
 
 
 class LessonError(ValueError):
@@ -115,6 +119,8 @@ class Lesson:
     reference: bool = False
     order: int = 0
     panel: str = ""
+    core: bool = False
+    minutes: int = 5
 
 
 def safe_name(name: str, what: str) -> str:
@@ -298,6 +304,10 @@ def _probe(p, w):
         raise LessonError(f"{w}.value must be one of {', '.join(PROBE_VALUES)} (terms may "
                           f"take a light index, e.g. 'diffuse[1]'), got {value!r}")
     out = {"value": value}
+    if "shader" in p:
+        from explorer.shaders import PRESETS
+
+        out["shader"] = _choice(p.pop("shader"), tuple(PRESETS), f"{w}.shader")
     for k in ("pixel", "faces", "channel", "light", "angle", "n"):
         if k in p:
             x = p.pop(k)
@@ -316,6 +326,8 @@ def _probe(p, w):
             out[k] = x
     if PROBE_VALUES[base] == "story" and "pixel" not in out:
         raise LessonError(f"{w}: value {value!r} needs pixel = [x, y]")
+    if base == "half_width" and "n" not in out:
+        raise LessonError(f"{w}: value 'half_width' needs n")
     if base == "lobe" and not ("angle" in out):
         raise LessonError(f"{w}: value 'lobe' needs angle (degrees) and optionally n")
     out["setup"] = validate_setup(p, w, partial=True)
@@ -360,7 +372,15 @@ def _validate(meta: dict, text: str, name: str, where: str) -> Lesson:
     return Lesson(name=name, title=title.strip(), text=text, setup=setup, buffers=buffers,
                   prompts=prompts, checks=checks, lobe=bool(meta.get("lobe", False)),
                   reference=bool(meta.get("reference", False)),
-                  order=int(meta.get("order", 0)), panel=_panel(meta.get("panel", ""), where))
+                  order=int(meta.get("order", 0)), panel=_panel(meta.get("panel", ""), where),
+                  core=_flag(meta.get("core", False), f"{where}: core"),
+                  minutes=int(_num(meta.get("minutes", 5), f"{where}: minutes", 1, 60)))
+
+
+def _flag(v, what):
+    if not isinstance(v, bool):
+        raise LessonError(f"{what} must be true or false, got {v!r}")
+    return v
 
 
 def _panel(v, where):

@@ -177,6 +177,12 @@ class SandboxShader:
         box = self._box
         return box.output if box is not None else ""
 
+    @property
+    def output_dropped(self) -> int:
+        """Bytes the shader printed beyond what the sandbox keeps (0 before it started)."""
+        box = self._box
+        return box.output_dropped if box is not None else 0
+
     def close(self):
         with self._lock:
             box, self._box = self._box, None
@@ -257,6 +263,8 @@ def _user_message(exc, filename: str) -> str:
 class TrustedShader:
     """A preset run in the server's process (only with ``--no-user-code``: the project's own
     files, never a visitor's text). Same interface as ``SandboxShader``."""
+
+    output, output_dropped = "", 0     # (the project's presets print nothing)
 
     def __init__(self, name: str):
         self.name, self.error = name, None

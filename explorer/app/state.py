@@ -30,10 +30,13 @@ class LightSpec:
     on: bool = True
 
     def light(self):
-        """The engine light (raises ValueError on a zero direction etc.)."""
+        """The engine light (raises ValueError on a zero direction etc.); a light that is off
+        is the same light with intensity 0 (it keeps its place, and so its number, in the
+        scene's list; the engine computes nothing for it and says so)."""
+        intensity = self.intensity if self.on else 0.0
         if self.type == "point":
-            return PointLight(position=self.vector, color=self.color, intensity=self.intensity)
-        return DirectionalLight(direction=self.vector, color=self.color, intensity=self.intensity)
+            return PointLight(position=self.vector, color=self.color, intensity=intensity)
+        return DirectionalLight(direction=self.vector, color=self.color, intensity=intensity)
 
     @classmethod
     def from_light(cls, light, on=True):
@@ -207,7 +210,9 @@ class LessonState:
             mat = self.material if len(s.meshes) == 1 else replace(self.material, color=own.color)
             if m.material != mat:
                 m.material = mat
-        lights = [li.light() for li in self.lights if li.on]
+        # every light, those that are off too (intensity 0): light i of the page is light i of
+        # the engine, its buffers diffuse[i] / specular[i] and the inspector's "light i"
+        lights = [li.light() for li in self.lights]
         if s.lights != lights:
             s.lights[:] = lights
         ambient = tuple(float(c) for c in self.ambient)
@@ -252,6 +257,18 @@ class LessonState:
         eng = render(twin, self.camera, mode=self.mode, size=side, specular="phong",
                      unlit="material", conventions="vtk")
         return ref, eng
+
+    def grid_scene(self) -> Scene:
+        """A twin of this session's Scene (the same meshes' arrays, its own materials and
+        stage cache) for pictures that render many variants (the k_s × n grid): they change
+        the twin's materials, never the session's, and leave its cache alone."""
+        from pipeline import Mesh
+
+        s = self.scene
+        meshes = [Mesh(m.vertices, m.faces, m.normals, m.material, m.transform, m.name)
+                  for m in s.meshes]
+        return Scene(meshes=meshes, lights=list(s.lights), ambient=s.ambient,
+                     background=s.background)
 
     def params(self) -> dict:
         """The settings as JSON-able data (shown in the page; the browser tests read it)."""

@@ -39,6 +39,13 @@ def png_bytes(img: np.ndarray, level: int = 1) -> bytes:
             + chunk(b"IDAT", data) + chunk(b"IEND", b""))
 
 
+def picture_png(img) -> bytes:
+    """PNG bytes of a Pillow image (a picture of ``explorer.pictures``), fast to encode."""
+    buf = io.BytesIO()
+    img.save(buf, format="png", compress_level=1)
+    return buf.getvalue()
+
+
 def bmp_bytes(img: np.ndarray) -> bytes:
     """Uncompressed 24-bit BMP bytes of an (H, W, 3) uint8 RGB image (top-down)."""
     from PIL import Image
