@@ -4,9 +4,13 @@ Subcommands live next to what they drive; each module in PLUGINS exposes
 ``register(subparsers)`` and sets ``func`` on its parser. ``render`` lives here, with the
 options every rendering command shares (``add_scene_options``, ``add_out_option``) and the
 checks that turn bad input into a one-line error before any work starts: the output folder
-must exist, ``--size`` must fit the engine's limit and the memory of this machine
-(``check_budget``), ``--tessellation`` must suit the scene (``TESSELLATION``). A new option for
-several commands goes into ``add_scene_options``; one for a single command next to its parser.
+must exist, the scene must be a catalog name or a mesh file (not a folder), ``--size`` must fit
+the engine's limit, everything that scales memory — the image size, the number of frames and
+panels, ``--scale`` (the picture's size) and the triangles (``--tessellation``, a big mesh) —
+must fit the memory of this machine (``check_budget``), ``--tessellation`` must suit the scene
+(``TESSELLATION``), ``--explain X Y`` must be a pixel of the image, and a ``--shader`` frame
+has no per-term buffers to write. A new option for several commands goes into
+``add_scene_options``; one for a single command next to its parser.
 """
 from __future__ import annotations
 
@@ -43,6 +47,16 @@ COST_PER_PIXEL = {          # command: (bytes, seconds)
 }
 #: Fixed memory of the process (Python, NumPy, the scene), bytes.
 BASE_MEMORY = 150 * 2**20
+#: What one triangle of the scene costs (bytes), measured the same way on the sphere, torus and
+#: icosphere at their largest tessellations (~200 B for the engine's per-triangle arrays; VTK
+#: keeps its own copies in compare).
+COST_PER_TRIANGLE = {"render": 200, "strip": 200, "grid": 200, "compare": 900}
+SECONDS_PER_TRIANGLE = 1.0e-6
+#: What one pixel of a picture costs (strip, compare, grid: the sheet, each enlarged panel and
+#: the copy Pillow encodes; measured 4.3-5.1 B at --scale 16 and 32).
+COST_PER_PICTURE_PIXEL = 6
+#: Panels per picture (a grid's are its rows x columns).
+PANELS = {"render": 0, "strip": 5, "compare": 3, "grid": 12}
 #: Renders expected to take longer than this (seconds) print progress on stderr.
 PROGRESS_AFTER = 3.0
 #: ... and then the elapsed time every this many seconds.
@@ -174,33 +188,54 @@ def available_memory() -> int | None:
     return None
 
 
-def estimate(size, command: str = "render", panels: float = 1) -> tuple[float, float]:
-    """(bytes, seconds) that ``command`` needs at ``size`` (COST_PER_PIXEL; ``panels``: a time
-    factor, e.g. a grid's panel count / 12)."""
+def estimate(size, command: str = "render", panels: float = 1, scale: int = 1,
+             triangles: int = 0) -> tuple[float, float]:
+    """(bytes, seconds) that ``command`` needs at ``size`` (COST_PER_PIXEL), for a scene of
+    ``triangles`` (COST_PER_TRIANGLE) and, for a picture (strip, compare, grid), its panels
+    enlarged ``scale`` times (COST_PER_PICTURE_PIXEL). ``panels``: a grid's panel count / 12."""
     per_px, per_s = COST_PER_PIXEL[command]
     pixels = size[0] * size[1]
-    return per_px * pixels + BASE_MEMORY, per_s * pixels * panels
+    picture = PANELS[command] * panels * pixels * scale * scale
+    need = (BASE_MEMORY + per_px * pixels + COST_PER_TRIANGLE[command] * triangles
+            + COST_PER_PICTURE_PIXEL * picture)
+    frames = 5 if command == "strip" else 12 * panels if command == "grid" else 1
+    return need, per_s * pixels * panels + SECONDS_PER_TRIANGLE * triangles * frames
 
 
-def check_budget(size, command: str = "render", panels: float = 1) -> tuple[float, float]:
-    """``estimate(...)``, or a ValueError if this machine has not the memory (instead of being
-    killed half-way, or a NumPy allocation traceback)."""
-    need, seconds = estimate(size, command, panels)
+def check_budget(size, command: str = "render", panels: float = 1, scale: int = 1,
+                 triangles: int = 0) -> tuple[float, float]:
+    """``estimate(...)``, or a ValueError in one line if this machine has not the memory
+    (instead of being killed half-way, or a NumPy allocation traceback): it names what the
+    memory goes to and what to make smaller."""
+    need, seconds = estimate(size, command, panels, scale, triangles)
     free = available_memory()
-    if free is not None and need > free:
-        raise ValueError(f"a {size[0]}x{size[1]} {command} needs about {need / 1e9:.1f} GB of "
-                         f"memory and this machine has {free / 1e9:.1f} GB available: choose a "
-                         "smaller --size")
-    return need, seconds
+    if free is None or need <= free:
+        return need, seconds
+    what = f"a {size[0]}x{size[1]} {command}"
+    smaller = ["--size"]
+    if scale > 1:
+        w = size[0] * scale
+        what += f" enlarged {scale} times (panels of {w}x{size[1] * scale} pixels)"
+        smaller.insert(0, "--scale")
+    if triangles and COST_PER_TRIANGLE[command] * triangles > need / 4:
+        what += f" of {triangles:,} triangles"
+        smaller.append("--tessellation (or a smaller mesh)")
+    raise ValueError(f"{what} needs about {need / 1e9:.1f} GB of memory and this machine has "
+                     f"{free / 1e9:.1f} GB available: choose a smaller {' or '.join(smaller)}")
+
+
+def scene_triangles(scene) -> int:
+    return int(sum(len(m.faces) for m in scene.meshes))
 
 
 @contextmanager
-def progress(size, command: str = "render", panels: int = 1, stream=None):
-    """Checks the memory budget; for a render expected to take longer than PROGRESS_AFTER
-    seconds, says so on stderr before it starts and prints the elapsed time every
+def progress(size, command: str = "render", panels: float = 1, stream=None, scale: int = 1,
+             triangles: int = 0):
+    """Checks the memory budget (``check_budget``); for a render expected to take longer than
+    PROGRESS_AFTER seconds, says so on stderr before it starts and prints the elapsed time every
     PROGRESS_EVERY seconds (the engine reports its stages only once the frame is done)."""
     stream = stream or sys.stderr
-    need, seconds = check_budget(size, command, panels)
+    need, seconds = check_budget(size, command, panels, scale, triangles)
     if seconds < PROGRESS_AFTER:
         yield
         return
@@ -243,6 +278,9 @@ def scene_from_args(args):
 
     from .scenes import build_scene, parse_light
 
+    if Path(args.scene).is_dir():
+        raise ValueError(f"scene {args.scene!r} is a folder: give a catalog name or a mesh file "
+                         f"(.ply, .obj, .stl, .off, ...)")
     check_tessellation(args.scene, args.tessellation)
     lights = [parse_light(s) for s in args.light] if args.light else None
     scene, cam = build_scene(args.scene, lights=lights, tessellation=args.tessellation,
@@ -261,17 +299,52 @@ def scene_from_args(args):
     return scene, cam
 
 
+#: Buffers a shader's frame does not have: the shader returns the colour only.
+TERM_BUFFERS = ("ambient", "diffuse", "specular")
+
+
+def check_render_args(args) -> None:
+    """The checks of ``render`` that need no scene: ``--explain`` inside the image, no per-term
+    buffer of a ``--shader`` frame."""
+    if args.explain:
+        x, y = args.explain
+        w, h = args.size
+        if not (0 <= x < w and 0 <= y < h):
+            raise ValueError(f"--explain {x} {y}: the pixel must be inside the {w}x{h} image "
+                             f"(x 0..{w - 1}, y 0..{h - 1})")
+    if args.shader and args.buffer.split("[")[0] in TERM_BUFFERS:
+        raise ValueError(f"--buffer {args.buffer}: a --shader frame has no per-term buffers "
+                         f"(the shader returns only the colour); write color, or a geometry "
+                         f"buffer such as normal or depth")
+
+
+def check_buffer(name: str, scene, shader: bool = False) -> None:
+    """``name`` is a buffer a frame of ``scene`` has (ValueError listing them otherwise)."""
+    from .visualize import BUFFERS
+
+    terms = [] if shader else [f"{t}[{i}]" for i in range(len(scene.lights))
+                               for t in ("diffuse", "specular")]
+    names = list(BUFFERS[:9]) + ([] if shader else list(TERM_BUFFERS)) + terms + ["invalid"]
+    if name not in names:
+        raise ValueError(f"--buffer {name!r}: choose one of {', '.join(names)}")
+
+
 def cmd_render(args) -> int:
     from .shaders.cli import shader_from_args
-    from .visualize import buffer_image, save_png
+    from .visualize import buffer_image, buffer_names, save_png
 
     check_out(args.out)
+    check_render_args(args)
     shader = shader_from_args(args)  # --shader FILE.py: its fragment(s), or None
     scene, cam = scene_from_args(args)
-    with progress(args.size, "render"):
+    check_buffer(args.buffer, scene, shader is not None)
+    with progress(args.size, "render", triangles=scene_triangles(scene)):
         frame = render(scene, cam, mode=args.mode, size=args.size, specular=args.specular,
                        cull_backfaces=args.cull, tie_rule=args.tie_rule, unlit=args.unlit,
                        shader=shader)
+    if args.buffer not in buffer_names(frame):
+        raise ValueError(f"--buffer {args.buffer!r}: this frame has "
+                         f"{', '.join(buffer_names(frame))}")
     save_png(buffer_image(frame, args.buffer), args.out)
     print(f"wrote {args.out}: {args.scene}, mode {args.mode}, buffer {args.buffer}, "
           f"{args.size[0]}x{args.size[1]}")

@@ -581,12 +581,12 @@ def _scene(args):
 
 
 def cmd_compare(args) -> int:
-    from .cli import check_out, progress
+    from .cli import check_out, progress, scene_triangles
 
     check_out(args.out)
     scene, cam = _scene(args)
     specular = None if args.conventions == "vtk" else args.specular
-    with progress(args.size, "compare"):
+    with progress(args.size, "compare", scale=args.scale, triangles=scene_triangles(scene)):
         img = compare_picture(scene, cam, args.mode, args.size, args.conventions, specular,
                               args.amplify, args.scale, cull_backfaces=args.cull)
     save_picture(img, args.out)
@@ -605,7 +605,7 @@ STRIP_SCENE, STRIP_TESSELLATION = "torus", 16
 
 
 def cmd_strip(args) -> int:
-    from .cli import check_out, progress
+    from .cli import check_out, progress, scene_triangles
 
     check_out(args.out)
     if args.scene is None:
@@ -613,7 +613,7 @@ def cmd_strip(args) -> int:
         if args.tessellation is None:
             args.tessellation = STRIP_TESSELLATION
     scene, cam = _scene(args)
-    with progress(args.size, "strip"):
+    with progress(args.size, "strip", scale=args.scale, triangles=scene_triangles(scene)):
         img = strip_picture(scene, cam, args.size, args.conventions, args.specular, args.unlit,
                             args.scale)
     save_picture(img, args.out)
@@ -623,13 +623,14 @@ def cmd_strip(args) -> int:
 
 
 def cmd_grid(args) -> int:
-    from .cli import check_out, progress
+    from .cli import check_out, progress, scene_triangles
 
     check_out(args.out)
     scene, cam = _scene(args)
     ks = _values(args.ks_values) if args.ks_values else DEFAULT_KS
     n = _values(args.n_values) if args.n_values else DEFAULT_N
-    with progress(args.size, "grid", panels=len(ks) * len(n) / 12):
+    with progress(args.size, "grid", panels=len(ks) * len(n) / 12, scale=args.scale,
+                  triangles=scene_triangles(scene)):
         img = grid_picture(scene, cam, args.size, ks, n, args.mode, args.conventions,
                            args.specular, args.scale)
     save_picture(img, args.out)

@@ -95,6 +95,55 @@ def test_a_render_this_machine_cannot_hold_is_refused_up_front(monkeypatch, caps
     assert not out.exists()
 
 
+def test_the_memory_guard_counts_scale_and_triangles(monkeypatch, capsys, tmp_path):
+    """``strip --scale 99`` once ran the kernel out of memory: the guard counted only --size.
+    It counts the picture a --scale makes and the triangles of the scene, and refuses in one
+    line that names what to make smaller, before any work."""
+    small = cli.estimate((320, 320), "strip")[0]
+    assert cli.estimate((320, 320), "strip", scale=99)[0] > 25e9 > 100 * small
+    assert cli.estimate((64, 64), "render", triangles=2_000_000)[0] > \
+        cli.estimate((64, 64), "render")[0] + 0.3e9
+    monkeypatch.setattr(cli, "available_memory", lambda: 4 * 2**30)
+    out = tmp_path / "s.png"
+    assert cli.main(["strip", "cube", "--scale", "99", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "enlarged 99 times" in err[0] and "--scale" in err[0], err
+    assert not out.exists()
+    monkeypatch.setattr(cli, "available_memory", lambda: 0.3 * 2**30)
+    assert cli.main(["render", "sphere", "--size", "64x64", "--tessellation", "512",
+                     "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "triangles" in err[0] and "--tessellation" in err[0], err
+    assert not out.exists()
+
+
+def test_render_of_a_folder_says_it_is_a_folder(tmp_path):
+    one_line_error(run("render", tmp_path, "--out", tmp_path / "x.png"), "is a folder", code=2)
+
+
+def test_explain_outside_the_image_is_refused_before_anything_is_written(tmp_path):
+    out = tmp_path / "x.png"
+    assert cli.main(["render", "cube", "--size", "32x24", "--explain", "40", "3",
+                     "--out", str(out)]) == 2
+    assert not out.exists()
+    one_line_error(run("render", "cube", "--size", "32x24", "--explain", "3", "24",
+                       "--out", out), "--explain 3 24", "32x24", code=2)
+    assert not out.exists()
+
+
+def test_a_shader_frame_has_no_term_buffers_to_write(tmp_path):
+    out = tmp_path / "x.png"
+    shader = ROOT / "explorer" / "shaders" / "toon.py"
+    for buffer in ("diffuse", "specular[0]", "ambient"):
+        one_line_error(run("render", "sphere", "--size", "16x16", "--shader", shader,
+                           "--buffer", buffer, "--out", out), "no per-term buffers", code=2)
+        assert not out.exists()
+    one_line_error(run("render", "sphere", "--size", "16x16", "--buffer", "diffuse[3]",
+                       "--out", out), "diffuse[3]", "diffuse[0]", code=2)
+    assert cli.main(["render", "sphere", "--size", "16x16", "--shader", str(shader),
+                     "--buffer", "normal", "--out", str(out)]) == 0 and out.exists()
+
+
 def test_a_long_render_prints_progress_on_stderr(monkeypatch, capsys, tmp_path):
     # Pretend every render is long (threshold 0) and tick every 10 ms: the estimate is printed
     # before the render, elapsed time while it runs, the total after; stdout is untouched.
