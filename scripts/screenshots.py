@@ -25,11 +25,21 @@ SIZES = ((1280, 800), (1440, 900))
 TOON = "toon"
 
 
+#: The main area of the page (right of the 310-px sidebar, under the 64-px header).
+MAIN = (310, 64)
+
+
 def save(page, path: Path, colours: int = 256) -> int:
-    """The viewport as a palette PNG (``colours`` colours, no dithering): bytes written."""
+    """The viewport as a palette PNG (``colours`` colours, no dithering): bytes written. Prints
+    the largest blank rectangle of the main area."""
+    from browser_harness import largest_blank
     from PIL import Image
 
-    img = Image.open(io.BytesIO(page.screenshot())).convert("RGB")
+    shot = page.screenshot()
+    vw, vh = page.viewport_size["width"], page.viewport_size["height"]
+    bw, bh = largest_blank(shot, (*MAIN, vw, vh))
+    print(f"  largest blank area {bw}x{bh} px", flush=True)
+    img = Image.open(io.BytesIO(shot)).convert("RGB")
     img = img.quantize(colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     img.save(path, optimize=True)
     return path.stat().st_size

@@ -57,3 +57,33 @@ def launched_chromium():
             yield browser
         finally:
             browser.close()
+
+
+def largest_blank(png: bytes, region=None, cell: int = 8, background=(255, 255, 255)):
+    """(width, height) in pixels of the largest rectangle of a screenshot that is only page
+    background (cells of ``cell`` px that are all ``background``), inside ``region`` (x0, y0,
+    x1, y1) of the screenshot (default: all of it); the largest by area."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+    if region is not None:
+        x0, y0, x1, y1 = region
+        img = img[y0:y1, x0:x1]
+    h, w = (img.shape[0] // cell) * cell, (img.shape[1] // cell) * cell
+    blank = (img[:h, :w] == background).all(axis=-1)
+    cells = blank.reshape(h // cell, cell, w // cell, cell).all(axis=(1, 3))
+    best, heights = (0, 0), np.zeros(cells.shape[1], dtype=int)
+    for row in cells:                      # largest rectangle in a histogram, row by row
+        heights = np.where(row, heights + 1, 0)
+        stack = []
+        for i, hgt in enumerate(list(heights) + [0]):
+            start = i
+            while stack and stack[-1][1] >= hgt:
+                start, top = stack.pop()
+                if (i - start) * top > best[0] * best[1]:
+                    best = (i - start, top)
+            stack.append((start, hgt))
+    return best[0] * cell, best[1] * cell

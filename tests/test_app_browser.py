@@ -56,6 +56,20 @@ class Page:
         self.page.locator(".pe-final img").wait_for(timeout=30000)
         self.wait(lambda: self.params() is not None)
 
+    def open_workspace(self, lesson):
+        """Open a lesson whose workspace (lesson 14's editor) takes the images' place."""
+        self.page.goto(f"{self.url}?lesson={lesson}")
+        self.page.locator(".pe-shader-image img").wait_for(timeout=60000)
+        self.wait(lambda: int(self.page.locator(".pe-shader-status-line")
+                              .get_attribute("data-version")) >= 1, 60)
+
+    def select_lesson(self, name):
+        from explorer.app.lessoncard import lesson_label
+        from explorer.app.lessons import load_lesson
+
+        self.page.locator(".pe-lesson-select select").select_option(
+            label=lesson_label(load_lesson(name)))
+
     def wait(self, cond, timeout=20.0):
         t0 = time.time()
         while time.time() - t0 < timeout:
@@ -150,12 +164,16 @@ def _every_lesson(page, vw, vh):
     names = lesson_names()
     assert len(names) >= 3
     for name in names:
-        page.open(name)
-        title = load_lesson(name).title
-        page.wait(lambda: title in page.page.locator(".pe-title h2").inner_text())
-        # the first view shows the real work: every stage ran for this lesson's first frame
-        assert "stages run: vertex, clip, project, rasterize, depth" in \
-            page.page.locator(".pe-status-line").inner_text(), name
+        lesson = load_lesson(name)
+        if lesson.panel == "shader":
+            page.open_workspace(name)
+        else:
+            page.open(name)
+            # the first view shows the real work: every stage ran for this lesson's first frame
+            status = page.page.locator(".pe-status-line")
+            page.wait(lambda: "stages run: vertex, clip, project, rasterize, depth" in
+                      status.inner_text())
+        page.wait(lambda: lesson.title in page.page.locator(".pe-title h2").inner_text())
         assert not page.page.locator(".pe-alert").is_visible(), name
         check_first_screen(page, name, vw, vh)
         page.page.wait_for_load_state("networkidle")
@@ -287,21 +305,35 @@ def test_every_slider_moves_without_error(app_page):
     page.check_clean()
 
 
+WORKSPACE_FIRST = (".pe-shader-editor", ".pe-shader-image img", ".pe-shader-run button",
+                   ".pe-shader-preset select", ".pe-mode select", ".pe-ks .noUi-handle",
+                   ".pe-reset button")
+IMAGES_FIRST = (".pe-final img", ".pe-buffer img", ".pe-mode select", ".pe-ks .noUi-handle",
+                ".pe-n .noUi-handle", ".pe-buffer-select select", ".pe-reset button")
+
+
 def check_first_screen(page, name, vw, vh):
-    """The final image and the buffer on the first screen, the controls that change them in
-    view, nothing wider than the window; from 1440 px the lesson text stands beside them."""
-    page.wait(lambda: page.page.locator(".pe-buffer img").get_attribute("src"))
-    for css in (".pe-final img", ".pe-buffer img", ".pe-mode select", ".pe-ks .noUi-handle",
-                ".pe-n .noUi-handle", ".pe-buffer-select select", ".pe-reset button"):
+    """The final image and the buffer (lesson 14: the editor and its image) on the first
+    screen, the controls that change them in view, nothing wider than the window; from 1400 px
+    the lesson text stands beside them."""
+    from explorer.app.lessons import load_lesson
+
+    workspace = load_lesson(name).panel == "shader"
+    if not workspace:
+        page.wait(lambda: page.page.locator(".pe-buffer img").get_attribute("src"))
+    for css in WORKSPACE_FIRST if workspace else IMAGES_FIRST:
         assert_on_screen(page, css, vw, vh)
     width = page.page.evaluate("() => document.documentElement.scrollWidth")
     assert width <= vw, f"{name}: the page is {width} px wide in a {vw} px window"
-    for css in (".pe-lesson", ".pe-tabs", ".pe-downloads", ".pe-status-line"):
+    right = (".pe-lesson", ".pe-tabs") + (() if workspace else (".pe-downloads",
+                                                                 ".pe-status-line"))
+    for css in right:
         b = box(page, css)
         assert b["x"] + b["width"] <= vw + 0.5, f"{name}: {css} is cut off at the right"
     if vw >= 1440:
-        text, buf = box(page, ".pe-lesson"), box(page, ".pe-buffer img")
-        assert text["x"] >= buf["x"] + buf["width"] and text["y"] < vh / 3, \
+        text = box(page, ".pe-lesson")
+        work = box(page, ".pe-shader-image img" if workspace else ".pe-buffer img")
+        assert text["x"] >= work["x"] + work["width"] and text["y"] < vh / 3, \
             f"{name}: the lesson text is not beside the images"
 
 
@@ -319,9 +351,11 @@ def test_the_picture_comes_first_on_a_wide_screen(chromium, app_server):
         page.close()
 
 
-def test_wide_content_scrolls_inside_its_pane(chromium, app_server):
-    """The inspector's per-light table and the Reference tab's three images fit the window by
-    scrolling inside their pane; the lobe plot is shown at its natural size (text >= 12 px)."""
+def test_nothing_is_clipped_at_1280_and_the_story_shows_beside_the_image(chromium, app_server):
+    """At 1280x800: a clicked pixel's story opens in the dock pinned to the window, on screen
+    with the image, without scrolling, its n·l / n·h / v·r columns in view without a sideways
+    scroll; the Reference tab's three images and text fit the window; the lobe plot is shown at
+    its natural size (text >= 12 px)."""
     vw, vh = CLASS_SIZES[0]
     page = Page(chromium, app_server, vw, vh)
     try:
@@ -334,25 +368,34 @@ def test_wide_content_scrolls_inside_its_pane(chromium, app_server):
         assert 0 <= b["y"] and b["y"] + b["height"] <= vh
         page.click_pixel(".pe-final img", 192, 192)
         page.page.locator(".pe-story[data-x='192']").wait_for(timeout=20000)
+        main_scroll = "() => document.querySelector('#main').scrollTop"
+        assert page.page.evaluate(main_scroll) == 0, "the story made the page scroll"
+        dock = box(page, ".pe-dock")
+        img = box(page, ".pe-final img")
+        assert dock["y"] + dock["height"] <= vh + 0.5 and dock["y"] >= img["y"] + 300, \
+            f"the dock {dock} is not on screen under the image {img}"
+        for head in ("n·l", "n·h", "v·r", "specular"):
+            th = page.page.locator(".pe-lights th", has_text=head).first.bounding_box()
+            assert th["x"] + th["width"] <= vw and th["y"] + th["height"] <= vh, head
         host = page.page.locator(".pe-inspector").first
-        b = host.bounding_box()
-        assert b["x"] + b["width"] <= vw
-        assert host.evaluate("e => getComputedStyle(e).overflowX") in ("auto", "scroll")
-        assert host.evaluate("e => e.scrollWidth > e.clientWidth"), "the table fits: no test"
-        assert host.evaluate("e => { e.scrollLeft = 1e5; return e.scrollLeft > 0 }")
-        last = page.page.locator(".pe-lights th", has_text="specular").first.bounding_box()
-        assert last["x"] + last["width"] <= vw, "after scrolling, the last column is in view"
+        assert host.evaluate("e => e.scrollWidth <= e.clientWidth + 1"), "a sideways scroll"
+        # the dock folds to its title line, and closes
+        page.page.locator(".pe-dock-fold button").click()
+        page.wait(lambda: not page.page.locator(".pe-story").is_visible())
+        page.page.locator(".pe-dock-close button").click()
+        page.wait(lambda: not page.page.locator(".pe-dock").is_visible())
 
         page.page.locator(".bk-tab", has_text="Reference").click()
         page.page.locator(".pe-show-ref input").check()
         page.page.locator(".pe-metrics").wait_for(timeout=30000)
-        row = page.page.locator(".pe-ref-row").first
-        b = row.bounding_box()
-        assert b["x"] + b["width"] <= vw
-        assert row.evaluate("e => getComputedStyle(e).overflowX") in ("auto", "scroll")
-        assert row.evaluate("e => e.scrollWidth") >= 3 * 384
-        metrics = page.page.locator(".pe-ref-metrics").first.bounding_box()
-        assert metrics["x"] + metrics["width"] <= vw, "the reference text is cut off"
+        page.page.locator(".pe-ref-which button", has_text="engine").click()
+        page.page.locator(".pe-ref-engine img").wait_for(timeout=20000)
+        assert not page.page.locator(".pe-ref img").is_visible()
+        for css in (".pe-ref-engine img", ".pe-ref-heat img", ".pe-ref-metrics"):
+            el = page.page.locator(css).first
+            el.scroll_into_view_if_needed()
+            b = el.bounding_box()
+            assert b["x"] >= 0 and b["x"] + b["width"] <= vw, f"{css} is cut off: {b}"
 
         page.open("10-shininess-lobe")
         img = page.page.locator(".pe-lobe img")
@@ -361,6 +404,43 @@ def test_wide_content_scrolls_inside_its_pane(chromium, app_server):
         assert natural == shown, "the lobe plot is scaled (its text would shrink below 12 px)"
         b = page.page.locator(".pe-tabs").first.bounding_box()
         assert b["x"] + b["width"] <= vw
+        page.check_clean()
+    finally:
+        page.close()
+
+
+def test_no_blank_area_over_200_px_at_1440_and_usable_at_1024(chromium, app_server):
+    from browser_harness import largest_blank
+
+    vw, vh = CLASS_SIZES[1]
+    page = Page(chromium, app_server, vw, vh)
+    try:
+        for name in ("05-phong-shading", "11-multiple-lights", "13-putting-it-together",
+                     "14-programmable-shading"):
+            page.open_workspace(name) if name.startswith("14") else page.open(name)
+            page.page.wait_for_timeout(300)
+            for scroll in (0, 700):
+                page.page.evaluate(f"() => document.querySelector('#main').scrollTo(0, {scroll})")
+                page.page.wait_for_timeout(150)
+                w, h = largest_blank(page.page.screenshot(), (310, 64, vw, vh))
+                assert not (w > 200 and h > 200), f"{name}: a {w}x{h} blank area (scroll {scroll})"
+        page.check_clean()
+    finally:
+        page.close()
+    page = Page(chromium, app_server, 1024, 768)
+    try:
+        page.open("05-phong-shading")
+        assert page.page.evaluate("() => document.documentElement.scrollWidth") <= 1024
+        for css in (".pe-final img", ".pe-buffer img", ".pe-lesson"):
+            el = page.page.locator(css).first
+            el.scroll_into_view_if_needed()
+            b = el.bounding_box()
+            assert b["x"] >= 0 and b["x"] + b["width"] <= 1024, f"{css} at 1024 px: {b}"
+        page.open_workspace("14-programmable-shading")
+        assert page.page.evaluate("() => document.documentElement.scrollWidth") <= 1024
+        for css in (".pe-shader-editor", ".pe-shader-image img", ".pe-shader-run button"):
+            b = box(page, css)
+            assert b["x"] >= 0 and b["x"] + b["width"] <= 1024, f"{css} at 1024 px: {b}"
         page.check_clean()
     finally:
         page.close()
@@ -376,7 +456,7 @@ def test_labels_show_the_values_in_use_after_a_lesson_switch(app_page):
     page = app_page
     page.open("11-multiple-lights")
     assert page.params()["n"] == 48
-    page.page.locator(".pe-lesson-select select").select_option("12-ambient")
+    page.select_lesson("12-ambient")
     page.wait(lambda: page.params()["scene"] == "torus")
     page.page.wait_for_timeout(300)
     p = page.params()
@@ -417,7 +497,7 @@ def test_one_style_whichever_way_a_lesson_is_opened(chromium, app_server):
         a.open("08-phong-specular")
         a.page.wait_for_timeout(300)
         b.open("01-minimal-pipeline")
-        b.page.locator(".pe-lesson-select select").select_option("08-phong-specular")
+        b.select_lesson("08-phong-specular")
         b.wait(lambda: b.params()["mode"] == "phong" and b.params()["scene"] == "sphere")
         b.page.wait_for_timeout(500)
         assert look(a) == look(b)

@@ -380,7 +380,12 @@ def test_print_output_is_shown_escaped_and_bounded(editor):
     assert "&lt;script&gt;" in out and "<script>" not in out
     assert "line 98" in out and "line 10\n" not in out and "loading" not in out
     assert out.count("line ") == OUTPUT_LINES - 1 and "of 101" in out
-    run(editor, GOOD)
+    from dataclasses import replace
+
+    editor.state.material = replace(editor.state.material, kd=0.2)
+    editor.refresh()                    # a second render adds its lines to the same Run's
+    assert "of 201" in editor.output.object
+    run(editor, GOOD)                   # a new Run starts afresh
     assert editor.output.object == ""
 
 

@@ -27,6 +27,8 @@ pytest.importorskip("playwright.sync_api")
 
 TOON_BY_HAND = '''import numpy as np
 
+print("three <bands>")
+
 
 def fragment(s):
     m = s.material
@@ -134,16 +136,33 @@ def test_type_a_shader_run_it_and_flip_the_sites(app_server, chromium, tmp_path)
         pg.page.locator(".pe-shader-sites button", has_text="per vertex").click()
         pg.wait(lambda: pg.version() > v1 and pg.status("mode") == "gouraud")
         assert np.array_equal(pg.image(), expected(TOON_BY_HAND, "gouraud", side))
-        # an error: the message names the line, the last image stays
+        # what it printed, escaped
+        out = pg.page.locator(".pe-shader-output pre")
+        pg.wait(lambda: "three <bands>" in out.inner_text())
+        # an error: the message names the line, the last image stays; Run runs it once
         good = pg.image()
-        v2 = pg.version()
+        v2, runs = pg.version(), int(pg.status("runs"))
         pg.type_shader(TOON_BY_HAND.replace("band = np.floor(3 * nl) / 2",
                                             "band = np.floor(3 * nl) / 2 + undefined"),
                        run="button")
-        pg.wait(lambda: "line 10" in pg.message())
+        pg.wait(lambda: "line 12" in pg.message())
         assert "NameError" in pg.message()
         assert pg.version() == v2 and np.array_equal(pg.image(), good)
-        pg.page.screenshot(path=str(tmp_path / "lesson14.png"), full_page=True)
+        # a slider move: a new picture from the last good code, and the error stays, saying so
+        handle = pg.page.locator(".pe-ks .noUi-handle")
+        handle.focus()
+        handle.press("ArrowRight")
+        pg.wait(lambda: pg.version() > v2)
+        assert int(pg.status("runs")) == runs + 1, "one Run press, one run"
+        error = pg.page.locator(".pe-shader-error")
+        assert "NameError" in error.inner_text() and error.get_attribute("data-stale") == "1"
+        assert "last code that ran without an error" in error.inner_text()
+        # a click on the shader's image: its story in the dock, beside it, no scrolling
+        pg.page.locator(".pe-shader-image img").click(position={"x": 150.5, "y": 140.5})
+        pg.page.locator(".pe-story[data-x='150']").wait_for(timeout=20000)
+        assert "your shader returned" in pg.page.locator(".pe-story").inner_text()
+        dock = pg.page.locator(".pe-dock").bounding_box()
+        assert dock["y"] + dock["height"] <= 800.5
         pg.check_clean()
     finally:
         pg.close()

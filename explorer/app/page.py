@@ -7,10 +7,10 @@ The page is a workspace: what a student acts on and what it does share one scree
   lesson whose panel is a *workspace* (``views.WORKSPACE_PANELS``: lesson 14's shader editor)
   shows that panel here instead: the editor and its image first.
 - **The lesson card** (text, "Try this", "Check yourself"): beside the work area from 1400 px
-  on, where it stays in view while the page scrolls (its own scroll bar if it is long); under
-  the work area on a narrower window.
-- **More** (under the work area): a lesson's own non-workspace panel, then the tabs —
-  Reference, Stage timings, Specular lobe, k_s × n grid — each rendered when it is opened.
+  on, as tall as the work area (its own scroll bar if it is longer: it never leaves a blank
+  column beside the images); under the work area on a narrower window.
+- **More** (under both): a lesson's own non-workspace panel, then the tabs — Reference, Stage
+  timings, Specular lobe, k_s × n grid — each rendered when it is opened.
 - **The pixel dock**: a clicked pixel's story, pinned to the bottom of the window (over the
   page, which scrolls under it), so it shows beside the image that was clicked without
   scrolling; "hide" folds it to its title line.
@@ -43,23 +43,23 @@ SCROLL_X = ":host { overflow-x: auto; max-width: 100%; }"
 #: area takes what its images need (``auto`` grows to max-content first), the card the rest.
 GRID_CSS = """
 :host { display: grid !important; grid-template-columns: auto minmax(260px, 1fr);
-        grid-template-rows: auto auto auto 1fr auto; column-gap: 14px; align-items: start; }
+        column-gap: 14px; align-items: start; }
 .pe-alert, .pe-title-row { grid-column: 1 / -1; }
 .pe-work { grid-column: 1; grid-row: 3; }
-.pe-more { grid-column: 1; grid-row: 4; }
-.pe-lesson { grid-column: 2; grid-row: 3 / span 2; position: sticky; top: 6px;
-             max-height: calc(100vh - 84px); overflow-y: auto; max-width: 680px; }
+.pe-lesson { grid-column: 2; grid-row: 3; align-self: stretch; contain: size;
+             height: 100% !important; overflow-y: auto; max-width: 680px;
+             scrollbar-width: thin; scrollbar-color: #9aa0a6 #f1f3f4; }
+.pe-more { grid-column: 1 / -1; grid-row: 4; }
 .pe-dock { grid-column: 1 / -1; grid-row: 5; position: sticky; bottom: 0; z-index: 5; }
 @media (max-width: 1399px) {
   :host { grid-template-columns: minmax(0, 1fr); }
-  .pe-work { grid-column: 1; grid-row: 3; }
-  .pe-lesson { grid-column: 1; grid-row: 4; position: static; max-height: none;
-               max-width: none; }
+  .pe-lesson { grid-column: 1; grid-row: 4; contain: none; overflow-y: visible;
+               height: auto !important; max-width: none; }
   .pe-more { grid-column: 1; grid-row: 5; }
   .pe-dock { grid-column: 1; grid-row: 6; }
 }
 """
-WORKSPACE_CSS = "@media (min-width: 1400px) { :host { min-width: 840px; } }"
+WORKSPACE_CSS = "@media (min-width: 1400px) { :host { min-width: 820px; } }"
 DOCK_CSS = """
 :host { background: #fff; border-top: 2px solid #0d6efd; box-shadow: 0 -3px 8px rgba(0,0,0,.12);
         max-height: max(170px, calc(100vh - 600px)); overflow-y: auto; }
@@ -86,7 +86,7 @@ class PageMixin:
         self.buffer_image = ClickImage(css_classes=["pe-buffer"], margin=(0, 5))
         self.buffer_note = pn.pane.HTML("", css_classes=["pe-buffer-note"], width=384,
                                         styles={"font-size": "13px", "color": "#444"})
-        self.status = pn.pane.HTML("", css_classes=["pe-status"],
+        self.status = pn.pane.HTML("", css_classes=["pe-status"], sizing_mode="stretch_width",
                                    styles={"font-size": "13px", "color": "#444"})
         self.alert = pn.pane.Alert("", alert_type="danger", visible=False,
                                    css_classes=["pe-alert"], sizing_mode="stretch_width")
@@ -104,7 +104,11 @@ class PageMixin:
         self.show_ref = W.Checkbox(label="render the PyVista reference (30–70 ms per update)",
                                    value=False, css_classes=["pe-show-ref"])
         self.ref_image = ClickImage(css_classes=["pe-ref"], margin=(0, 5))
-        self.ref_engine = ClickImage(css_classes=["pe-ref-engine"], margin=(0, 5))
+        self.ref_engine = ClickImage(css_classes=["pe-ref-engine"], margin=(0, 5), visible=False)
+        self.ref_which = W.RadioButtonGroup(options=["PyVista / VTK reference",
+                                                     "engine, conventions='vtk'"],
+                                            value="PyVista / VTK reference", color="light",
+                                            css_classes=["pe-ref-which"], margin=(10, 5))
         self.ref_heat = ClickImage(css_classes=["pe-ref-heat"], margin=(0, 5))
         self.ref_metrics = pn.pane.HTML("", css_classes=["pe-ref-metrics"],
                                         sizing_mode="stretch_width")
@@ -144,8 +148,13 @@ class PageMixin:
         for w in (self.buffer_select, self.auto_range, self.range_lo, self.range_hi):
             w.param.watch(self.on_buffer_control, "value")
         self.show_ref.param.watch(lambda e: self.update_reference(), "value")
+        self.ref_which.param.watch(self._flip_reference, "value")
         self.dock_fold.on_click(lambda e: self.fold_dock())
         self.dock_close.on_click(lambda e: self.close_dock())
+
+    def _flip_reference(self, event):
+        engine = event.new != self.ref_which.options[0]
+        self.ref_image.visible, self.ref_engine.visible = not engine, engine
 
     def _download(self, label, key, css):
         def data(key=key):
@@ -175,9 +184,12 @@ class PageMixin:
         self.downloads = pn.FlexBox(pn.pane.HTML("download:", margin=(12, 5, 0, 10)),
                                     self.dl_final, self.dl_buffer, self.dl_reference,
                                     self.dl_difference, flex_wrap="wrap",
-                                    css_classes=["pe-downloads"])
-        self.images = pn.Column(pn.FlexBox(final, buffer, flex_wrap="wrap"), self.status,
-                                self.downloads, css_classes=["pe-images"])
+                                    css_classes=["pe-downloads"], sizing_mode="stretch_width")
+        # the two pictures side by side while the window has room, one above the other when not
+        self.images = pn.Column(pn.FlexBox(final, buffer, flex_wrap="wrap",
+                                           sizing_mode="stretch_width"),
+                                self.status, self.downloads, css_classes=["pe-images"],
+                                sizing_mode="stretch_width")
         # (beside the lesson card, the workspace keeps the width its code and image need)
         self.workspace = pn.Column(css_classes=["pe-workspace"], visible=False,
                                    sizing_mode="stretch_width", stylesheets=[WORKSPACE_CSS])
@@ -203,21 +215,28 @@ class PageMixin:
             sidebar_width=310, busy_indicator=None)
 
     def _build_tabs(self):
+        # the reference and the engine's like-for-like frame in one place (flip between them:
+        # the eye sees a difference better than side by side), the difference beside them and
+        # the metrics beside that, wrapping as the window allows (nothing is cut off)
         reference = pn.Column(
             self.show_ref,
-            pn.FlexBox(pn.Column("**PyVista / VTK reference**", self.ref_image),
-                       pn.Column("**engine, conventions='vtk'**", self.ref_engine),
-                       pn.Column("**difference (x8)**", self.ref_heat),
+            pn.FlexBox(pn.Column(self.ref_which, self.ref_image, self.ref_engine),
+                       pn.Column(md("**difference (x8)**", margin=(16, 10, 12, 10)),
+                                 self.ref_heat),
+                       pn.Column(self.ref_metrics, min_width=280, sizing_mode="stretch_width",
+                                 styles={"flex": "1 1 280px"}),
                        flex_wrap="wrap", sizing_mode="stretch_width",
                        css_classes=["pe-ref-row"]),
-            self.ref_metrics, name="Reference", sizing_mode="stretch_width")
+            name="Reference", sizing_mode="stretch_width")
         grid = pn.Column(self.grid_note, self.grid, name="k_s × n grid", scroll=True,
                          sizing_mode="stretch_width", css_classes=["pe-grid-tab"])
+        # dynamic: only the open tab is on the page, so the tabs are as tall as it (a closed
+        # tab's big picture would leave a blank area under a short one)
         tabs = pn.Tabs(
             reference,
             pn.Column(self.timings, name="Stage timings", sizing_mode="stretch_width"),
             pn.Column(self.lobe, name="Specular lobe", scroll=True, sizing_mode="stretch_width"),
-            grid, dynamic=False, css_classes=["pe-tabs"], sizing_mode="stretch_width")
+            grid, dynamic=True, css_classes=["pe-tabs"], sizing_mode="stretch_width")
         tabs.param.watch(lambda e: self.on_tab(), "active")
         return tabs
 

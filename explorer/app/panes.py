@@ -76,6 +76,24 @@ def timings_html(frame) -> str:
             f"<p>total of the stages that ran: {total:.1f} ms</p>")
 
 
+def heat_legend() -> str:
+    """The difference picture's colour scale (``metrics.heat_colors`` at its gain 8) as HTML."""
+    import numpy as np
+
+    from explorer.metrics import ONLY_A, ONLY_B, heat_colors
+
+    bar = np.repeat(heat_colors(np.linspace(0, 32, 256))[None], 12, axis=0)
+
+    def swatch(rgb):
+        return (f"<span style='display:inline-block;width:12px;height:12px;vertical-align:"
+                f"middle;background:rgb{tuple(int(c) for c in rgb)}'></span>")
+
+    return (f"<div class='pe-heat-legend' style='margin-top:6px'>difference in 8-bit levels: "
+            f"<br><span>0</span> <img src='{data_url(bar)}' style='vertical-align:middle;"
+            f"image-rendering:pixelated'> <span>32+</span><br>{swatch(ONLY_A)} engine only "
+            f"&nbsp; {swatch(ONLY_B)} reference only</div>")
+
+
 class PanesMixin:
     """The views' updates of ``views.LessonApp`` (see the module docstring)."""
 
@@ -85,7 +103,6 @@ class PanesMixin:
         self.version += 1
         self.ref_stale = True
         with pn.io.hold():
-            self.fit_width(frame.width)
             self.shown["final"] = rgb = frame.rgb8()
             self.image.param.update(src=data_url(rgb), version=self.version)
             if self.dl_final.disabled:
@@ -98,13 +115,6 @@ class PanesMixin:
             self.status.object = self.status_html(frame, live)
             if not live and self.tabs.active == TAB_TIMINGS:
                 self.timings.object = timings_html(frame)
-
-    def fit_width(self, side: int):
-        """The image block's width: two images side by side up to 512 px, one above the other
-        beyond (so it never needs more than the window), the status and downloads as wide."""
-        w = 2 * side + 50 if side <= 512 else side + 30
-        if self.images.width != w:
-            self.images.width = self.status.width = self.downloads.width = w
 
     def file_stem(self) -> str:
         return f"{self.lesson.name if self.lesson else 'explorer'}-{self.state.mode}"
@@ -280,7 +290,7 @@ class PanesMixin:
             self.ref_metrics.object = ("<i>Tick the box to render the PyVista/VTK reference "
                                        "beside the engine.</i>")
             return
-        from explorer.metrics import compare_images, error_heatmap
+        from explorer.metrics import compare_depth, compare_images, error_heatmap
 
         try:
             ref, eng = self.state.reference()
@@ -292,6 +302,7 @@ class PanesMixin:
         mask_e = eng.face >= 0
         m = compare_images(a, ref.color, mask_a=mask_e, mask_b=ref.coverage)
         heat = error_heatmap(a, ref.color, mask_a=mask_e, mask_b=ref.coverage)
+        depth = compare_depth(eng.depth, ref.depth)
         self.ref_stale = False
         with pn.io.hold():
             self.shown["reference"], self.shown["difference"] = ref.color, heat
@@ -304,12 +315,12 @@ class PanesMixin:
                 w.filename = f"{stem}-{key}.png"
             self.ref_metrics.object = (
                 f"<div class='pe-metrics'><b>{html.escape(m.summary())}</b><br>"
+                f"{html.escape(depth.summary())} (window depth)<br>"
                 f"reference {ref.ms:.1f} ms — {html.escape(ref.label)}<br>"
                 f"The engine side is rendered with conventions='vtk' (VTK's Phong r·v "
                 f"specular, two-sided lighting, per-pixel flat, bottom-left tie rule) so that "
-                f"the two agree; the main image uses the textbook conventions. Heatmap: black "
-                f"= equal, white = 32+ levels, cyan = engine only, magenta = reference only."
-                f"</div>")
+                f"the two agree; the main image uses the textbook conventions.<br>"
+                f"{heat_legend()}</div>")
 
     def update_lobe(self):
         try:

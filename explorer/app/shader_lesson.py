@@ -15,7 +15,8 @@ difference. Each Run runs the code once.
 - The shader can be downloaded (``shader.py``), opened from a file, and it is in the page's
   address (``shader=``, ``shader_link.py``: bounded and encoded; a link's code is untrusted and
   only ever runs in the sandbox). "reset lesson" keeps it (the app hands it to the new editor).
-- What the shader prints is shown under the editor (escaped, the last lines only).
+- What the shader prints (since its Run: at load and in every render) is shown under the
+  editor (escaped, the last lines only).
 - In the unlit modes (minimal, zbuffer) no shader runs: the site selector is disabled and says
   why.
 
@@ -64,8 +65,7 @@ log = logging.getLogger("explorer.app.shader")
 NO_USER_CODE_ENV = "EXPLORER_NO_USER_CODE"
 #: The heatmap's gain: 255 / 4 levels or more show white.
 AMPLIFY = 4.0
-SITES = {"per face (flat)": "flat", "per vertex (Gouraud)": "gouraud",
-         "per pixel (Phong)": "phong"}
+SITES = {"per face": "flat", "per vertex": "gouraud", "per pixel": "phong"}
 SITE_WORDS = {"flat": "per face", "gouraud": "per vertex", "phong": "per pixel"}
 #: The preset menu's entry for code that is no preset.
 CUSTOM = "custom"
@@ -144,7 +144,7 @@ class ShaderEditor:
         self.version = 0            # bumped with every new shader image (tests wait on it)
         self.runs = 0               # shaders started (Run, Ctrl+Enter, a preset, a file)
         self.render_ms = 0.0
-        self.printed = ""           # what the last render printed
+        self.printed = ""           # what the running code printed since its Run
         self._syncing = False
         self._busy = False          # a render is running in its thread
         self._queued = False        # another request arrived meanwhile
@@ -324,11 +324,10 @@ class ShaderEditor:
                 shader = new
             if shader is None or mode not in LIT_MODES:
                 return new, None, builtin, None, 0.0, source, (None, "", 0)
-            before = len(shader.output)
             t0 = time.perf_counter()
             frame = render_with_shader(scene, camera, mode, size, specular, shader)
             ms = (time.perf_counter() - t0) * 1e3
-            printed = (shader.output[0 if new is not None else before:], shader.output_dropped)
+            printed = (shader.output, shader.output_dropped)   # since this code's Run
             return (new, pictures(frame, builtin), builtin, None, ms, source,
                     (frame,) + printed)
         except ShaderRunError as exc:

@@ -7,8 +7,8 @@ length, strict UTF-8, no NUL), and the result only ever runs in the visitor's sa
 at all with ``--no-user-code``). A shader longer than ``LINK_SOURCE_BYTES`` is not put in the
 address (the page says so and offers the download instead).
 
-``output_html(text, dropped)`` shows what a shader printed: escaped, the last ``OUTPUT_LINES``
-lines and at most ``OUTPUT_CHARS`` characters of them.
+``output_html(text, dropped)`` shows what a shader printed since its Run: escaped, the last
+``OUTPUT_LINES`` lines and at most ``OUTPUT_CHARS`` characters of them.
 """
 from __future__ import annotations
 
@@ -94,7 +94,7 @@ def check_source(source: str) -> str:
 
 
 def output_html(text: str, dropped: int = 0) -> str:
-    """What a render's print() output shows in the page ("" if it printed nothing)."""
+    """What a shader's print() output shows in the page ("" if it printed nothing)."""
     if not text and not dropped:
         return ""
     lines = text.splitlines()
@@ -108,7 +108,7 @@ def output_html(text: str, dropped: int = 0) -> str:
                      if len(lines) > OUTPUT_LINES else f"the last {OUTPUT_CHARS} characters")
     if dropped:
         notes.append(f"{dropped} more bytes were printed and not kept")
-    head = "print() output of the last render" + (f" ({'; '.join(notes)})" if notes else "")
+    head = "print() output since the last Run" + (f" ({'; '.join(notes)})" if notes else "")
     return (f"<div class='pe-shader-output'><b>{html.escape(head)}:</b>"
             f"<pre style='max-height:12em;overflow:auto;margin:2px 0;background:#f6f6f6;"
             f"padding:4px;white-space:pre-wrap'>{html.escape(shown)}</pre></div>")

@@ -53,7 +53,7 @@ def build_editor_widgets(ed, source: str) -> None:
     ed.sites = W.RadioButtonGroup(options=SITES, value=site_value(ed.state.mode) or "phong",
                                   color="default", css_classes=["pe-shader-sites"])
     ed.sites_note = pn.pane.HTML("", css_classes=["pe-shader-sites-note"], visible=False,
-                                 width=400, styles={"font-size": "13px", "color": "#8a4b00"})
+                                 width=384, styles={"font-size": "13px", "color": "#8a4b00"})
     ed.shader_image = ClickImage(css_classes=["pe-shader-image"], margin=(0, 5))
     ed.builtin_image = ClickImage(css_classes=["pe-shader-builtin"], margin=(0, 5))
     ed.diff_image = ClickImage(css_classes=["pe-shader-diff"], margin=(0, 5))
@@ -83,9 +83,10 @@ def _layout(ed, amplify):
     code = pn.Column(pn.Row(ed.preset, ed.run_button), ed.editor, ed.notice, ed.message,
                      ed.output,
                      pn.Row(ed.download, ed.open_file), ed.link_note,
-                     min_width=420, sizing_mode="stretch_width", styles={"flex": "1 1 420px"},
+                     min_width=400, sizing_mode="stretch_width", styles={"flex": "1 1 400px"},
                      css_classes=["pe-shader-code"])
-    result = pn.Column(_label("**Where it runs:**"), ed.sites, ed.sites_note,
+    result = pn.Column(_label("**Where it runs** (the mode: flat, Gouraud, Phong):"), ed.sites,
+                       ed.sites_note,
                        _label("**Your shader** (click a pixel)"), ed.shader_image,
                        css_classes=["pe-shader-result"])
     return pn.Column(
