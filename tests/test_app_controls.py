@@ -312,3 +312,51 @@ def test_a_lesson_can_add_an_extra_panel(tmp_path, monkeypatch):
     assert not a.extra.visible and a.extra.objects == []
     with pytest.raises(L.LessonError, match="panel must be"):
         L.parse_lesson('+++\ntitle = "t"\npanel = "../x"\n+++\n', "bad")
+
+
+# -- a light keeps its number; a constant buffer looks constant ---------------------------------
+def test_a_light_keeps_its_number_when_another_is_off():
+    """Lesson 11 asks students to switch lights off and read diffuse[1]: with light 1 off,
+    diffuse[2] is still light 2's (the blue point light), diffuse[1] is empty, and the pixel
+    story names the lights as the sidebar does."""
+    a = views.LessonApp("11-multiple-lights")
+    before = a.state.frame.terms["diffuse[2]"].copy()
+    a.light_cards[1].on.value = False
+    f = a.state.frame
+    assert np.array_equal(f.terms["diffuse[2]"], before)
+    assert not f.terms["diffuse[1]"].any()
+    assert "diffuse[2]" in a.buffer_select.options
+    a.image.clicked = [192, 192, 1]
+    story = a.inspector.object
+    assert "<td>1 (off)</td>" in story and "<td>2</td><td>Point</td>" in story
+    assert a.query()["lights"].split(";")[1].endswith(":off")
+    a.buffer_select.value = "diffuse[2]"
+    assert "light 2" in a.buffer_note.object and "own term" in a.buffer_note.object
+    # a light removed: the ones after it move up, in the sidebar and the buffers alike
+    a.remove_light(0)
+    assert [c.panel.objects[0].object for c in a.light_cards] == ["**light 0**", "**light 1**"]
+    assert "diffuse[2]" not in a.buffer_select.options
+
+
+def test_a_buffer_constant_within_rounding_shows_as_constant():
+    """The depth of a face-on quad varies by ~1e-16 (rounding): shown as one value, not that
+    noise stretched over the whole colour scale; the command line's picture likewise."""
+    from explorer.visualize import buffer_image
+
+    a = views.LessonApp("07-local-vs-directional")
+    a.buffer_select.value = "depth"
+    frame = a.state.frame
+    covered = frame.face >= 0
+    d = frame.depth[covered]
+    assert 0 < d.max() - d.min() < 1e-12
+    shown = url_pixels(a.buffer_image.src)
+    assert len(np.unique(shown[covered], axis=0)) == 1 and shown[covered].max() > 0
+    assert "constant" in a.buffer_note.object and "rounding" in a.buffer_note.object
+    assert a.range_lo.value == a.range_hi.value
+    cli_img = buffer_image(frame, "depth")
+    assert len(np.unique(cli_img[covered], axis=0)) == 1
+    # a real depth range is still stretched
+    a.lesson_select.value = "05-phong-shading"
+    a.buffer_select.value = "depth"
+    assert "constant" not in a.buffer_note.object
+    assert len(np.unique(url_pixels(a.buffer_image.src)[a.state.frame.face >= 0], axis=0)) > 50
