@@ -3,9 +3,12 @@
     python -m explorer.bench_class --sessions 6 --seconds 30            # light clients
     python -m explorer.bench_class --sessions 6 --browser               # + one real Chromium
     python -m explorer.bench_class --sessions 6 --num-procs 2 --repeats 3 --out report.md
+    python -m explorer.bench_class --profile             # server CPU per press, split
 
-Starts the server as a user does (``explorer serve --address 127.0.0.1 --port P
-[--num-procs N]``, a separate process) unless ``--url`` names a running one, then drives it:
+``--profile`` measures where one press's server CPU goes (engine, PNG encoding, Panel/Bokeh):
+``explorer/bench_press.py``. Otherwise it starts the server as a user does (``explorer serve
+--address 127.0.0.1 --port P [--num-procs N]``, a separate process) unless ``--url`` names a
+running one, then drives it:
 
 - **Light clients** (``LightSession``): each is one Bokeh session opened over the websocket
   the browser uses, speaking Bokeh's protocol (ACK, PULL-DOC-REQ, PATCH-DOC; JSON frames), so a
@@ -14,11 +17,11 @@ Starts the server as a user does (``explorer serve --address 127.0.0.1 --port P
   PATCH-DOCs a browser sends for one ArrowRight on the slider: ``value`` and ``value_throttled``
   of the k_s slider's model, in two messages, as Chromium sends them (``--browser`` records
   the frames the page sends for one press). The session then waits for the image's new ``src``.
-- **One real browser** (``--browser``): Debian's Chromium through Playwright, pressing
-  ArrowRight/ArrowLeft on the same slider at the same pace; the page records each ``keydown``
-  and, for each image, the animation frame after its ``load`` and the k_s of the status line
-  sent with it; presses are matched with images as for the light clients. Run beside the light clients, it shows whether
-  their figure is what a student sees.
+- **One real browser** (``--browser``, ``bench_browser.py``): Debian's Chromium through
+  Playwright, pressing ArrowRight/ArrowLeft on the same slider at the same pace; the page
+  records each ``keydown`` and, for each image, the animation frame after its ``load`` and the
+  k_s of the status line sent with it; presses are matched with images as for the light
+  clients. Run beside the light clients, it shows whether their figure is what a student sees.
 
 What is found in the served page (from the app's own CSS classes): the k_s slider
 (``pe-ks``), the final image (``pe-final``: a ReactiveHTML whose data model has ``src``) and the
@@ -32,7 +35,7 @@ image with its value or a later one arrives within ``TIMEOUT`` (5 s): the page s
 picture. "Ended stale": sessions whose last image is not the last value pressed, ``TIMEOUT``
 after the last press. Memory per session: the server's resident memory (all its processes) after
 the run minus before the sessions opened, divided by K. CPU: the server's user+system seconds
-over the run's wall time.
+over the run's wall time, and per press counted from the moment every session is open.
 """
 from __future__ import annotations
 
@@ -61,9 +64,6 @@ PERIOD = 0.4          # seconds between two presses of one session
 TIMEOUT = 5.0         # a press not answered (by its value or a later one) within this is lost
 STEP = 0.01           # one ArrowRight on the k_s slider (its step)
 LOW, HIGH = 0.30, 0.70  # the pressed values go up and down between these
-CHROMIUM = "/usr/bin/chromium"
-LAUNCH_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-               "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 
 def free_port() -> int:
@@ -162,22 +162,14 @@ class Server:
             [sys.executable, "-m", "explorer.cli", "serve", "--address", "127.0.0.1",
              "--port", str(self.port), "--num-procs", str(self.num_procs)],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, start_new_session=True)
-        deadline = time.time() + 90
-        while time.time() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError("the server exited: " + self.proc.stdout.read().decode(
-                    errors="replace")[-2000:])
-            try:
-                # one request per server process: each imports the app on its first session
-                for _ in range(max(1, self.num_procs)):
-                    with urllib.request.urlopen(f"{self.url}/app?lesson={LESSON}",
-                                                timeout=30) as r:
-                        r.read()
-                return self
-            except OSError:
-                time.sleep(0.3)
-        self.__exit__()
-        raise RuntimeError("the server did not answer at /app within 90 s")
+        try:
+            # one request per server process: each imports the app on its first session
+            for _ in range(max(1, self.num_procs)):
+                wait_for_app(self.url, LESSON, 90.0, self.proc)
+        except RuntimeError:
+            self.__exit__()
+            raise
+        return self
 
     @property
     def pids(self) -> list[int]:
@@ -399,101 +391,6 @@ def analyse(log: SessionLog) -> dict:
             "render_ms": render_ms, "errors": list(log.errors), "final_ok": final_ok}
 
 
-# -- one real browser ----------------------------------------------------------------------
-_JS_ARM = """(img) => {
-  // keydown times, and for every image shown (the frame after its load) the k_s it was
-  // rendered with, from the status line (in a shadow root; sent with the image)
-  const deep = (root) => {
-    if (root.querySelector('.pe-status-line')) return root;
-    for (const n of root.querySelectorAll('*')) {
-      if (n.shadowRoot) { const f = deep(n.shadowRoot); if (f) return f; }
-    }
-    return null;
-  };
-  window.__pe = {keys: [], images: [], root: null};
-  document.addEventListener('keydown', () => { window.__pe.keys.push(performance.now()); },
-                            true);
-  img.addEventListener('load', () => {
-    requestAnimationFrame(() => {
-      const now = performance.now();
-      let el = window.__pe.root && window.__pe.root.querySelector('.pe-status-line');
-      if (!el) { window.__pe.root = deep(document); el = window.__pe.root &&
-                 window.__pe.root.querySelector('.pe-status-line'); }
-      const ks = el ? JSON.parse(el.dataset.params).ks : null;
-      window.__pe.images.push([now, ks]);
-    });
-  });
-}"""
-
-
-def browser_session(url: str, seconds: float, period: float = PERIOD, lesson: str = LESSON,
-                    ready: threading.Event | None = None, go: threading.Event | None = None):
-    """One Chromium session pressing ArrowRight/ArrowLeft on k_s every ``period`` s. Returns
-    {"log": SessionLog (page clock, seconds), "presses", "sent": the frames the page sent for
-    one press}. Each keydown is matched like a light client's press (``analyse``): with the
-    first image shown, at the animation frame after its ``load``, whose status line carries the
-    press's value or a later one."""
-    from playwright.sync_api import sync_playwright
-
-    sent = []
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
-        try:
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
-            page.route("**/*", lambda r: r.continue_() if r.request.url.startswith(
-                ("http://127.0.0.1", "data:", "blob:")) else r.abort())
-            page.on("websocket", lambda ws: ws.on(
-                "framesent", lambda payload: sent.append(payload)))
-            page.goto(f"{url}/app?lesson={lesson}")
-            img = page.locator(".pe-final img")
-            img.wait_for(timeout=60000)
-            deadline = time.time() + 60     # (the image sits in a shadow root: poll it)
-            while not img.evaluate("e => e.complete && e.naturalWidth > 0"):
-                if time.time() > deadline:
-                    raise RuntimeError("the page never showed its first image")
-                page.wait_for_timeout(50)
-            img.evaluate(_JS_ARM)
-            handle = page.locator(".pe-ks .noUi-handle")
-            handle.focus()
-            if ready is not None:
-                ready.set()
-            if go is not None:
-                go.wait(120)
-            n_sent = len(sent)
-            value = _status_ks(page)
-            values, t0, i, up, one_press = [], time.perf_counter(), 0, True, None
-            while time.perf_counter() - t0 < seconds:
-                wait = t0 + i * period - time.perf_counter()
-                if wait > 0:
-                    time.sleep(wait)
-                if up and value + STEP > HIGH + 1e-9 or not up and value - STEP < LOW - 1e-9:
-                    up = not up
-                handle.press("ArrowRight" if up else "ArrowLeft")
-                value = round(value + (STEP if up else -STEP), 4)
-                values.append(value)
-                if one_press is None:
-                    time.sleep(0.05)
-                    one_press = [s for s in sent[n_sent:] if "ModelChanged" in str(s)]
-                i += 1
-            deadline = time.time() + TIMEOUT     # until the last value is shown
-            while time.time() < deadline and abs(_status_ks(page) - value) > 1e-6:
-                page.wait_for_timeout(50)
-            page.wait_for_timeout(300)
-            got = page.evaluate("window.__pe")
-        finally:
-            browser.close()
-    keys = got["keys"][:len(values)]
-    log = SessionLog(presses=[(t / 1e3, v) for t, v in zip(keys, values)],
-                     images=[(t / 1e3, float(ks), None) for t, ks in got["images"]
-                             if ks is not None])
-    return {"log": log, "presses": i, "sent": one_press or []}
-
-
-def _status_ks(page) -> float:
-    raw = page.locator(".pe-status-line").get_attribute("data-params")
-    return float(json.loads(raw)["ks"])
-
-
 # -- a run, and the report ---------------------------------------------------------------------
 def pct(values, q):
     if not values:
@@ -518,9 +415,14 @@ def one_run(sessions: int, seconds: float, num_procs: int = 1, url: str | None =
         thread = None
         if browser:
             def run_browser():
+                from explorer.bench_browser import browser_session
+
                 try:
-                    result["browser"] = browser_session(base, seconds, lesson=lesson,
-                                                        ready=ready, go=go)
+                    got = browser_session(base, seconds, PERIOD, lesson, ready=ready, go=go,
+                                          pace=(STEP, LOW, HIGH, TIMEOUT))
+                    result["browser"] = {"log": SessionLog(presses=got["presses"],
+                                                           images=got["images"]),
+                                         "presses": got["count"], "sent": got["sent"]}
                 except Exception as exc:  # report, do not hang the light clients
                     result["browser_error"] = f"{type(exc).__name__}: {exc}"
                     ready.set()
@@ -534,6 +436,7 @@ def one_run(sessions: int, seconds: float, num_procs: int = 1, url: str | None =
 
         def on_open():
             opened["rss"] = rss_bytes(pids)
+            opened["cpu"] = cpu_seconds(server.pids if server else [])
             go.set()
 
         logs = asyncio.run(run_light(base, light, seconds, lesson=lesson, on_open=on_open)) \
@@ -562,6 +465,9 @@ def one_run(sessions: int, seconds: float, num_procs: int = 1, url: str | None =
         "rss_before": before, "rss_after": after, "rss_opened": opened.get("rss", after),
         "mem_per_session": (after - before) / sessions if pids and sessions else float("nan"),
         "server_cpu": cpu / wall if pids else float("nan"),
+        # (from the moment every session is open: building a page is not a press)
+        "cpu_per_press": ((cpu + cpu0 - opened.get("cpu", cpu0)) * 1e3
+                          / max(1, sum(a["presses"] for a in per)) if pids else float("nan")),
         "load": os.getloadavg()[0],
     }
     if "browser" in result:
@@ -592,15 +498,17 @@ def report(groups: list[tuple[str, list[dict]]], command: str) -> str:
              f"{PERIOD * 1000:.0f} ms (starts staggered over one period)",
              "- medians over the runs, each run's value in brackets", "",
              "| sessions | server processes | presses | lost | coalesced | ended stale | p50 ms | "
-             "p95 ms | engine render ms | server CPU (cores) | MB per session | load |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "p95 ms | engine render ms | server CPU (cores) | server CPU ms per press | "
+             "MB per session | load |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for label, runs in groups:
         lines.append(
             f"| {label} | {runs[0]['num_procs'] or 'one per core'} | "
             f"{_fmt(runs, 'presses')} | {_fmt(runs, 'lost')} | {_fmt(runs, 'coalesced')} | "
             f"{_fmt(runs, 'final_wrong')} | "
             f"{_fmt(runs, 'p50')} | {_fmt(runs, 'p95')} | {_fmt(runs, 'render_ms', 1, 1)} | "
-            f"{_fmt(runs, 'server_cpu', 1, 2)} | {_fmt(runs, 'mem_per_session', 1e-6)} | "
+            f"{_fmt(runs, 'server_cpu', 1, 2)} | {_fmt(runs, 'cpu_per_press', 1, 1)} | "
+            f"{_fmt(runs, 'mem_per_session', 1e-6)} | "
             f"{_fmt(runs, 'load', 1, 2)} |")
     browsers = [(label, r["browser"]) for label, runs in groups for r in runs if "browser" in r]
     if browsers:

@@ -108,12 +108,27 @@ def profile_presses(presses: int = 60, lesson: str | None = None, cprofile: int 
                       show=False, websocket_origin=[f"127.0.0.1:{port}"], verbose=False)
     try:
         url = f"http://127.0.0.1:{port}"
-        bc.wait_for_app(url, lesson)
+        # (no page request to wait on: its unused session's clean-up would run a full
+        # gc.collect() in the middle of the presses)
+        _wait_for_port(port)
         return asyncio.run(_drive(url, lesson, presses, thread.native_id, meter,
                                   thread.asyncio_loop, cprofile))
     finally:
         meter.restore()
         thread.stop()
+
+
+def _wait_for_port(port: int, seconds: float = 60.0) -> None:
+    import socket
+
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=1):
+                return
+        except OSError:
+            time.sleep(0.1)
+    raise RuntimeError(f"the server did not listen on port {port} within {seconds:g} s")
 
 
 async def _drive(url, lesson, presses, tid, meter, server_loop, cprofile):

@@ -26,7 +26,7 @@ import panel as pn
 
 from .controls import MARKDOWN_CSS, md
 from .inspector import STORY_CSS
-from .widgets import ClickImage, png_bytes
+from .widgets import ClickImage, PlainHTML, png_bytes
 
 #: The lobe plot's size in pixels (shown at its natural size: its text stays >= 12 px).
 LOBE_SIZE = (760, 320)
@@ -86,8 +86,8 @@ class PageMixin:
         self.buffer_image = ClickImage(css_classes=["pe-buffer"], margin=(0, 5))
         self.buffer_note = pn.pane.HTML("", css_classes=["pe-buffer-note"], width=384,
                                         styles={"font-size": "13px", "color": "#444"})
-        self.status = pn.pane.HTML("", css_classes=["pe-status"], sizing_mode="stretch_width",
-                                   styles={"font-size": "13px", "color": "#444"})
+        self.status = PlainHTML("", css_classes=["pe-status"], sizing_mode="stretch_width",
+                                styles={"font-size": "13px", "color": "#444"})
         self.alert = pn.pane.Alert("", alert_type="danger", visible=False,
                                    css_classes=["pe-alert"], sizing_mode="stretch_width")
         self.title = md("", css_classes=["pe-title"], margin=(0, 10), sizing_mode="stretch_width")

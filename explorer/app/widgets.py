@@ -15,6 +15,7 @@ import zlib
 
 import numpy as np
 import param
+from panel.pane import HTML
 from panel.reactive import ReactiveHTML
 
 
@@ -67,7 +68,17 @@ def data_url(img: np.ndarray, fmt: str | None = None) -> str:
     return f"data:image/{fmt};base64," + base64.b64encode(data).decode("ascii")
 
 
-class ClickImage(ReactiveHTML):
+class Undesigned:
+    """A pane that is updated with every slider press (the final image, the status line) and
+    has nothing for a design to style: it skips Panel's design lookup on each update (~1 ms of
+    the server's time per update; ``_update_design`` and ``_design`` are Panel internals,
+    checked with Panel 1.9)."""
+
+    def _update_design(self, *_):
+        self._design = None
+
+
+class ClickImage(Undesigned, ReactiveHTML):
     """An <img> whose clicks come back as image-pixel coordinates."""
 
     src = param.String(default="", doc="data: URL of the PNG")
@@ -96,3 +107,7 @@ class ClickImage(ReactiveHTML):
                           state.count];
         """,
     }
+
+
+class PlainHTML(Undesigned, HTML):
+    """An HTML pane without a design (see ``Undesigned``), for text that changes often."""
