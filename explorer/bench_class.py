@@ -100,11 +100,20 @@ def wait_for_app(url: str, lesson: str = LESSON, seconds: float = 90.0, proc=Non
 
 
 def _children(pid: int) -> list[int]:
+    """The children of every thread of ``pid`` (a thread that starts a process is its parent:
+    lesson 14's sandboxes are started from the sessions' worker threads)."""
+    out = []
     try:
-        with open(f"/proc/{pid}/task/{pid}/children") as f:
-            return [int(c) for c in f.read().split()]
+        tasks = os.listdir(f"/proc/{pid}/task")
     except OSError:
-        return []
+        return out
+    for tid in tasks:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/children") as f:
+                out += [int(c) for c in f.read().split()]
+        except OSError:
+            pass
+    return out
 
 
 def process_tree(pid: int) -> list[int]:
@@ -531,8 +540,8 @@ def main(argv=None) -> int:
                                  description="K sessions against one lesson-app server, each "
                                              "pressing k_s every 400 ms: key-press-to-image "
                                              "latency, lost updates, server memory per session.")
-    ap.add_argument("--sessions", type=int, nargs="+", default=[1, 6],
-                    help="session counts to run, e.g. --sessions 1 6 (default)")
+    ap.add_argument("--sessions", type=int, nargs="+", default=None,
+                    help="session counts to run, e.g. --sessions 1 6 (default; --memory: 4)")
     ap.add_argument("--seconds", type=float, default=20.0,
                     help="how long each session presses (default 20)")
     ap.add_argument("--repeats", type=int, default=1, help="runs per session count (median)")
@@ -553,14 +562,25 @@ def main(argv=None) -> int:
     ap.add_argument("--cprofile", type=int, default=0, metavar="N",
                     help="with --profile: also list the N functions with the most cumulative "
                          "time on the server thread")
-    ap.add_argument("--lesson", default=LESSON, help=f"lesson to drive (default {LESSON})")
+    ap.add_argument("--lesson", default=None,
+                    help=f"lesson to drive (default {LESSON}; with --memory: 05 and 14)")
+    ap.add_argument("--memory", action="store_true",
+                    help="only measure the server's memory per session (lessons 05 and 14, or "
+                         "--lesson; --sessions, default 4; explorer/bench_memory.py)")
     ap.add_argument("--out", help="also write the Markdown report to this file")
     args = ap.parse_args(argv)
     if args.profile:
         from explorer.bench_press import print_profile, profile_presses
 
-        print_profile(profile_presses(args.presses, args.lesson, args.cprofile))
+        print_profile(profile_presses(args.presses, args.lesson or LESSON, args.cprofile))
         return 0
+    if args.memory:
+        from explorer.bench_memory import LESSONS, report as memory_report
+
+        print(memory_report([args.lesson] if args.lesson else LESSONS,
+                            args.sessions[0] if args.sessions else 4, args.repeats))
+        return 0
+    args.sessions = args.sessions or [1, 6]
     if min(args.sessions) < 1 or args.seconds <= 0 or args.repeats < 1:
         ap.error("--sessions, --seconds and --repeats must be positive")
     groups = []
@@ -572,7 +592,8 @@ def main(argv=None) -> int:
                 while os.getloadavg()[0] >= args.wait_load and time.time() < deadline:
                     time.sleep(5)
             load0 = os.getloadavg()[0]
-            r = one_run(k, args.seconds, args.num_procs, args.url, args.browser)
+            r = one_run(k, args.seconds, args.num_procs, args.url, args.browser,
+                        lesson=args.lesson or LESSON)
             r["load"] = (load0 + r["load"]) / 2
             runs.append(r)
             print(json.dumps({key: v for key, v in r.items() if key != "errors"}, default=str),

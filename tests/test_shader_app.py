@@ -490,8 +490,9 @@ def test_a_click_on_the_shaders_image_tells_its_story_in_the_dock():
         ed.shader_image.clicked = [150, 140, 1]
         assert app.dock.visible and "of your shader" in app.dock_title.object
         assert "your shader returned" in app.inspector.object
-        story = ed.frame.explain(150, 140)
-        assert f"{story.rgb8}" in app.inspector.object
+        story = ed.story
+        assert (story.x, story.y) == (150, 140) and f"{story.rgb8}" in app.inspector.object
+        assert "shader" in story.terms
         text = app.dl_story.callback().getvalue().decode()
         assert "shader fragment ran per pixel" in text
         ed.builtin_image.clicked = [150, 140, 2]

@@ -166,12 +166,12 @@ class PageMixin:
                                        css_classes=[css])
 
     def _story_text(self):
-        frame, xy = self.story_frame(), self.story_xy
-        if xy is None or frame is None:
+        story = self.pixel_story()
+        if story is None:
             return io.BytesIO(b"")
         head = (f"lesson {self.lesson.name if self.lesson else '-'}; settings "
                 f"{json.dumps(self.state.params())}\n")
-        return io.BytesIO((head + str(frame.explain(*xy)) + "\n").encode("utf-8"))
+        return io.BytesIO((head + str(story) + "\n").encode("utf-8"))
 
     # -- layout --------------------------------------------------------------------------------
     def build_layout(self):

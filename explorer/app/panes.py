@@ -99,11 +99,16 @@ class PanesMixin:
 
     # -- the work area -------------------------------------------------------------------------
     def show(self, frame, live: bool = False):
-        """Put ``frame`` (the state's latest) on the page."""
+        """Put ``frame`` (the state's latest) on the page. (While a workspace takes the images'
+        place — lesson 14 —, the images are not encoded or sent: only ``image.version`` moves,
+        which the workspace follows.)"""
         self.version += 1
         self.ref_stale = True
         with pn.io.hold():
             self.shown["final"] = rgb = frame.rgb8()
+            if not self.images.visible:
+                self.image.version = self.version
+                return
             self.image.param.update(src=data_url(rgb), version=self.version)
             if self.dl_final.disabled:
                 self.dl_final.disabled = False
@@ -226,20 +231,27 @@ class PanesMixin:
         self.story_source = None
         self.update_story()
 
-    def story_frame(self):
-        """The frame the pixel story tells of: the app's, or the one a panel clicked on."""
+    def pixel_story(self):
+        """The ``PixelStory`` the dock tells (of the app's frame, or of a panel's image), None
+        if there is none (yet)."""
+        if self.story_xy is None:
+            return None
+        x, y = self.story_xy
         if self.story_source is not None:
-            return self.story_source()
-        return self.state.frame
+            return self.story_source(x, y)
+        frame = self.state.frame
+        if frame is None or not (0 <= x < frame.width and 0 <= y < frame.height):
+            return None
+        return frame.explain(x, y)
 
-    def show_story_of(self, frame_getter, xy, what: str = ""):
-        """A panel's image was clicked: tell pixel ``xy`` of ``frame_getter()`` in the dock."""
-        self.story_xy, self.story_source, self.story_what = tuple(xy), frame_getter, what
+    def show_story_of(self, story_of, xy, what: str = ""):
+        """A panel's image was clicked: tell pixel ``xy`` with ``story_of(x, y)`` (a
+        ``PixelStory``, or None while it is not ready) in the dock."""
+        self.story_xy, self.story_source, self.story_what = tuple(xy), story_of, what
         self.update_story()
 
     def update_story(self):
         x, y = self.story_xy
-        frame = self.story_frame()
         what = self.story_what if self.story_source is not None else ""
         with pn.io.hold():
             self.dock.visible = True
@@ -247,17 +259,20 @@ class PanesMixin:
             self.dock_fold.label = "hide"
             self.dock_title.object = (f"<b>Pixel story</b>{html.escape(what)} (click another "
                                       f"pixel to follow it)")
-            if frame is None or not (0 <= x < frame.width and 0 <= y < frame.height):
-                self.inspector.object = "<i>That pixel is outside the current image.</i>"
-                self.dl_story.disabled = True
-                return
             try:
-                self.inspector.object = story_html(frame.explain(x, y),
-                                                   off=self.lights_off())
+                story = self.pixel_story()
             except Exception as exc:
                 log.exception("explain failed")
                 self.inspector.object = html.escape(f"cannot explain pixel {x, y}: {exc}")
+                self.dl_story.disabled = True
                 return
+            if story is None:
+                self.inspector.object = ("<i>That pixel is outside the current image.</i>"
+                                         if self.story_source is None else
+                                         "<i>Telling its story…</i>")
+                self.dl_story.disabled = True
+                return
+            self.inspector.object = story_html(story, off=self.lights_off())
             self.dl_story.disabled = False
             self.dl_story.filename = f"{self.file_stem()}-pixel-{x}-{y}.txt"
 

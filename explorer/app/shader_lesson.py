@@ -28,9 +28,15 @@ comes back. A new Run starts a new sandbox with the new source (the old one is c
 move reuses the warm one. The sandbox is closed when the session is destroyed (``close``).
 
 Responsiveness: the shader's render runs in the session's own worker thread on a twin of
-the session's Scene (its own stage cache; the meshes share their arrays), so a shader that loops
-for its whole 2 s costs its own session that time and no other session anything. Requests that
-arrive while one is running are merged: the next render uses the newest settings.
+the session's Scene (the meshes share their arrays), so a shader that loops for its whole 2 s
+costs its own session that time and no other session anything. Requests that arrive while one
+is running are merged: the next render uses the newest settings.
+
+Memory: a shader's frame is not kept (nor the stages' outputs: ``cache=False``) — only its
+three pictures and, while the app's pixel dock follows a pixel of it, that pixel's story
+(``follow``), told in the same render. Each render then runs the whole pipeline (the sandbox's
+call costs more than that), and a student's session holds one frame (the app's) instead of
+three.
 
 In the lesson app it is the workspace panel "shader" (``views.EXTRA_PANELS`` and
 ``views.WORKSPACE_PANELS``: lesson 14 asks for it with ``panel = "shader"``): the editor and its
@@ -140,7 +146,8 @@ class ShaderEditor:
         self.user_code = user_code_enabled() if user_code is None else bool(user_code)
         self.shader = None          # the last shader that ran well (SandboxShader/TrustedShader)
         self.good_source = None     # its source
-        self.frame = None           # the last image's frame (the pixel story reads it)
+        self.follow_xy = None       # the pixel whose story the app's dock follows (or None)
+        self.story = None           # its PixelStory, told by the last render
         self.version = 0            # bumped with every new shader image (tests wait on it)
         self.runs = 0               # shaders started (Run, Ctrl+Enter, a preset, a file)
         self.render_ms = 0.0
@@ -226,6 +233,20 @@ class ShaderEditor:
         if event.new and self.on_click is not None:
             self.on_click(kind, (int(event.new[0]), int(event.new[1])))
 
+    def follow(self, xy):
+        """Tell the story of pixel ``xy`` of the shader's image (None: stop): the render it
+        needs runs like any other (in the worker), and ``on_image`` says when it is there."""
+        self.follow_xy = tuple(xy) if xy is not None else None
+        self.story = None
+        if xy is not None:
+            self.request(None)
+
+    def story_of(self, x, y):
+        """The followed pixel's story, if the last render told it (else None)."""
+        if self.story is not None and (self.story.x, self.story.y) == (x, y):
+            return self.story
+        return None
+
     def refresh(self, live: bool = False):
         """The session's settings changed: render the current shader again (the first time, or
         while no shader has run yet, the editor's text — unless that text just failed)."""
@@ -309,12 +330,13 @@ class ShaderEditor:
         if builtin is None and st.mode in LIT_MODES:
             builtin = st.render()
         scene = self._twin.snapshot(st.scene)
-        return (source, scene, st.camera, st.mode, int(st.size), st.specular, builtin)
+        return (source, scene, st.camera, st.mode, int(st.size), st.specular, self.follow_xy,
+                builtin)
 
-    def compute(self, source, scene, camera, mode, size, specular, builtin):
+    def compute(self, source, scene, camera, mode, size, specular, xy, builtin):
         """(worker thread) Load ``source`` if given and render: returns the outcome for
         ``apply``: (new shader or None, view or None, builtin, error or None, ms, source,
-        (frame, printed, dropped))."""
+        (story of pixel ``xy`` or None, printed, dropped))."""
         new = None
         shader = self.shader
         printed = ("", 0)
@@ -325,11 +347,15 @@ class ShaderEditor:
             if shader is None or mode not in LIT_MODES:
                 return new, None, builtin, None, 0.0, source, (None, "", 0)
             t0 = time.perf_counter()
-            frame = render_with_shader(scene, camera, mode, size, specular, shader)
+            frame = render_with_shader(scene, camera, mode, size, specular, shader,
+                                       cache=False)
             ms = (time.perf_counter() - t0) * 1e3
             printed = (shader.output, shader.output_dropped)   # since this code's Run
+            story = None
+            if xy is not None and 0 <= xy[0] < frame.width and 0 <= xy[1] < frame.height:
+                story = frame.explain(*xy)
             return (new, pictures(frame, builtin), builtin, None, ms, source,
-                    (frame,) + printed)
+                    (story,) + printed)
         except ShaderRunError as exc:
             err = exc
         except Exception as exc:   # the engine's checks (StageError) and anything else
@@ -353,7 +379,7 @@ class ShaderEditor:
         error beside the last ones."""
         from .shader_view import show_images
 
-        frame, printed, dropped = extra
+        story, printed, dropped = extra
         self.printed = printed
         self.output.object = link.output_html(printed, dropped)
         if error is not None:
@@ -368,7 +394,7 @@ class ShaderEditor:
                 self._failed = None
             if view is not None:
                 self.version += 1
-                self.render_ms, self.frame = ms, frame
+                self.render_ms, self.story = ms, story
                 show_images(self, view, ms)
                 if self.on_image is not None:
                     self.on_image()
@@ -470,14 +496,19 @@ def shader_panel(app):
 
     def clicked(kind, xy):
         if kind == "builtin":
-            app.show_story_of(lambda: app.state.frame, xy, " of the built-in model's image")
+            editor.follow(None)
+            app.show_story_of(lambda x, y: app.state.frame.explain(x, y), xy,
+                              " of the built-in model's image")
         else:
             what = " of your shader's image" + (" (the difference's pixel)" if kind == "diff"
                                                 else "")
-            app.show_story_of(lambda: editor.frame, xy, what)
+            editor.follow(xy)
+            app.show_story_of(editor.story_of, xy, what)
 
     def story_follows():
-        if app.story_source is not None and app.story_xy is not None:
+        if app.story_xy is None or app.story_source != editor.story_of:
+            editor.follow_xy = None       # the dock tells another story, or none
+        else:
             app.update_story()
 
     editor = ShaderEditor(app.state, set_mode=lambda mode: setattr(app.mode, "value", mode),

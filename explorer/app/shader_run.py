@@ -328,12 +328,13 @@ class SceneTwin:
         return s
 
 
-def render_with_shader(scene, camera, mode, size, specular, shader):
+def render_with_shader(scene, camera, mode, size, specular, shader, cache: bool = True):
     """The engine's frame with ``shader`` at the mode's sites (ShaderRunError for an unlit
-    mode: it has no shading sites)."""
+    mode: it has no shading sites). ``cache`` False: nothing of it is kept on ``scene``."""
     from pipeline import render
 
     if mode not in LIT_MODES:
         raise ShaderRunError(f"a shader runs in the lit modes ({', '.join(LIT_MODES)}); "
                              f"{mode!r} is unlit")
-    return render(scene, camera, mode=mode, size=(size, size), specular=specular, shader=shader)
+    return render(scene, camera, mode=mode, size=(size, size), specular=specular, shader=shader,
+                  cache=cache)

@@ -93,7 +93,7 @@ class LessonApp(SidebarMixin, PageMixin, PanesMixin, CardMixin):
         self.default_state = None
         self.default_buffer = "color"
         self.story_xy = None
-        self.story_source = None      # None: the app's frame; else a panel's frame getter
+        self.story_source = None      # None: the app's frame; else a panel's story_of(x, y)
         self.story_what = ""
         self.ref_stale = True
         self.shown = {}  # the uint8 pictures on the page: final, buffer, reference, difference
