@@ -100,12 +100,13 @@ class PanesMixin:
     # -- the work area -------------------------------------------------------------------------
     def show(self, frame, live: bool = False):
         """Put ``frame`` (the state's latest) on the page. (While a workspace takes the images'
-        place — lesson 14 —, the images are not encoded or sent: only ``image.version`` moves,
-        which the workspace follows.)"""
+        place — lesson 14 —, the images are not encoded or sent: the status line and
+        ``image.version`` move, which the workspace follows.)"""
         self.version += 1
         self.ref_stale = True
         with pn.io.hold():
             self.shown["final"] = rgb = frame.rgb8()
+            self.status.object = self.status_html(frame, live)
             if not self.images.visible:
                 self.image.version = self.version
                 return
@@ -117,7 +118,6 @@ class PanesMixin:
                 self.dl_final.filename = name
             if not live or self.buffer_select.value.split("[")[0] in SHADING_BUFFERS:
                 self.update_buffer()
-            self.status.object = self.status_html(frame, live)
             if not live and self.tabs.active == TAB_TIMINGS:
                 self.timings.object = timings_html(frame)
 
