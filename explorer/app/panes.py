@@ -106,19 +106,22 @@ class PanesMixin:
         self.ref_stale = True
         with pn.io.hold():
             self.shown["final"] = rgb = frame.rgb8()
+            visible = self.images.visible
+            if visible:
+                self.image.param.update(src=data_url(rgb), version=self.version)
+                if self.dl_final.disabled:
+                    self.dl_final.disabled = False
+                name = f"{self.file_stem()}-final.png"
+                if self.dl_final.filename != name:
+                    self.dl_final.filename = name
+                if not live or self.buffer_select.value.split("[")[0] in SHADING_BUFFERS:
+                    self.update_buffer()
+            # (after the image: the status line carries the settings the image was made with,
+            # and the load test's light clients pair each image with the status that follows)
             self.status.object = self.status_html(frame, live)
-            if not self.images.visible:
+            if not visible:
                 self.image.version = self.version
-                return
-            self.image.param.update(src=data_url(rgb), version=self.version)
-            if self.dl_final.disabled:
-                self.dl_final.disabled = False
-            name = f"{self.file_stem()}-final.png"
-            if self.dl_final.filename != name:
-                self.dl_final.filename = name
-            if not live or self.buffer_select.value.split("[")[0] in SHADING_BUFFERS:
-                self.update_buffer()
-            if not live and self.tabs.active == TAB_TIMINGS:
+            elif not live and self.tabs.active == TAB_TIMINGS:
                 self.timings.object = timings_html(frame)
 
     def file_stem(self) -> str:
