@@ -144,8 +144,10 @@ def browser_latency(size: int, changes: int) -> tuple[list[float], list[float]]:
             else:
                 raise RuntimeError("the shader image never reached the requested size")
             page.wait_for_timeout(500)
+            # (lesson 14 shows the editor in the place of the app's own images: the peer is
+            # the built-in model's picture, which the editor's update brings with the shader's)
             page.evaluate(_JS_ARM, [img.element_handle(),
-                                    page.locator(".pe-final img").element_handle()])
+                                    page.locator(".pe-shader-builtin img").element_handle()])
             handle = page.locator(".pe-ks .noUi-handle")
             handle.focus()
             for i in range(changes + 3):  # 3 warm-up presses
@@ -187,7 +189,7 @@ def main(argv=None) -> int:
         browser = (f"| **browser: key press to visible shader image** | "
                    f"**{statistics.median(times):.1f} ms** | **{p95(times):.1f} ms** | "
                    f"{len(times)} |\n"
-                   f"| browser, same presses: key press to the app's own image | "
+                   f"| browser, same presses: key press to the built-in model's image | "
                    f"{statistics.median(main_times):.1f} ms | {p95(main_times):.1f} ms | "
                    f"{len(main_times)} |\n")
     target = p95(times) if times else p95(srv["sandbox"])
