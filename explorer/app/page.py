@@ -62,7 +62,7 @@ GRID_CSS = """
 WORKSPACE_CSS = "@media (min-width: 1400px) { :host { min-width: 820px; } }"
 DOCK_CSS = """
 :host { background: #fff; border-top: 2px solid #0d6efd; box-shadow: 0 -3px 8px rgba(0,0,0,.12);
-        max-height: max(170px, calc(100vh - 600px)); overflow-y: auto; }
+        max-height: max(170px, calc(100vh - 620px)); overflow-y: auto; }
 """
 
 
