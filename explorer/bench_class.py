@@ -59,6 +59,8 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .procstat import cpu_seconds, process_tree, rss_bytes
+
 LESSON = "05-phong-shading"
 PERIOD = 0.4          # seconds between two presses of one session
 TIMEOUT = 5.0         # a press not answered (by its value or a later one) within this is lost
@@ -97,60 +99,6 @@ def wait_for_app(url: str, lesson: str = LESSON, seconds: float = 90.0, proc=Non
         except OSError:
             time.sleep(0.3)
     raise RuntimeError(f"the server did not answer at /app within {seconds:g} s")
-
-
-def _children(pid: int) -> list[int]:
-    """The children of every thread of ``pid`` (a thread that starts a process is its parent:
-    lesson 14's sandboxes are started from the sessions' worker threads)."""
-    out = []
-    try:
-        tasks = os.listdir(f"/proc/{pid}/task")
-    except OSError:
-        return out
-    for tid in tasks:
-        try:
-            with open(f"/proc/{pid}/task/{tid}/children") as f:
-                out += [int(c) for c in f.read().split()]
-        except OSError:
-            pass
-    return out
-
-
-def process_tree(pid: int) -> list[int]:
-    out, todo = [], [pid]
-    while todo:
-        p = todo.pop()
-        out.append(p)
-        todo += _children(p)
-    return out
-
-
-def rss_bytes(pids) -> int:
-    """Resident memory of these processes (Linux /proc), bytes."""
-    total = 0
-    for p in pids:
-        try:
-            with open(f"/proc/{p}/status") as f:
-                for line in f:
-                    if line.startswith("VmRSS:"):
-                        total += int(line.split()[1]) * 1024
-        except OSError:
-            pass
-    return total
-
-
-def cpu_seconds(pids) -> float:
-    """User + system CPU seconds these processes used so far."""
-    tick = os.sysconf("SC_CLK_TCK")
-    total = 0.0
-    for p in pids:
-        try:
-            with open(f"/proc/{p}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-            total += (int(fields[11]) + int(fields[12])) / tick
-        except (OSError, IndexError, ValueError):
-            pass
-    return total
 
 
 class Server:

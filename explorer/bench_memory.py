@@ -26,6 +26,8 @@ import os
 import statistics
 import time
 
+from .procstat import mapped_rss
+
 LESSONS = ("05-phong-shading", "14-programmable-shading")
 SETTLE = 2.0          # seconds of quiet before memory is read (renders finished)
 
@@ -54,22 +56,6 @@ async def _wait_shader(clients, seconds=60.0):
             if kind == "PATCH-DOC" and "pe-shader-status-line" in str(content):
                 c.shader_images += 1
     await asyncio.gather(*(one(c) for c in clients))
-
-
-def mapped_rss(pid: int, name: str) -> int:
-    """Resident bytes of ``pid``'s mappings whose path contains ``name`` (Linux smaps)."""
-    total, inside = 0, False
-    try:
-        with open(f"/proc/{pid}/smaps") as f:
-            for line in f:
-                head = line.split()
-                if head and "-" in head[0] and len(head) >= 5:
-                    inside = name in line
-                elif inside and head and head[0] == "Rss:":
-                    total += int(head[1]) * 1024
-    except OSError:
-        pass
-    return total
 
 
 def measure(lesson: str, sessions: int) -> dict:

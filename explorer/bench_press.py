@@ -29,15 +29,10 @@ import statistics
 import threading
 import time
 
+from .procstat import thread_cpu
+
 PERIOD = 0.25        # seconds between presses (a press is served in well under this)
 IDLE_SECONDS = 3.0   # how long the idle baseline is measured
-
-
-def thread_cpu(tid: int) -> float:
-    """CPU seconds (user + system) of thread ``tid`` of this process (Linux /proc)."""
-    with open(f"/proc/self/task/{tid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 class Meter:

@@ -58,7 +58,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from explorer.shaders import DEFAULT_PRESET, PRESETS, preset_source
+from explorer.shaders import DEFAULT_PRESET, preset_source
 from explorer.shaders.compare import LIT_MODES
 
 from . import shader_link as link
