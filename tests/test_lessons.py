@@ -521,6 +521,25 @@ def _highlights_overlap():
     return both.sum() > 100 and (total > 1).any()
 
 
+def _sphere_over_nearer_cube() -> int:
+    st = state_of("01-minimal-pipeline")
+    minimal = st.render().mesh.copy()
+    st.mode = "zbuffer"
+    nearest = st.render().mesh
+    return int(((minimal == 2) & (nearest >= 0) & (nearest != 2)).sum())
+
+
+def _gouraud_weighted_sum() -> bool:
+    f = state_of("04-gouraud-shading").render()
+    for x, y in ((150, 140), (192, 192), (100, 200)):
+        story = f.explain(x, y)
+        total = sum(s["weight"] * np.array(s["lights"][0]["specular"]) for s in story.sites)
+        if len(story.sites) != 3 or not np.allclose(total, f.terms["specular"][y, x],
+                                                    atol=1e-12):
+            return False
+    return True
+
+
 def _faces_normal(name, faces, **over):
     f = state_of(name, **over).render()
     n = f.normal[np.isin(f.face, faces)]
@@ -532,6 +551,8 @@ SCENE_CLAIMS = {
     "01-minimal-pipeline": [
         ("two cubes, then the sphere, which is drawn last",
          lambda: [m.name for m in state_of("01-minimal-pipeline").scene.meshes][-1] == "sphere"),
+        ("a pixel where the sphere is painted over a cube that is nearer to you",
+         lambda: _sphere_over_nearer_cube() > 100),
     ],
     "02-z-buffer": [
         ("f (z − n) / (z (f − n))", lambda: all(
@@ -547,6 +568,7 @@ SCENE_CLAIMS = {
     "04-gouraud-shading": [
         ("the highlight peaks at pixel (127, 127)",
          lambda: _brightest("04-gouraud-shading", mode="phong")[:2] == (127, 127)),
+        ("Check that the pixel's specular term is their weighted sum", _gouraud_weighted_sum),
     ],
     "06-lambert-cosine-law": [
         ("The cube is turned 60° about y; the light travels along −z", lambda: (
@@ -556,6 +578,10 @@ SCENE_CLAIMS = {
         ("the cube's side (at a right angle to the front face)", lambda: abs(
             _faces_normal("06-lambert-cosine-law", [2, 3])
             @ _faces_normal("06-lambert-cosine-law", [8, 9])) < 1e-9),
+        ("then to 50, and click the same face each time", lambda: all(
+            set(np.unique(state_of("06-lambert-cosine-law", eye=[3.5 * np.sin(np.radians(a)), 0,
+                                                                 3.5 * np.cos(np.radians(a))])
+                          .render().face)) >= {2, 3, 8, 9} for a in (30, 50))),
         ("camera azimuth 30", lambda: np.allclose(
             state_of("06-lambert-cosine-law").camera.eye[2] * np.array([np.sin(np.pi / 6), 0,
                                                                         np.cos(np.pi / 6)]),
