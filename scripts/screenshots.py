@@ -46,15 +46,9 @@ def save(page, path: Path, colours: int = 256) -> int:
 
 
 def wait(page, cond, timeout=30.0):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        try:
-            if cond():
-                return
-        except Exception:
-            pass
-        page.wait_for_timeout(50)
-    raise RuntimeError("timed out waiting for the page")
+    from browser_harness import wait_until
+
+    wait_until(page, cond, timeout)
 
 
 def open_lesson(page, url, name):

@@ -59,6 +59,20 @@ def launched_chromium():
             browser.close()
 
 
+def wait_until(page, cond, timeout: float = 30.0):
+    """Poll ``cond()`` (exceptions count as not yet) every 50 ms of the page's clock until it is
+    true; RuntimeError after ``timeout`` seconds."""
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        try:
+            if cond():
+                return
+        except Exception:
+            pass
+        page.wait_for_timeout(50)
+    raise RuntimeError("timed out waiting for the page")
+
+
 def largest_blank(png: bytes, region=None, cell: int = 8, background=(255, 255, 255)):
     """(width, height) in pixels of the largest rectangle of a screenshot that is only page
     background (cells of ``cell`` px that are all ``background``), inside ``region`` (x0, y0,

@@ -3,9 +3,14 @@
     panel serve app.py          # or: explorer serve --port 5006
 
 Modules: ``lessons`` (lesson files: Markdown + TOML front matter), ``state`` (per-session
-LessonState owning its Scene), ``checks`` (answers computed from the engine), ``views`` (the
-page and its callbacks), ``inspector`` (pixel story as HTML), ``lobe`` (cos^n plot),
-``widgets`` (a pixel-exact clickable image).
+LessonState owning its Scene), ``checks`` (answers computed from the engine), ``views`` (one
+session's page, ``LessonApp``, made of ``controls`` — the sidebar —, ``page`` — the panes and
+their layout —, ``panes`` — what they show, when — and ``lessoncard`` — the picker with the
+50-minute lab path, the lesson text, the checks), ``bufferview`` (a buffer as a picture),
+``inspector`` (pixel story as HTML), ``lobe`` (cos^n plot), ``urlstate`` (the address),
+``widgets`` (a pixel-exact clickable image), lesson 14's ``shader_lesson`` / ``shader_view``
+/ ``shader_link`` (the editor, its look, its code in the address) and ``shader_run`` (running
+a visitor's shader in its sandbox).
 """
 from __future__ import annotations
 

@@ -12,8 +12,8 @@ The page is a workspace: what a student acts on and what it does share one scree
 - **More** (under both): a lesson's own non-workspace panel, then the tabs — Reference, Stage
   timings, Specular lobe, k_s × n grid — each rendered when it is opened.
 - **The pixel dock**: a clicked pixel's story, pinned to the bottom of the window (over the
-  page, which scrolls under it), so it shows beside the image that was clicked without
-  scrolling; "hide" folds it to its title line.
+  page, which scrolls under it), so it is on screen together with the image that was clicked,
+  without scrolling; "hide" folds it to its title line, "close" closes it.
 
 The CSS grid below places these; a stylesheet of the main column states it once.
 """
@@ -24,7 +24,7 @@ import json
 
 import panel as pn
 
-from .controls import MARKDOWN_CSS, md
+from .controls import md
 from .inspector import STORY_CSS
 from .widgets import ClickImage, PlainHTML, png_bytes
 
@@ -250,5 +250,4 @@ class PageMixin:
 
 #: Names of the tabs, in order (``tabs.active`` indexes them).
 TAB_REFERENCE, TAB_TIMINGS, TAB_LOBE, TAB_GRID = range(4)
-__all__ = ["PageMixin", "LOBE_SIZE", "MARKDOWN_CSS", "TAB_REFERENCE", "TAB_TIMINGS",
-           "TAB_LOBE", "TAB_GRID"]
+__all__ = ["PageMixin", "LOBE_SIZE", "TAB_REFERENCE", "TAB_TIMINGS", "TAB_LOBE", "TAB_GRID"]

@@ -26,7 +26,7 @@ LINK_SOURCE_BYTES = 8000
 LINK_CHARS = 12000
 #: The longest shader source the editor takes (typed, opened from a file or from a link).
 SOURCE_BYTES = 64_000
-#: What is shown of a render's print() output.
+#: What is shown of a shader's print() output.
 OUTPUT_LINES = 30
 OUTPUT_CHARS = 3000
 PREFIX = "z:"
