@@ -360,3 +360,33 @@ def test_a_buffer_constant_within_rounding_shows_as_constant():
     a.buffer_select.value = "depth"
     assert "constant" not in a.buffer_note.object
     assert len(np.unique(url_pixels(a.buffer_image.src)[a.state.frame.face >= 0], axis=0)) > 50
+
+
+def test_the_ks_n_grid_tab_draws_what_explorer_grid_draws():
+    """Lesson 10's k_s × n grid: exactly ``explorer.pictures.grid_picture`` of the current scene
+    (rows k_s, columns n), each panel the engine's frame at that material; drawn on a twin of
+    the session's scene, so its stage cache is kept (a k_s press afterwards re-runs shading
+    only)."""
+    from dataclasses import replace
+
+    from explorer.app.panes import GRID_KS, GRID_N, GRID_PANEL
+    from explorer.pictures import grid_picture
+    from pipeline import render
+
+    a = views.LessonApp("10-shininess-lobe")
+    a.tabs.active = views.TAB_GRID
+    shown = png_pixels(a.grid.object)
+    assert "explorer grid" in a.grid_note.object
+    st = a.state
+    pic = grid_picture(st.grid_scene(), st.camera, (GRID_PANEL, GRID_PANEL), GRID_KS, GRID_N,
+                       "phong", "textbook", st.specular)
+    assert np.array_equal(shown, np.asarray(pic.convert("RGB")))
+    x0, y0, x1, y1 = pic.info["panels"]["ks=0.8,n=64"]
+    twin = st.grid_scene()
+    twin.meshes[0].material = replace(twin.meshes[0].material, ks=0.8, n=64.0)
+    frame = render(twin, st.camera, mode="phong", size=(GRID_PANEL, GRID_PANEL),
+                   specular=st.specular)
+    assert np.array_equal(shown[y0:y1, x0:x1], frame.rgb8())
+    st.material = replace(st.material, ks=0.5)
+    ran = [r.name for r in st.render().stages if r.skipped is None]
+    assert ran == ["shade", "output"], ran
