@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline import colormaps
-from pipeline.view import BUFFERS, buffer_image, buffer_names
+from pipeline.view import BUFFERS, buffer_image, buffer_names, rounding_constant
 
-__all__ = ["BUFFERS", "buffer_image", "buffer_names", "colormap", "apply_colormap", "save_png"]
+__all__ = ["BUFFERS", "buffer_image", "buffer_names", "rounding_constant", "colormap",
+           "apply_colormap", "save_png"]
 
 
 def colormap(name: str) -> np.ndarray:

@@ -105,7 +105,9 @@ class Picture:
         """One line: the buffer, what its colours mean, the range in use."""
         parts = [p for p in (self.name, self.note) if p]
         text = " — ".join(parts)
-        if self.range is not None:
+        if self.range is not None and self.range[0] == self.range[1]:
+            text += f" (constant {_fmt(self.range[0])}: its spread is rounding)"
+        elif self.range is not None:
             text += f" (range {_fmt(self.range[0])} .. {_fmt(self.range[1])})"
         return text
 
@@ -118,7 +120,8 @@ class Picture:
     def _repr_html_(self) -> str:
         w, h = self.width * self.zoom, self.height * self.zoom
         bar = (_colour_bar(self.colormap, *self.range, w)
-               if self.colormap and self.range is not None else "")
+               if self.colormap and self.range is not None and self.range[0] < self.range[1]
+               else "")
         return (f'<figure style="display:inline-block;vertical-align:top;margin:0 12px 8px 0">'
                 f'<img src="{data_url(self.array)}" width="{w}" height="{h}" '
                 f'alt="{html.escape(self.name, quote=True)}" style="image-rendering:pixelated;'
@@ -173,7 +176,7 @@ def show(frame, *buffers: str, vrange=None, zoom: int = 1):
         if name not in view.buffer_names(frame):
             raise ValueError(f"unknown buffer {name!r}; choose one of "
                              f"{', '.join(view.buffer_names(frame))}")
-        img, used = view.buffer_view(frame, name, vrange)
-        pics.append(Picture(img, name, used, view.note(name),
+        shown = view.buffer_view(frame, name, vrange)
+        pics.append(Picture(shown.image, name, shown.used, view.note(name),
                             view.COLORMAP_OF.get(name), zoom))
     return pics[0] if len(pics) == 1 else Pictures(pics)

@@ -15,9 +15,10 @@
 - ``invalid``: the colour image with NaN/inf pixels magenta, negative values cyan (what a
   RenderDoc overlay shows; the engine itself never produces either).
 
-``buffer_view(frame, name, vrange=None) -> (picture, range in use)`` is what the lesson app's
-buffer view shows (and ``Frame.show``): with ``vrange`` None the range comes from the buffer
-itself (``auto_range``), and the range returned is exactly the one the picture was made with:
+``buffer_view(frame, name, vrange=None) -> BufferView`` (the picture and the range in use) is
+what the lesson app's buffer view shows (and ``Frame.show``): with ``vrange`` None the range
+comes from the buffer itself (``auto_range``), and the range returned is exactly the one the
+picture was made with:
 - ``depth``: min..max window depth over the covered pixels;
 - ``coverage``: 0..max overdraw;
 - ``position``: the smallest and largest world coordinate of any covered pixel (one range for
@@ -25,9 +26,14 @@ itself (``auto_range``), and the range returned is exactly the one the picture w
 - a term: 0..its largest value, so a dim term (k_a I_a C is ~0.1) fills the picture instead of
   looking black; with a range, (term - lo) / (hi - lo).
 Buffers with a fixed mapping (colour, normal, barycentrics, ids, front/back, invalid) have no
-range: ``auto_range`` returns None. NumPy only (the colour maps are tables in ``colormaps``).
+range: ``auto_range`` returns None. A buffer whose own range is within rounding of a single
+value (the depth of a plane seen face-on: ~1e-16 of spread) is drawn as that constant (the
+colour scale's middle), never stretched over the whole scale: ``BufferView.constant`` says so.
+NumPy only (the colour maps are tables in ``colormaps``).
 """
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -53,8 +59,8 @@ NOTES = {
     "mesh": "a distinct colour per mesh",
     "front": "front-facing green, back-facing red",
     "ambient": "k_a I_a C, scaled by 1 / range max",
-    "diffuse": "sum over lights of k_d I_i C max(0, n·l), scaled by 1 / range max",
-    "specular": "sum over lights of k_s I_i C_s spec^n, scaled by 1 / range max",
+    "diffuse": "sum over lights of k_d I_i C max(0, n·l_i), scaled by 1 / range max",
+    "specular": "sum over lights of k_s I_i C_s spec_i^n, scaled by 1 / range max",
     "shader": "the shader's output at the pixels, scaled by 1 / range max",
     "invalid": "NaN/inf magenta, negative cyan, else the colour",
 }
@@ -63,14 +69,41 @@ NOTES = {
 COLORMAP_OF = {"depth": "magma", "coverage": "viridis"}
 
 
+#: A value range whose spread is at most this fraction of its magnitude (at least of 1) is
+#: rounding: a float64 computation's noise is ~1e-16 of the value, any real variation over a
+#: picture of a few hundred pixels far more than this.
+ROUNDING = 1e-9
+
+
+def rounding_constant(lo: float, hi: float) -> float | None:
+    """The one value a range stands for if its spread is rounding (``ROUNDING``), else None
+    (the depth of a plane seen face-on varies by ~1e-16: shown as constant, not stretched)."""
+    if hi - lo <= ROUNDING * max(1.0, abs(lo), abs(hi)):
+        return (lo + hi) / 2
+    return None
+
+
+class BufferView(NamedTuple):
+    """``image`` (H, W, 3) uint8; ``used`` the (lo, hi) range it was made with (None: a fixed
+    mapping); ``constant`` the buffer's one value where its spread is rounding (else None) and
+    ``spread`` that spread (hi - lo of the buffer's own values)."""
+
+    image: np.ndarray
+    used: tuple | None
+    constant: float | None = None
+    spread: float = 0.0
+
+
 def buffer_names(frame) -> list[str]:
     """Every buffer name ``buffer_image`` accepts for this frame (per-light terms included)."""
     return list(BUFFERS[:9]) + list(frame.terms.keys()) + ["invalid"]
 
 
 #: The per-light terms ``diffuse[i]`` and ``specular[i]``.
-LIGHT_NOTES = {"diffuse": "light {i}'s k_d I_i C max(0, n·l), scaled by 1 / range max",
-               "specular": "light {i}'s k_s I_i C_s spec^n, scaled by 1 / range max"}
+LIGHT_NOTES = {
+    "diffuse": "light {i}'s own term k_d I_{i} C max(0, n·l_{i}), scaled by 1 / range max",
+    "specular": "light {i}'s own term k_s I_{i} C_s spec_{i}^n, scaled by 1 / range max",
+}
 
 
 def note(name: str) -> str:
@@ -118,6 +151,9 @@ def buffer_image(frame, name: str, vrange=None) -> np.ndarray:
         d = frame.depth
         if vrange is None:
             vrange = (float(d[covered].min()), float(d[covered].max())) if covered.any() else (0, 1)
+            c = rounding_constant(*vrange)
+            if c is not None:   # constant: the middle of the scale, not rounding noise stretched
+                vrange = (c - 1.0, c + 1.0)
         return apply_colormap(d, *vrange, "magma", covered)
     if name == "coverage":
         c = frame.coverage
@@ -169,18 +205,23 @@ def auto_range(frame, name: str):
     return None
 
 
-def buffer_view(frame, name: str, vrange=None):
-    """(H, W, 3) uint8 picture of buffer ``name`` and the (lo, hi) range it was made with (None
-    for buffers without a range). ``vrange`` None: the auto range."""
+def buffer_view(frame, name: str, vrange=None) -> BufferView:
+    """The picture of buffer ``name`` (see ``BufferView``). ``vrange`` None: the auto range."""
     if not has_range(frame, name):
-        return buffer_image(frame, name), None
+        return BufferView(buffer_image(frame, name), None)
     used = auto_range(frame, name) if vrange is None else (float(vrange[0]), float(vrange[1]))
     lo, hi = used
+    if vrange is None and name == "depth":
+        value = rounding_constant(lo, hi)
+        if value is not None:   # one value: the scale's middle colour, on the covered pixels
+            covered = frame.face >= 0
+            img = apply_colormap(np.where(covered, 0.5, 0.0), 0.0, 1.0, "magma", covered)
+            return BufferView(img, (value, value), value, hi - lo)
     if name == "coverage":  # both ends of the range apply (buffer_image maps 0..hi)
         c = frame.coverage
-        return apply_colormap(c.astype(float), lo, hi, "viridis", c > 0), used
+        return BufferView(apply_colormap(c.astype(float), lo, hi, "viridis", c > 0), used)
     if name in frame.terms:  # (term - lo) / (hi - lo), rounded half up like the output stage
         span = hi - lo if hi > lo else 1.0
         x = np.clip(np.nan_to_num((frame.terms[name] - lo) / span), 0.0, 1.0)
-        return np.floor(x * 255.0 + 0.5).astype(np.uint8), used
-    return np.asarray(buffer_image(frame, name, used)), used
+        return BufferView(np.floor(x * 255.0 + 0.5).astype(np.uint8), used)
+    return BufferView(np.asarray(buffer_image(frame, name, used)), used)

@@ -47,15 +47,18 @@ def app():
 @pytest.mark.parametrize("name", ["01-minimal-pipeline", "08-phong-specular", "11-multiple-lights"])
 def test_first_frame_shows_real_stage_times(name):
     a = views.LessonApp(name)
+    a.tabs.active = views.TAB_TIMINGS          # (rendered when its tab is opened)
     cached = [r.name for r in a.state.frame.stages if r.skipped and "cached" in r.skipped]
     assert cached == [], f"first frame of {name}: {cached} reported as cached"
     assert "cached" not in a.timings.object
     for r in a.state.frame.stages:
         if r.skipped is None:
             assert r.ms > 0.0 and f"{r.ms:.2f} ms" in a.timings.object
-    # the same after a lesson switch through the menu
+    # the same after a lesson switch through the menu, and the open tab follows it
     a.lesson_select.value = "05-phong-shading"
     assert not [r for r in a.state.frame.stages if r.skipped and "cached" in r.skipped]
+    assert a.tabs.active == views.TAB_TIMINGS
+    assert f"{a.state.frame.stages[0].ms:.2f} ms" in a.timings.object
 
 
 # -- honest controls ----------------------------------------------------------------------------
@@ -309,3 +312,81 @@ def test_a_lesson_can_add_an_extra_panel(tmp_path, monkeypatch):
     assert not a.extra.visible and a.extra.objects == []
     with pytest.raises(L.LessonError, match="panel must be"):
         L.parse_lesson('+++\ntitle = "t"\npanel = "../x"\n+++\n', "bad")
+
+
+# -- a light keeps its number; a constant buffer looks constant ---------------------------------
+def test_a_light_keeps_its_number_when_another_is_off():
+    """Lesson 11 asks students to switch lights off and read diffuse[1]: with light 1 off,
+    diffuse[2] is still light 2's (the blue point light), diffuse[1] is empty, and the pixel
+    story names the lights as the sidebar does."""
+    a = views.LessonApp("11-multiple-lights")
+    before = a.state.frame.terms["diffuse[2]"].copy()
+    a.light_cards[1].on.value = False
+    f = a.state.frame
+    assert np.array_equal(f.terms["diffuse[2]"], before)
+    assert not f.terms["diffuse[1]"].any()
+    assert "diffuse[2]" in a.buffer_select.options
+    a.image.clicked = [192, 192, 1]
+    story = a.inspector.object
+    assert "<td>1 (off)</td>" in story and "<td>2</td><td>Point</td>" in story
+    assert a.query()["lights"].split(";")[1].endswith(":off")
+    a.buffer_select.value = "diffuse[2]"
+    assert "light 2" in a.buffer_note.object and "own term" in a.buffer_note.object
+    # a light removed: the ones after it move up, in the sidebar and the buffers alike
+    a.remove_light(0)
+    assert [c.panel.objects[0].object for c in a.light_cards] == ["**light 0**", "**light 1**"]
+    assert "diffuse[2]" not in a.buffer_select.options
+
+
+def test_a_buffer_constant_within_rounding_shows_as_constant():
+    """The depth of a face-on quad varies by ~1e-16 (rounding): shown as one value, not that
+    noise stretched over the whole colour scale; the command line's picture likewise."""
+    from explorer.visualize import buffer_image
+
+    a = views.LessonApp("07-local-vs-directional")
+    a.buffer_select.value = "depth"
+    frame = a.state.frame
+    covered = frame.face >= 0
+    d = frame.depth[covered]
+    assert 0 < d.max() - d.min() < 1e-12
+    shown = url_pixels(a.buffer_image.src)
+    assert len(np.unique(shown[covered], axis=0)) == 1 and shown[covered].max() > 0
+    assert "constant" in a.buffer_note.object and "rounding" in a.buffer_note.object
+    assert a.range_lo.value == a.range_hi.value
+    cli_img = buffer_image(frame, "depth")
+    assert len(np.unique(cli_img[covered], axis=0)) == 1
+    # a real depth range is still stretched
+    a.lesson_select.value = "05-phong-shading"
+    a.buffer_select.value = "depth"
+    assert "constant" not in a.buffer_note.object
+    assert len(np.unique(url_pixels(a.buffer_image.src)[a.state.frame.face >= 0], axis=0)) > 50
+
+
+def test_the_ks_n_grid_tab_draws_what_explorer_grid_draws():
+    """Lesson 10's k_s × n grid: exactly ``explorer.pictures.grid_picture`` of the current scene
+    (rows k_s, columns n), each panel the engine's frame at that material; drawn on a twin of
+    the session's scene, so its stage cache is kept (a k_s press afterwards re-runs shading
+    only)."""
+    from dataclasses import replace
+
+    from explorer.app.panes import GRID_KS, GRID_N, GRID_PANEL
+    from explorer.pictures import grid_picture
+    from pipeline import render
+
+    a = views.LessonApp("10-shininess-lobe")
+    a.tabs.active = views.TAB_GRID
+    shown = png_pixels(a.grid.object)
+    assert "explorer grid" in a.grid_note.object
+    st = a.state
+    pic = grid_picture(st.grid_scene(), st.camera, (GRID_PANEL, GRID_PANEL), GRID_KS, GRID_N,
+                       "phong", "textbook", st.specular)
+    assert np.array_equal(shown, np.asarray(pic.convert("RGB")))
+    x0, y0, x1, y1 = pic.info["panels"]["ks=0.8,n=64"]
+    twin = st.grid_scene()
+    twin.meshes[0].material = replace(twin.meshes[0].material, ks=0.8, n=64.0)
+    frame = render(twin, st.camera, mode="phong", size=(GRID_PANEL, GRID_PANEL),
+                   specular=st.specular)
+    assert np.array_equal(shown[y0:y1, x0:x1], frame.rgb8())
+    st.material = replace(st.material, ks=0.5)
+    ran = [r.name for r in st.render().stages if r.skipped is None]
+    assert ran == ["shade", "output"], ran

@@ -93,7 +93,7 @@ def test_visualize_keeps_any_matplotlib_colour_map():
 def test_show_is_the_buffer_view_with_its_range(frame):
     for name in view.buffer_names(frame):
         pic = frame.show(name)
-        img, used = view.buffer_view(frame, name)
+        img, used = view.buffer_view(frame, name)[:2]
         assert np.array_equal(pic.array, img), name
         assert pic.range == used
         assert np.array_equal(png_pixels(pic.png()), img), name

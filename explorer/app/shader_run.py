@@ -193,6 +193,12 @@ class SandboxShader:
         box = self._box
         return box.output if box is not None else ""
 
+    @property
+    def output_dropped(self) -> int:
+        """Bytes the shader printed beyond what the sandbox keeps (0 before it started)."""
+        box = self._box
+        return box.output_dropped if box is not None else 0
+
     def close(self):
         with self._lock:
             box, self._box = self._box, None
@@ -296,6 +302,8 @@ class TrustedShader:
     """A preset run in the server's process (only with ``--no-user-code``: the project's own
     files, never a visitor's text). Same interface as ``SandboxShader``."""
 
+    output, output_dropped = "", 0     # (the project's presets print nothing)
+
     def __init__(self, name: str):
         self.name, self.error = name, None
         self.source = preset_source(name)
@@ -358,12 +366,13 @@ class SceneTwin:
         return s
 
 
-def render_with_shader(scene, camera, mode, size, specular, shader):
+def render_with_shader(scene, camera, mode, size, specular, shader, cache: bool = True):
     """The engine's frame with ``shader`` at the mode's sites (ShaderRunError for an unlit
-    mode: it has no shading sites)."""
+    mode: it has no shading sites). ``cache`` False: nothing of it is kept on ``scene``."""
     from pipeline import render
 
     if mode not in LIT_MODES:
         raise ShaderRunError(f"a shader runs in the lit modes ({', '.join(LIT_MODES)}); "
                              f"{mode!r} is unlit")
-    return render(scene, camera, mode=mode, size=(size, size), specular=specular, shader=shader)
+    return render(scene, camera, mode=mode, size=(size, size), specular=specular, shader=shader,
+                  cache=cache)
