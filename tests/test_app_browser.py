@@ -488,8 +488,16 @@ def test_one_style_whichever_way_a_lesson_is_opened(chromium, app_server):
             out[css] = page.page.locator(css).first.evaluate(f"e => getComputedStyle(e).{prop}")
         for css in (".pe-final img", ".pe-buffer img", ".pe-lesson"):
             b = box(page, css)
-            out[css] = (round(b["x"]), round(b["y"]), round(b["width"]))
+            out[css] = (b["x"], b["y"], b["width"])
         return out
+
+    def same(x, y):
+        """The same styles, and the same boxes to within a pixel (a flex layout's fractional
+        widths round either way)."""
+        boxes = (".pe-final img", ".pe-buffer img", ".pe-lesson")
+        return ({k: v for k, v in x.items() if k not in boxes}
+                == {k: v for k, v in y.items() if k not in boxes}
+                and all(abs(p - q) <= 1.0 for k in boxes for p, q in zip(x[k], y[k])))
 
     vw, vh = CLASS_SIZES[1]
     a, b = Page(chromium, app_server, vw, vh), Page(chromium, app_server, vw, vh)
@@ -500,7 +508,7 @@ def test_one_style_whichever_way_a_lesson_is_opened(chromium, app_server):
         b.select_lesson("08-phong-specular")
         b.wait(lambda: b.params()["mode"] == "phong" and b.params()["scene"] == "sphere")
         b.page.wait_for_timeout(500)
-        assert look(a) == look(b)
+        assert same(look(a), look(b)), (look(a), look(b))
         a.check_clean()
         b.check_clean()
     finally:
