@@ -36,4 +36,4 @@ if [ -n "$need" ]; then
 fi
 # The engine's compiled kernels: compiled once now into this user's cache (a few seconds; a
 # fraction of a second when the cache is already warm), not in the first frame someone waits for.
-python -m explorer.warm
+python -m explorer.cli.warm

@@ -1,5 +1,5 @@
 """Catalog scenes (explorer.scenes) under the report's cameras and light setups
-(explorer.agreement): engine with conventions="vtk" against the VTK reference, issue 3's bounds.
+(explorer.reference.agreement): engine with conventions="vtk" against the VTK reference, issue 3's bounds.
 
 A sample of `explorer agreement`'s cases at 96x96, chosen to cover every catalog scene, every camera
 (default, oblique, orthographic, near plane cutting the object), every light setup and the three lit
@@ -16,7 +16,7 @@ import pytest
 
 pytest.importorskip("pyvista")
 
-from explorer.agreement import (COLOUR_LEVELS, COVERAGE_SHARE, DEPTH_MAX,  # noqa: E402
+from explorer.reference.agreement import (COLOUR_LEVELS, COVERAGE_SHARE, DEPTH_MAX,  # noqa: E402
                                 DEPTH_MEDIAN, Case, run_case)
 
 pytestmark = pytest.mark.reference

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from explorer import bench
-from explorer.analytic import box_filter, true_sphere
+from explorer.bench import run as bench
+from explorer.reference.analytic import box_filter, true_sphere
 from pipeline import Camera, DirectionalLight, Material, PointLight, Scene, render
 
 

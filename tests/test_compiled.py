@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from explorer.agreement import camera_variant
+from explorer.reference.agreement import camera_variant
 from explorer.scenes import SCENES, build_scene
 from pipeline import (Camera, DirectionalLight, Material, Mesh, PointLight, Scene,
                       lecture_model, render)

@@ -1,14 +1,14 @@
 """A class at once, CI-sized: ``explorer serve`` (a real server process) with light sessions
-pressing k_s every 400 ms (``explorer.bench_class``). Every press must be answered by an image
+pressing k_s every 400 ms (``explorer.bench.classroom``). Every press must be answered by an image
 rendered with its value (or a later one of the same session), the last image must show the last
 value, and answers come within a generous bound (the figures themselves are in docs/deploy.md,
-measured with ``python -m explorer.bench_class``)."""
+measured with ``python -m explorer.bench.classroom``)."""
 import asyncio
 import sys
 
 import pytest
 
-from explorer import bench_class as B
+from explorer.bench import classroom as B
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="reads /proc")
 

@@ -1,5 +1,5 @@
 """The real server against a hostile visitor of lesson 14: ``explorer serve`` in its own process,
-one session over Bokeh's websocket (the light client of explorer/bench_class.py), the shader
+one session over Bokeh's websocket (the light client of explorer/bench/classroom.py), the shader
 typed into the editor as the page sends it. Each test is an attack the issue saw succeed: kill
 or starve the server, a box left running after the server was killed, a reply frame of 60 MB.
 Also run as an unprivileged uid (tests/test_as_user.py), where the boxes share the server's uid.
@@ -15,7 +15,7 @@ import urllib.request
 
 import pytest
 
-from explorer.bench_class import LightSession, Server, rss_bytes
+from explorer.bench.classroom import LightSession, Server, rss_bytes
 from explorer.sandbox.procs import proc_status
 
 LESSON = "14-programmable-shading"

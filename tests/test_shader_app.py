@@ -252,7 +252,7 @@ def test_difference_is_the_metrics_heatmap():
 
 
 def test_serve_no_user_code_reaches_the_server_environment(monkeypatch):
-    import explorer.serve as serve
+    import explorer.cli.serve as serve
     from explorer.cli import build_parser
 
     seen = {}

@@ -378,7 +378,7 @@ def test_translation_far_from_the_origin_is_bounded(capsys):
 def test_depth_precision_at_huge_far_near_ratios():
     """Measured: two slanted planes 1e-4 apart (relative) never z-fight in the engine up to
     far/near = 1e7, while float32 / 24-bit depth buffers collapse (reported, not asserted)."""
-    from explorer.bench import _depth_precision
+    from explorer.bench.run import _depth_precision
 
     rows = _depth_precision({"depth": {"ratios": (1e1, 1e4, 1e7), "size": (40, 40)}}, print)
     for r in rows:
@@ -558,7 +558,7 @@ def test_huge_coordinates_and_guard_band(mode):
 
 
 def test_bench_depth_and_analytic_never_nan():
-    from explorer.analytic import true_sphere
+    from explorer.reference.analytic import true_sphere
     scene = Scene(meshes=[_quad()], lights=[PointLight(position=(0, 0, 1)), DirectionalLight()])
     t = true_sphere((0, 0, 0), 1.0, scene, Camera.look_at((0, 0, 0.5), (0, 0, -1)), (16, 12),
                     samples=2)

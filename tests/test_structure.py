@@ -89,7 +89,7 @@ def test_no_import_cycles_in_pipeline():
         visit(n, [])
 
 
-@pytest.mark.parametrize("path", modules() + [ROOT / "explorer" / "bench.py"],
+@pytest.mark.parametrize("path", modules() + [ROOT / "explorer" / "bench" / "run.py"],
                          ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_module_imports_another_modules_private_names(path):
     for mod, names in imports(path):

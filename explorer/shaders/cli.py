@@ -1,5 +1,5 @@
 """``--shader FILE.py`` for ``explorer compare`` (``explorer render --shader`` is in
-``explorer/cli.py``, which calls ``shader_from_args``).
+``explorer/cli/render.py``, which calls ``shader_from_args``).
 
 ``register`` adds the option to the ``compare`` subcommand that ``explorer.pictures`` defined:
 with ``--shader`` the comparison is the user's shader against the built-in model (see

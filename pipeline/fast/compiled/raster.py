@@ -249,7 +249,7 @@ def _draw(sets, size, tie_rule, cull, mode, key_bits, flip, scale, buf, flags, t
     """``set_up_and_draw`` over the triangle sets: (kept triangles, fragments). With
     ``threads`` > 1, that many threads draw bands of rows side by side (every one sets up every
     triangle and writes the same flags; each writes only its rows of ``buf``) — for the
-    benchmark's A/B of threads against one (``explorer.bench_backends``): the engine draws in
+    benchmark's A/B of threads against one (``explorer.bench.backends``): the engine draws in
     one thread."""
     width, height = size
     edges = np.linspace(0, height, threads + 1).astype(int)

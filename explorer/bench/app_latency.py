@@ -1,6 +1,6 @@
 """Latency of the lesson app in a real browser: slider change -> new 512x512 image visible.
 
-    python -m explorer.bench_app [--changes 40] [--size 512] [--out docs/benchmarks/app-latency.md]
+    python -m explorer.bench.app_latency [--changes 40] [--size 512] [--out docs/benchmarks/app-latency.md]
 
 Serves the app in-process (``pn.serve``, threaded), opens it in Debian's Chromium via Playwright,
 sets the image size, then presses ArrowRight/ArrowLeft on the k_s slider ``--changes`` times. For
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
     now = datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     report = f"""# Lesson app latency: slider change to visible image
 
-Command: `python -m explorer.bench_app --changes {args.changes} --size {args.size}`
+Command: `python -m explorer.bench.app_latency --changes {args.changes} --size {args.size}`
 
 - date: {now}
 - machine: {os.cpu_count()} cores, {platform.machine()}, Python {platform.python_version()},

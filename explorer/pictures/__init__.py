@@ -29,9 +29,8 @@ import numpy as np
 
 from pipeline import MODES, render
 
-from .agreement import timed_pair  # noqa: F401  (re-exported: the benchmark helper uses it)
-from .metrics import (NEITHER, ONLY_A, ONLY_B, DepthMetrics, Metrics, compare_depth,
-                      compare_images, error_heatmap, heat_colors)
+from explorer.metrics import (NEITHER, ONLY_A, ONLY_B, DepthMetrics, Metrics, compare_depth,
+                              compare_images, error_heatmap, heat_colors)
 
 # -- look ---------------------------------------------------------------------------------------
 BACKGROUND = (255, 255, 255)
@@ -240,7 +239,7 @@ def compare(scene, cam, mode: str = "phong", size=(384, 384), conventions: str =
     and the lecture's ``blinn`` (n·h) for textbook. VTK itself only has Phong r·v."""
     import time
 
-    from .reference import reference_render
+    from explorer.reference import reference_render
 
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
@@ -342,7 +341,7 @@ def _metric_lines(c: Comparison) -> list[str]:
 
 def _caption(c: Comparison) -> str:
     if c.conventions == "vtk":
-        from .agreement import COLOUR_LEVELS, COVERAGE_SHARE, DEPTH_MAX, DEPTH_MEDIAN
+        from explorer.reference.agreement import COLOUR_LEVELS, COVERAGE_SHARE, DEPTH_MAX, DEPTH_MEDIAN
 
         m, d = c.metrics, c.depth
         broken = [name for name, bad in (
@@ -581,13 +580,13 @@ def _values(items) -> list[float]:
 
 
 def _scene(args):
-    from .cli import scene_from_args
+    from explorer.cli import scene_from_args
 
     return scene_from_args(args)
 
 
 def cmd_compare(args) -> int:
-    from .cli import check_out, progress, scene_triangles
+    from explorer.cli import check_out, progress, scene_triangles
 
     check_out(args.out)
     scene, cam = _scene(args)
@@ -611,7 +610,7 @@ STRIP_SCENE, STRIP_TESSELLATION = "torus", 16
 
 
 def cmd_strip(args) -> int:
-    from .cli import check_out, progress, scene_triangles
+    from explorer.cli import check_out, progress, scene_triangles
 
     check_out(args.out)
     if args.scene is None:
@@ -629,7 +628,7 @@ def cmd_strip(args) -> int:
 
 
 def cmd_grid(args) -> int:
-    from .cli import check_out, progress, scene_triangles
+    from explorer.cli import check_out, progress, scene_triangles
 
     check_out(args.out)
     scene, cam = _scene(args)
@@ -649,8 +648,8 @@ def cmd_agreement(args) -> int:
     import shlex
     import sys
 
-    from . import agreement as ag
-    from .cli import check_out
+    from explorer.reference import agreement as ag
+    from explorer.cli import check_out
 
     if args.out:
         check_out(args.out)
@@ -664,7 +663,7 @@ def cmd_agreement(args) -> int:
             raise ValueError(f"unknown {what} {', '.join(bad)}: choose from {', '.join(allowed)}")
         return vals
 
-    from .scenes import SCENES
+    from explorer.scenes import SCENES
 
     case_list = ag.cases(pick(args.scenes, SCENES, "scene", ag.CATALOG), pick(args.cameras, ag.CAMERAS,
                                                                   "camera"),
@@ -687,7 +686,7 @@ def cmd_agreement(args) -> int:
 
 def register(subparsers) -> None:
     """Add ``compare``, ``strip``, ``grid`` and ``agreement`` to the ``explorer`` CLI."""
-    from .cli import add_out_option, add_scene_options, parse_size, positive_int
+    from explorer.cli import add_out_option, add_scene_options, parse_size, positive_int
 
     scale_help = "enlarge every panel by this whole factor (default 1: the engine's pixels)"
 

@@ -1,9 +1,9 @@
-"""The real browser of ``python -m explorer.bench_class --browser``: one Chromium session.
+"""The real browser of ``python -m explorer.bench.classroom --browser``: one Chromium session.
 
 Debian's Chromium through Playwright presses ArrowRight/ArrowLeft on the lesson app's k_s slider
 at the light clients' pace; the page records each ``keydown`` and, for each image, the animation
 frame after its ``load`` and the k_s of the status line sent with it, so that its presses are
-matched with images as the light clients' are (``bench_class.analyse``).
+matched with images as the light clients' are (``classroom.analyse``).
 """
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ def browser_session(url: str, seconds: float, period: float, lesson: str,
     ``pace`` = (step, low, high, timeout) like the light clients. Returns {"presses": [(t,
     value)], "images": [(t, ks, None)] (page clock, seconds), "count", "sent": the frames the
     page sent for one press}. Each keydown is matched like a light client's press
-    (``bench_class.analyse``): with the first image shown, at the animation frame after its
+    (``classroom.analyse``): with the first image shown, at the animation frame after its
     ``load``, whose status line carries the press's value or a later one."""
     STEP, LOW, HIGH, TIMEOUT = pace
     from playwright.sync_api import sync_playwright

@@ -25,8 +25,8 @@ import numpy as np
 
 from pipeline import Camera, DirectionalLight, PointLight, render
 
-from .metrics import compare_depth, compare_images
-from .scenes import build_scene
+from explorer.metrics import compare_depth, compare_images
+from explorer.scenes import build_scene
 
 #: Issue 3's agreement bounds.
 COVERAGE_SHARE = 1e-4   # 0.01 % of the pixels covered in either image
@@ -121,7 +121,7 @@ def timed_results(scene, cam, mode: str, size, repeats: int = 3, **render_kw):
     Returns (engine ms median, reference ms median, last Frame, last RefResult, engine ms list,
     reference ms list). The engine runs with ``conventions="vtk"`` and ``cache=False`` unless
     ``render_kw`` says otherwise; ``cull_backfaces`` is passed to both sides."""
-    from .reference import reference_render
+    from explorer.reference import reference_render
 
     repeats = max(1, int(repeats))
     kw = {"conventions": "vtk", "cache": False, **render_kw}
@@ -289,7 +289,7 @@ def machine_meta() -> dict:
 
         meta["vtk"] = vtk.vtkVersion.GetVTKVersion()
         meta["pyvista"] = pyvista.__version__
-        from .reference import backend_name
+        from explorer.reference import backend_name
 
         meta["render window"] = backend_name()
     except Exception as exc:  # the report still says what it could not find

@@ -1,10 +1,10 @@
 """Memory per student: K sessions of one lesson against one ``explorer serve``.
 
-    python -m explorer.bench_class --memory                          # lessons 05 and 14, K = 4
-    python -m explorer.bench_class --memory --lesson 14-programmable-shading --sessions 6
+    python -m explorer.bench.classroom --memory                          # lessons 05 and 14, K = 4
+    python -m explorer.bench.classroom --memory --lesson 14-programmable-shading --sessions 6
 
-Starts the server as a user does (``bench_class.Server``), opens K light sessions of the lesson
-(``bench_class.LightSession``: what a browser's session costs the server), waits until each has
+Starts the server as a user does (``classroom.Server``), opens K light sessions of the lesson
+(``classroom.LightSession``: what a browser's session costs the server), waits until each has
 shown its picture (lesson 14: until its shader's first image, i.e. its sandbox is running), and
 reports the resident memory (Linux ``VmRSS``) per session of
 
@@ -33,7 +33,7 @@ SETTLE = 2.0          # seconds of quiet before memory is read (renders finished
 
 
 async def _open(url, lesson, sessions):
-    from explorer import bench_class as bc
+    from explorer.bench import classroom as bc
 
     clients = []
     for _ in range(sessions):
@@ -60,7 +60,7 @@ async def _wait_shader(clients, seconds=60.0):
 
 def measure(lesson: str, sessions: int) -> dict:
     """One run: MB per session in the server process and in its child processes."""
-    from explorer import bench_class as bc
+    from explorer.bench import classroom as bc
 
     with bc.Server() as server:
         main = [server.proc.pid]

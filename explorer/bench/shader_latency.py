@@ -1,6 +1,6 @@
 """Latency of lesson 14 with a visitor's shader: slider change -> new shader image.
 
-    python -m explorer.bench_shader [--changes 40] [--size 384] [--no-browser]
+    python -m explorer.bench.shader_latency [--changes 40] [--size 384] [--no-browser]
                                     [--out docs/benchmarks/shader-latency.md]
 
 Two measurements of the same change, a key press on the k_s slider (shading only), with the
@@ -113,7 +113,7 @@ def browser_latency(size: int, changes: int) -> tuple[list[float], list[float]]:
     from playwright.sync_api import sync_playwright
 
     from explorer.app import create_app
-    from explorer.bench_app import CHROMIUM, LAUNCH_ARGS, free_port
+    from explorer.bench.app_latency import CHROMIUM, LAUNCH_ARGS, free_port
     from explorer.shaders import preset_source
 
     port = free_port()
@@ -195,7 +195,7 @@ def main(argv=None) -> int:
     target = p95(times) if times else p95(srv["sandbox"])
     report = f"""# Lesson 14 latency: slider change with a visitor's shader
 
-Command: `python -m explorer.bench_shader --changes {args.changes} --size {args.size}"""\
+Command: `python -m explorer.bench.shader_latency --changes {args.changes} --size {args.size}"""\
         f"""{' --no-browser' if args.no_browser else ''}`
 
 - date: {now}

@@ -17,7 +17,7 @@ import socket
 import sys
 from pathlib import Path
 
-APP_FILE = Path(__file__).resolve().parents[1] / "app.py"
+APP_FILE = Path(__file__).resolve().parents[2] / "app.py"
 #: Run by the server before it takes sessions: the engine's compiled kernels warmed.
 WARM_FILE = Path(__file__).resolve().parent / "warm.py"
 
@@ -151,7 +151,7 @@ def cmd_serve(args) -> int:
         return supervise(cmd, env)
     import panel as pn
 
-    from explorer import warm  # noqa: F401 — the compiled kernels, before sessions come
+    from explorer.cli import warm  # noqa: F401 — the compiled kernels, before sessions come
     from explorer.app import create_app
 
     os.environ.update(env)

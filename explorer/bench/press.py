@@ -1,11 +1,11 @@
-"""Where one slider press's server CPU goes: ``python -m explorer.bench_class --profile``.
+"""Where one slider press's server CPU goes: ``python -m explorer.bench.classroom --profile``.
 
-    python -m explorer.bench_class --profile                  # lesson 05 at 384x384, 60 presses
-    python -m explorer.bench_class --profile --presses 100 --cprofile 25
+    python -m explorer.bench.classroom --profile                  # lesson 05 at 384x384, 60 presses
+    python -m explorer.bench.classroom --profile --presses 100 --cprofile 25
 
 The lesson app is served in this process (``pn.serve`` in a thread: the Bokeh server, its
 Tornado IO loop and every session callback run on that one thread), and one light client
-(``bench_class.LightSession``: Bokeh's websocket protocol, what a browser sends for one
+(``classroom.LightSession``: Bokeh's websocket protocol, what a browser sends for one
 ArrowRight on the k_s slider) presses k_s every ``PERIOD`` seconds, each press answered before
 the next. What is measured is CPU time (user + system) of the server's thread, read from
 ``/proc/self/task/<tid>/stat``: unlike wall time it does not grow when other programs share the
@@ -83,7 +83,7 @@ def profile_presses(presses: int = 60, lesson: str | None = None, cprofile: int 
     import panel as pn
 
     import explorer.app as app_pkg
-    from explorer import bench_class as bc
+    from explorer.bench import classroom as bc
     from explorer.app import create_app, state, widgets
 
     for info in pkgutil.iter_modules(app_pkg.__path__):     # (the modules create_app uses)
@@ -127,7 +127,7 @@ def _wait_for_port(port: int, seconds: float = 60.0) -> None:
 
 
 async def _drive(url, lesson, presses, tid, meter, server_loop, cprofile):
-    from explorer import bench_class as bc
+    from explorer.bench import classroom as bc
 
     session = bc.LightSession(url, lesson)
     await session.open()

@@ -1,12 +1,12 @@
 """A class at once: K sessions against one ``explorer serve``, each pressing k_s every 400 ms.
 
-    python -m explorer.bench_class --sessions 6 --seconds 30            # light clients
-    python -m explorer.bench_class --sessions 6 --browser               # + one real Chromium
-    python -m explorer.bench_class --sessions 6 --num-procs 2 --repeats 3 --out report.md
-    python -m explorer.bench_class --profile             # server CPU per press, split
+    python -m explorer.bench.classroom --sessions 6 --seconds 30            # light clients
+    python -m explorer.bench.classroom --sessions 6 --browser               # + one real Chromium
+    python -m explorer.bench.classroom --sessions 6 --num-procs 2 --repeats 3 --out report.md
+    python -m explorer.bench.classroom --profile             # server CPU per press, split
 
 ``--profile`` measures where one press's server CPU goes (engine, PNG encoding, Panel/Bokeh):
-``explorer/bench_press.py``. Otherwise it starts the server as a user does (``explorer serve
+``explorer/bench/press.py``. Otherwise it starts the server as a user does (``explorer serve
 --address 127.0.0.1 --port P [--num-procs N]``, a separate process) unless ``--url`` names a
 running one, then drives it:
 
@@ -17,7 +17,7 @@ running one, then drives it:
   PATCH-DOCs a browser sends for one ArrowRight on the slider: ``value`` and ``value_throttled``
   of the k_s slider's model, in two messages, as Chromium sends them (``--browser`` records
   the frames the page sends for one press). The session then waits for the image's new ``src``.
-- **One real browser** (``--browser``, ``bench_browser.py``): Debian's Chromium through
+- **One real browser** (``--browser``, ``browser.py``): Debian's Chromium through
   Playwright, pressing ArrowRight/ArrowLeft on the same slider at the same pace; the page
   records each ``keydown`` and, for each image, the animation frame after its ``load`` and the
   k_s of the status line sent with it; presses are matched with images as for the light
@@ -112,7 +112,7 @@ class Server:
         self.proc = None
 
     def __enter__(self) -> "Server":
-        root = Path(__file__).resolve().parents[1]
+        root = Path(__file__).resolve().parents[2]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH")) if p)
         self.proc = subprocess.Popen(
@@ -372,7 +372,7 @@ def one_run(sessions: int, seconds: float, num_procs: int = 1, url: str | None =
         thread = None
         if browser:
             def run_browser():
-                from explorer.bench_browser import browser_session
+                from explorer.bench.browser import browser_session
 
                 try:
                     got = browser_session(base, seconds, PERIOD, lesson, ready=ready, go=go,
@@ -484,7 +484,7 @@ def report(groups: list[tuple[str, list[dict]]], command: str) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m explorer.bench_class",
+    ap = argparse.ArgumentParser(prog="python -m explorer.bench.classroom",
                                  description="K sessions against one lesson-app server, each "
                                              "pressing k_s every 400 ms: key-press-to-image "
                                              "latency, lost updates, server memory per session.")
@@ -505,7 +505,7 @@ def main(argv=None) -> int:
     ap.add_argument("--profile", action="store_true",
                     help="only measure the server's CPU per k_s press, split into engine, PNG "
                          "encoding and Panel/Bokeh (the app served in this process, one light "
-                         "client; explorer/bench_press.py)")
+                         "client; explorer/bench/press.py)")
     ap.add_argument("--presses", type=int, default=60, help="presses of --profile (default 60)")
     ap.add_argument("--cprofile", type=int, default=0, metavar="N",
                     help="with --profile: also list the N functions with the most cumulative "
@@ -514,16 +514,16 @@ def main(argv=None) -> int:
                     help=f"lesson to drive (default {LESSON}; with --memory: 05 and 14)")
     ap.add_argument("--memory", action="store_true",
                     help="only measure the server's memory per session (lessons 05 and 14, or "
-                         "--lesson; --sessions, default 4; explorer/bench_memory.py)")
+                         "--lesson; --sessions, default 4; explorer/bench/memory.py)")
     ap.add_argument("--out", help="also write the Markdown report to this file")
     args = ap.parse_args(argv)
     if args.profile:
-        from explorer.bench_press import print_profile, profile_presses
+        from explorer.bench.press import print_profile, profile_presses
 
         print_profile(profile_presses(args.presses, args.lesson or LESSON, args.cprofile))
         return 0
     if args.memory:
-        from explorer.bench_memory import LESSONS, report as memory_report
+        from explorer.bench.memory import LESSONS, report as memory_report
 
         print(memory_report([args.lesson] if args.lesson else LESSONS,
                             args.sessions[0] if args.sessions else 4, args.repeats))
@@ -549,7 +549,7 @@ def main(argv=None) -> int:
             if r["errors"]:
                 print(f"server errors: {r['errors'][:3]}", file=sys.stderr)
         groups.append((str(k), runs))
-    command = "python -m explorer.bench_class " + " ".join(argv if argv is not None
+    command = "python -m explorer.bench.classroom " + " ".join(argv if argv is not None
                                                             else sys.argv[1:])
     text = report(groups, command)
     print(text)

@@ -26,7 +26,7 @@ from pathlib import Path
 from pipeline import MAX_IMAGE_SIDE, MODES, render
 
 #: Modules that add subcommands (compare/strip/grid, serve, homework/grade, bench, sandbox).
-PLUGINS = ("explorer.pictures", "explorer.serve", "explorer.grader.cli", "explorer.bench",
+PLUGINS = ("explorer.pictures", "explorer.cli.serve", "explorer.grader.cli", "explorer.bench.run",
            "explorer.shaders.cli", "explorer.sandbox.check")
 
 DESCRIPTION = ("The pipeline explorer's command line: render any buffer of the NumPy engine, "
@@ -276,7 +276,7 @@ def scene_from_args(args):
 
     from pipeline import Camera
 
-    from .scenes import build_scene, parse_light
+    from explorer.scenes import build_scene, parse_light
 
     if Path(args.scene).is_dir():
         raise ValueError(f"scene {args.scene!r} is a folder: give a catalog name or a mesh file "
@@ -320,7 +320,7 @@ def check_render_args(args) -> None:
 
 def check_buffer(name: str, scene, shader: bool = False) -> None:
     """``name`` is a buffer a frame of ``scene`` has (ValueError listing them otherwise)."""
-    from .visualize import BUFFERS
+    from explorer.visualize import BUFFERS
 
     terms = [] if shader else [f"{t}[{i}]" for i in range(len(scene.lights))
                                for t in ("diffuse", "specular")]
@@ -330,8 +330,8 @@ def check_buffer(name: str, scene, shader: bool = False) -> None:
 
 
 def cmd_render(args) -> int:
-    from .shaders.cli import shader_from_args
-    from .visualize import buffer_image, buffer_names, save_png
+    from explorer.shaders.cli import shader_from_args
+    from explorer.visualize import buffer_image, buffer_names, save_png
 
     check_out(args.out)
     check_render_args(args)

@@ -164,7 +164,7 @@ def threads(scene, cam, size, repeats) -> dict:
 FIRST_FRAME = r"""
 import json, sys, time
 t0 = time.perf_counter()
-from explorer.bench import sphere_scene
+from explorer.bench.run import sphere_scene
 from pipeline import render
 t1 = time.perf_counter()
 scene, cam = sphere_scene(int(sys.argv[1]))
@@ -202,7 +202,7 @@ def _process(tess, size, backend, cache) -> dict:
     t0 = time.perf_counter()
     run = subprocess.run([sys.executable, "-c", FIRST_FRAME, str(tess), f"{size[0]}x{size[1]}",
                           backend], capture_output=True, text=True, env=env,
-                         cwd=Path(__file__).resolve().parents[1], timeout=600)
+                         cwd=Path(__file__).resolve().parents[2], timeout=600)
     wall = time.perf_counter() - t0
     if run.returncode:
         return {"error": run.stderr[-2000:]}

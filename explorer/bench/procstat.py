@@ -1,6 +1,6 @@
 """What Linux's /proc says about processes and threads: CPU time and resident memory.
 
-Used by the class benchmarks (``bench_class``, ``bench_press``, ``bench_memory``): the server's
+Used by the class benchmarks (``classroom``, ``press``, ``memory``): the server's
 process tree (every thread's children: lesson 14's sandboxes are started from worker threads),
 its resident memory, a mapping's share of it, and the CPU time of a process or of one thread.
 """

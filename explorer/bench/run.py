@@ -9,7 +9,7 @@ Parts (``--parts``, default all):
 - ``sweep``: mode (flat, gouraud, phong) x tessellation x image size x precision (float32,
   float64) x supersampling (k x k) on a UV sphere lit by one point light. Each configuration is
   timed (median of ``repeats`` full frames, ``cache=False``, after ``warmup`` frames) and compared
-  with the ANALYTIC ground truth (``explorer.analytic``: a true sphere, ray-cast, shaded exactly
+  with the ANALYTIC ground truth (``explorer.reference.analytic``: a true sphere, ray-cast, shaded exactly
   with the same lights, material and specular model). The PyVista reference of the same scene
   (``explorer.reference.reference_render``) is timed in the same run and compared the same way.
 - ``headline``: the engine issue's figures: a ~100k-triangle sphere at 512x512, one point light,
@@ -26,10 +26,10 @@ Parts (``--parts``, default all):
 - ``depth``: depth precision as near/far grows: distinct depth levels on a slanted plane and the
   z-fighting share of two nearly coincident planes, with the engine's depth (float64, packed
   > 40-bit keys) and with float32 and 24-bit depth buffers (the engine's depths rounded).
-- ``backends``: the NumPy and the compiled fast path side by side (``explorer.bench_backends``).
+- ``backends``: the NumPy and the compiled fast path side by side (``explorer.bench.backends``).
 
 Supersampling: the engine has no supersampling option, so the benchmark renders at k x k the size
-and box-filters the colour down (``explorer.analytic.box_filter``); the analytic truth is sampled on
+and box-filters the colour down (``explorer.reference.analytic.box_filter``); the analytic truth is sampled on
 the same k x k grid. The headline "error" of a configuration (``err``) is the mean absolute error
 in 8-bit levels over every pixel either image covers, against the truth box-filtered from 6 x 6
 samples per pixel (an anti-aliased ideal), so that silhouette aliasing counts and supersampling can
@@ -65,10 +65,10 @@ import numpy as np
 
 from pipeline import Camera, DirectionalLight, Material, Mesh, PointLight, Scene, render
 
-from .analytic import box_filter, true_sphere
-from .bench_backends import compare_backends
-from .bench_backends import markdown as backends_markdown
-from .metrics import compare_images, to_levels
+from explorer.reference.analytic import box_filter, true_sphere
+from .backends import compare_backends
+from .backends import markdown as backends_markdown
+from explorer.metrics import compare_images, to_levels
 from .timing import interleaved, median_ms
 
 #: Presets. ``sizes`` are (W, H); ``tessellations`` are UV-sphere latitude bands (about 8 t^2
@@ -126,7 +126,7 @@ def sphere_scene(tessellation: int, material: Material | None = None, lights=Non
     """(Scene, Camera): the UV sphere (radius 1 at the origin, ``scenes.uv_sphere``: poles on z,
     seen pole-on from ``EYE``) lit by ``LIGHT``. Kept as it is so that figures stay comparable
     across runs; the catalog's "sphere" is the same mesh turned to be seen from the side."""
-    from .scenes import lit_scene, uv_sphere
+    from explorer.scenes import lit_scene, uv_sphere
 
     mesh = uv_sphere(tessellation=tessellation)
     if material is not None:
@@ -238,7 +238,7 @@ def _sweep(cfg, specular, progress, log):
 
 def _reference_row(scene, cam, mode, size, t, ntri, cfg, truth_1, truth_aa, log):
     try:
-        from .reference import reference_render
+        from explorer.reference import reference_render
     except Exception as exc:  # pragma: no cover - reference needs VTK
         log(f"reference unavailable: {exc}")
         return None
@@ -273,7 +273,7 @@ class PyVistaFrame:
         import vtk
 
         w, h = size
-        from .reference import environment, polydata
+        from explorer.reference import environment, polydata
 
         # headless EGL unless the user chose a window class
         with environment("VTK_DEFAULT_OPENGL_WINDOW",
@@ -532,7 +532,7 @@ def _saved(t, with_key, without_key, **extra):
 
 
 def _skips(cfg, specular, progress, log):
-    from .scenes import build_scene
+    from explorer.scenes import build_scene
 
     sk = cfg["skips"]
     size, reps = tuple(sk["size"]), sk["repeats"]
@@ -658,7 +658,7 @@ def f_ms(frame) -> float:
 def _plane(z, half=3.0, tilt=0.0, yaw=0.0, name="plane"):
     """A square facing +z at depth z (world), optionally tilted about x by ``tilt`` degrees and
     then turned about y by ``yaw`` degrees (both: depth varies along rows and columns)."""
-    from .scenes import rotation, translation
+    from explorer.scenes import rotation, translation
 
     h = half
     m = Mesh([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]], [[0, 1, 2], [0, 2, 3]],
