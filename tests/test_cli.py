@@ -13,6 +13,7 @@ import pytest
 from PIL import Image
 
 from explorer import cli, pictures
+from explorer.cli import common
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -79,15 +80,15 @@ def test_size_help_states_the_cost_of_the_largest_size():
     parser = cli.build_parser()
     for command in ("render", "compare", "strip", "grid"):
         (size,) = [a for a in _subparsers(parser)[command]._actions if "--size" in a.option_strings]
-        need, seconds = cli.estimate((8192, 8192), command)
+        need, seconds = common.estimate((8192, 8192), command)
         assert f"about {need / 1e9:.1f} GB of memory and {seconds:.0f} s" in size.help
     # render's figure is the measured one (docs/deploy.md): ~8.7 GB and ~25 s at 8192x8192
-    need, seconds = cli.estimate((8192, 8192), "render")
+    need, seconds = common.estimate((8192, 8192), "render")
     assert 8.0e9 < need < 9.0e9 and 20 < seconds < 30
 
 
 def test_a_render_this_machine_cannot_hold_is_refused_up_front(monkeypatch, capsys, tmp_path):
-    monkeypatch.setattr(cli, "available_memory", lambda: 2 * 2**30)
+    monkeypatch.setattr(common, "available_memory", lambda: 2 * 2**30)
     out = tmp_path / "big.png"
     assert cli.main(["render", "sphere", "--size", "8192x8192", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -99,17 +100,17 @@ def test_the_memory_guard_counts_scale_and_triangles(monkeypatch, capsys, tmp_pa
     """``strip --scale 99`` once ran the kernel out of memory: the guard counted only --size.
     It counts the picture a --scale makes and the triangles of the scene, and refuses in one
     line that names what to make smaller, before any work."""
-    small = cli.estimate((320, 320), "strip")[0]
-    assert cli.estimate((320, 320), "strip", scale=99)[0] > 25e9 > 100 * small
-    assert cli.estimate((64, 64), "render", triangles=2_000_000)[0] > \
-        cli.estimate((64, 64), "render")[0] + 0.3e9
-    monkeypatch.setattr(cli, "available_memory", lambda: 4 * 2**30)
+    small = common.estimate((320, 320), "strip")[0]
+    assert common.estimate((320, 320), "strip", scale=99)[0] > 25e9 > 100 * small
+    assert common.estimate((64, 64), "render", triangles=2_000_000)[0] > \
+        common.estimate((64, 64), "render")[0] + 0.3e9
+    monkeypatch.setattr(common, "available_memory", lambda: 4 * 2**30)
     out = tmp_path / "s.png"
     assert cli.main(["strip", "cube", "--scale", "99", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "enlarged 99 times" in err[0] and "--scale" in err[0], err
     assert not out.exists()
-    monkeypatch.setattr(cli, "available_memory", lambda: 0.3 * 2**30)
+    monkeypatch.setattr(common, "available_memory", lambda: 0.3 * 2**30)
     assert cli.main(["render", "sphere", "--size", "64x64", "--tessellation", "512",
                      "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -148,8 +149,8 @@ def test_a_long_render_prints_progress_on_stderr(monkeypatch, capsys, tmp_path):
     # Pretend every render is long (threshold 0) and tick every 10 ms: the estimate is printed
     # before the render, elapsed time while it runs, the total after; stdout is untouched.
     # (0.5M triangles: several ticks long even for the compiled backend)
-    monkeypatch.setattr(cli, "PROGRESS_AFTER", 0.0)
-    monkeypatch.setattr(cli, "PROGRESS_EVERY", 0.01)
+    monkeypatch.setattr(common, "PROGRESS_AFTER", 0.0)
+    monkeypatch.setattr(common, "PROGRESS_EVERY", 0.01)
     out = tmp_path / "p.png"
     assert cli.main(["render", "sphere", "--size", "256x256", "--tessellation", "256",
                      "--out", str(out)]) == 0
@@ -160,7 +161,7 @@ def test_a_long_render_prints_progress_on_stderr(monkeypatch, capsys, tmp_path):
     assert err[-1].startswith("explorer: render took ")
     assert cap.out.startswith("wrote ") and "explorer:" not in cap.out
     # and a small render says nothing
-    monkeypatch.setattr(cli, "PROGRESS_AFTER", 3.0)
+    monkeypatch.setattr(common, "PROGRESS_AFTER", 3.0)
     assert cli.main(["render", "cube", "--size", "32x32", "--out", str(out)]) == 0
     assert capsys.readouterr().err == ""
 

@@ -72,7 +72,7 @@ def _verified(path: Path, results: dict) -> bool:
 
 def _places(args):
     """(where the submission is, results.json to write); stale Gradescope results removed."""
-    from explorer.cli import check_out
+    from explorer.cli.common import check_out
 
     if args.gradescope:
         root = Path(args.gradescope_root)

@@ -580,13 +580,13 @@ def _values(items) -> list[float]:
 
 
 def _scene(args):
-    from explorer.cli import scene_from_args
+    from explorer.cli.common import scene_from_args
 
     return scene_from_args(args)
 
 
 def cmd_compare(args) -> int:
-    from explorer.cli import check_out, progress, scene_triangles
+    from explorer.cli.common import check_out, progress, scene_triangles
 
     check_out(args.out)
     scene, cam = _scene(args)
@@ -610,7 +610,7 @@ STRIP_SCENE, STRIP_TESSELLATION = "torus", 16
 
 
 def cmd_strip(args) -> int:
-    from explorer.cli import check_out, progress, scene_triangles
+    from explorer.cli.common import check_out, progress, scene_triangles
 
     check_out(args.out)
     if args.scene is None:
@@ -628,7 +628,7 @@ def cmd_strip(args) -> int:
 
 
 def cmd_grid(args) -> int:
-    from explorer.cli import check_out, progress, scene_triangles
+    from explorer.cli.common import check_out, progress, scene_triangles
 
     check_out(args.out)
     scene, cam = _scene(args)
@@ -649,7 +649,7 @@ def cmd_agreement(args) -> int:
     import sys
 
     from explorer.reference import agreement as ag
-    from explorer.cli import check_out
+    from explorer.cli.common import check_out
 
     if args.out:
         check_out(args.out)
@@ -686,7 +686,7 @@ def cmd_agreement(args) -> int:
 
 def register(subparsers) -> None:
     """Add ``compare``, ``strip``, ``grid`` and ``agreement`` to the ``explorer`` CLI."""
-    from explorer.cli import add_out_option, add_scene_options, parse_size, positive_int
+    from explorer.cli.common import add_out_option, add_scene_options, parse_size, positive_int
 
     scale_help = "enlarge every panel by this whole factor (default 1: the engine's pixels)"
 

@@ -27,7 +27,7 @@ def shader_from_args(args):
 def cmd_compare_shader(args) -> int:
     from pathlib import Path
 
-    from explorer.cli import check_out, scene_from_args
+    from explorer.cli.common import check_out, scene_from_args
 
     from .compare import compare_shader, draw_shader_comparison
 
