@@ -209,10 +209,12 @@ def test_serve_rejects_a_negative_process_count():
 def test_compare_caption_names_the_bounds_not_an_issue_number():
     from types import SimpleNamespace as NS
 
+    from explorer.pictures.comparison import comparison_caption
+
     # a Comparison's caption only reads these fields (vtk conventions, within every bound)
     c = NS(conventions="vtk", metrics=NS(coverage_mismatch=0, covered_either=100, max_abs=0),
            depth=NS(compared=0, max_abs=0.0, median_abs=0.0))
-    text = pictures._caption(c)
+    text = comparison_caption(c)
     assert "issue" not in text.lower() and "docs/reference.md" in text
 
 

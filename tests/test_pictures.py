@@ -148,8 +148,10 @@ def test_panels_chunk_is_json(tmp_path):
 
 
 def test_wrap_keeps_lines_within_width():
+    from explorer.pictures.sheet import text_width
+
     f = pictures.font(14)
     text = "the quick brown fox jumps over the lazy dog " * 6
     lines = pictures.wrap(text, f, 150)
-    assert len(lines) > 3 and all(pictures._text_w(ln, f) <= 150 for ln in lines)
+    assert len(lines) > 3 and all(text_width(ln, f) <= 150 for ln in lines)
     assert " ".join(lines).split() == text.split()

@@ -14,9 +14,12 @@ import sys
 
 from . import render
 
-#: Modules that add subcommands (compare/strip/grid, serve, homework/grade, bench, sandbox).
-PLUGINS = ("explorer.pictures", "explorer.cli.serve", "explorer.grader.cli", "explorer.bench.run",
-           "explorer.shaders.cli", "explorer.sandbox.check")
+#: Modules that add subcommands (compare/strip/grid, agreement, serve, homework/grade, bench,
+#: sandbox; shaders.cli adds ``--shader`` to compare), in the order ``explorer --help`` lists
+#: them.
+PLUGINS = ("explorer.pictures.cli", "explorer.reference.cli", "explorer.cli.serve",
+           "explorer.grader.cli", "explorer.bench.run", "explorer.shaders.cli",
+           "explorer.sandbox.check")
 
 DESCRIPTION = ("The pipeline explorer's command line: render any buffer of the NumPy engine, "
                "compare it with the PyVista reference, draw the lecture's pictures, serve the "

@@ -1,7 +1,7 @@
 """``--shader FILE.py`` for ``explorer compare`` (``explorer render --shader`` is in
 ``explorer/cli/render.py``, which calls ``shader_from_args``).
 
-``register`` adds the option to the ``compare`` subcommand that ``explorer.pictures`` defined:
+``register`` adds the option to the ``compare`` subcommand that ``explorer.pictures.cli`` defined:
 with ``--shader`` the comparison is the user's shader against the built-in model (see
 ``explorer.shaders.compare``); without it ``compare`` is unchanged (engine vs PyVista).
 """

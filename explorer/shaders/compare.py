@@ -63,7 +63,7 @@ def compare_shader(scene, cam, shader, mode: str = "phong", size=(384, 384),
 def draw_shader_comparison(c: ShaderComparison, shader_name: str, scale: int = 1):
     """The three-panel picture (PIL Image; ``info["panels"]`` has the boxes of "shader",
     "builtin" and "heatmap", each exactly the frame's 8-bit image when ``scale`` is 1)."""
-    from explorer.pictures import Style, _block_h, _line_h, _Sheet, font, wrap
+    from explorer.pictures.sheet import Sheet, Style, block_height, font, line_height, wrap
 
     h, w = c.builtin.color.shape[:2]
     pw, ph = w * scale, h * scale
@@ -76,19 +76,19 @@ def draw_shader_comparison(c: ShaderComparison, shader_name: str, scale: int = 1
              (f"Difference ×{c.amplify:g}", "largest channel |error| per pixel, black = equal")]
     width = 2 * st.margin + 3 * pw + 2 * st.gap
     text = [ln for t in (c.metrics.summary(),) for ln in wrap(t, fb, width - 2 * st.margin)]
-    head_h = max(_block_h(wrap(a, fh, pw), fh, 1.1) + 6 + _block_h(wrap(b, fs, pw), fs)
+    head_h = max(block_height(wrap(a, fh, pw), fh, 1.1) + 6 + block_height(wrap(b, fs, pw), fs)
                  for a, b in heads)
-    height = (st.margin + _line_h(ft) + st.gap + head_h + ph + st.gap + _block_h(text, fb)
+    height = (st.margin + line_height(ft) + st.gap + head_h + ph + st.gap + block_height(text, fb)
               + st.margin)
-    sh = _Sheet(width, height)
+    sh = Sheet(width, height)
     y = st.margin
     sh.text((st.margin, y), f"{shader_name} vs the built-in model — {c.mode}", ft)
-    y += _line_h(ft) + st.gap
+    y += line_height(ft) + st.gap
     xs = [st.margin + i * (pw + st.gap) for i in range(3)]
     for x, (a, b) in zip(xs, heads):
         la = wrap(a, fh, pw)
         sh.lines(x, y, la, fh, spacing=1.1)
-        sh.lines(x, y + _block_h(la, fh, 1.1) + 6, wrap(b, fs, pw), fs)
+        sh.lines(x, y + block_height(la, fh, 1.1) + 6, wrap(b, fs, pw), fs)
     y += head_h
     sh.paste("shader", c.shaded.rgb8(), xs[0], y, scale)
     sh.paste("builtin", c.builtin.rgb8(), xs[1], y, scale)
