@@ -259,8 +259,10 @@ def test_bad_arguments_and_shader_failure(monkeypatch):
         reference_render(sc, CAM, mode="blinn", size=(8, 8))
     with pytest.raises(ValueError, match="size"):
         reference_render(sc, CAM, size=(0, 8))
-    good = reference._gouraud_shaders
-    monkeypatch.setattr(reference, "_gouraud_shaders",
+    from explorer.reference import vtk_scene
+
+    good = vtk_scene.gouraud_shaders
+    monkeypatch.setattr(vtk_scene, "gouraud_shaders",
                         lambda lights: (*good(lights)[:3], "this is not GLSL;"))
     with pytest.raises(RuntimeError, match="VTK failed"):
         reference_render(sc, CAM, mode="gouraud", size=(8, 8))
@@ -273,15 +275,17 @@ def test_quantize_helper():
 
 
 def test_window_cache_is_bounded_and_reused():
+    from explorer.reference.windows import WINDOWS
+
     sc = Scene(meshes=[quad()], lights=[DirectionalLight((0, 0, -1))])
     first = reference_render(sc, CAM, "phong", (20, 20)).color
-    win = reference._WINDOWS[(20, 20)]
+    win = WINDOWS[(20, 20)]
     for k in range(reference.MAX_WINDOWS + 1):
         reference_render(sc, CAM, "zbuffer", (21 + k, 20))
-    assert len(reference._WINDOWS) == reference.MAX_WINDOWS
-    assert (20, 20) not in reference._WINDOWS          # least recently used went first
+    assert len(WINDOWS) == reference.MAX_WINDOWS
+    assert (20, 20) not in WINDOWS          # least recently used went first
     assert np.array_equal(reference_render(sc, CAM, "phong", (20, 20)).color, first)
-    assert reference._WINDOWS[(20, 20)] is not win     # a fresh one, same picture
-    again = reference._WINDOWS[(20, 20)]
+    assert WINDOWS[(20, 20)] is not win     # a fresh one, same picture
+    again = WINDOWS[(20, 20)]
     reference_render(sc, CAM, "flat", (20, 20))
-    assert reference._WINDOWS[(20, 20)] is again       # reused while cached
+    assert WINDOWS[(20, 20)] is again       # reused while cached

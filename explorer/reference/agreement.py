@@ -121,7 +121,7 @@ def timed_results(scene, cam, mode: str, size, repeats: int = 3, **render_kw):
     Returns (engine ms median, reference ms median, last Frame, last RefResult, engine ms list,
     reference ms list). The engine runs with ``conventions="vtk"`` and ``cache=False`` unless
     ``render_kw`` says otherwise; ``cull_backfaces`` is passed to both sides."""
-    from explorer.reference import reference_render
+    from .render import reference_render
 
     repeats = max(1, int(repeats))
     kw = {"conventions": "vtk", "cache": False, **render_kw}
@@ -289,7 +289,7 @@ def machine_meta() -> dict:
 
         meta["vtk"] = vtk.vtkVersion.GetVTKVersion()
         meta["pyvista"] = pyvista.__version__
-        from explorer.reference import backend_name
+        from .windows import backend_name
 
         meta["render window"] = backend_name()
     except Exception as exc:  # the report still says what it could not find
