@@ -64,17 +64,12 @@ from explorer.shaders.compare import LIT_MODES
 from . import shader_link as link
 from .shader_run import (FILENAME, SandboxShader, SceneTwin, ShaderRunError, TrustedShader,
                          engine_message, render_with_shader)
+from .shader_view import AMPLIFY, CUSTOM, build_editor_widgets, show_images, sync_sites
 
 log = logging.getLogger("explorer.app.shader")
 
 #: Environment variable that turns visitor code off (``explorer serve --no-user-code``).
 NO_USER_CODE_ENV = "EXPLORER_NO_USER_CODE"
-#: The heatmap's gain: 255 / 4 levels or more show white.
-AMPLIFY = 4.0
-SITES = {"per face": "flat", "per vertex": "gouraud", "per pixel": "phong"}
-SITE_WORDS = {"flat": "per face", "gouraud": "per vertex", "phong": "per pixel"}
-#: The preset menu's entry for code that is no preset.
-CUSTOM = "custom"
 #: A Run press this soon after the same code was sent (the editor's own commit when the button
 #: takes the focus) is that same run.
 SAME_RUN_SECONDS = 1.0
@@ -138,8 +133,6 @@ class ShaderEditor:
 
     def __init__(self, state, set_mode=None, user_code: bool | None = None,
                  source: str | None = None, on_click=None, on_change=None, on_image=None):
-        from .shader_view import build_editor_widgets
-
         self.state = state
         self.set_mode, self.on_click, self.on_change = set_mode, on_click, on_change
         self.on_image = on_image
@@ -377,8 +370,6 @@ class ShaderEditor:
     def apply(self, new, view, builtin, error, ms, source=None, extra=(None, "", 0)):
         """(session thread) Show the outcome: new images (``view``: see ``pictures``), or the
         error beside the last ones."""
-        from .shader_view import show_images
-
         story, printed, dropped = extra
         self.printed = printed
         self.output.object = link.output_html(printed, dropped)
@@ -424,8 +415,6 @@ class ShaderEditor:
                                      "type": "error"}] if err.lineno else [])
 
     def _sync_sites(self):
-        from .shader_view import sync_sites
-
         sync_sites(self)
 
     def _sync_preset(self, source):

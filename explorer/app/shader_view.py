@@ -16,6 +16,13 @@ import panel as pn
 from explorer.shaders import PRESETS
 from explorer.shaders.compare import LIT_MODES
 
+#: The heatmap's gain: 255 / 4 levels or more show white.
+AMPLIFY = 4.0
+#: The site selector: its labels and the mode each runs the shader in, and back.
+SITES = {"per face": "flat", "per vertex": "gouraud", "per pixel": "phong"}
+SITE_WORDS = {"flat": "per face", "gouraud": "per vertex", "phong": "per pixel"}
+#: The preset menu's entry for code that is no preset.
+CUSTOM = "custom"
 #: How tall the code editor is (it and the image beside it fit a 1280x800 window).
 EDITOR_HEIGHT = 430
 MARKDOWN = "p { margin: 0.2em 0; font-size: 0.9rem; }"
@@ -27,7 +34,6 @@ def _label(text, **kw):
 
 def build_editor_widgets(ed, source: str) -> None:
     """The widgets of ``ed`` (a ShaderEditor), their watchers, and ``ed.panel``."""
-    from .shader_lesson import AMPLIFY, CUSTOM, SITES
     from .shader_link import preset_name
     from .widgets import ClickImage
 
@@ -103,8 +109,6 @@ def _layout(ed, amplify):
 
 def show_images(ed, view, ms) -> None:
     """Put a render's pictures (``shader_lesson.pictures``) and its status line up."""
-    from .shader_lesson import SITE_WORDS
-
     with pn.io.hold():
         for img, url in ((ed.shader_image, view["shader"]), (ed.builtin_image, view["builtin"]),
                          (ed.diff_image, view["diff"])):
