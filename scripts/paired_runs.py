@@ -36,7 +36,10 @@ import numpy as np
 import pipeline
 assert pipeline.__file__.startswith(sys.argv[1]), pipeline.__file__
 from dataclasses import replace
-from explorer.bench.run import sphere_scene
+try:
+    from explorer.bench.scene import sphere_scene
+except ImportError:  # a revision from before explorer/ was laid out by part
+    from explorer.bench import sphere_scene
 from pipeline import render
 scene, cam = sphere_scene(112)
 mode, material = sys.argv[2], sys.argv[3] == "1"
@@ -64,7 +67,10 @@ sys.path.insert(0, sys.argv[1]); sys.path.insert(0, sys.argv[2])
 import numpy as np
 import pipeline, pipeline_old
 from dataclasses import asdict
-from explorer.bench.run import sphere_scene
+try:
+    from explorer.bench.scene import sphere_scene
+except ImportError:  # a revision from before explorer/ was laid out by part
+    from explorer.bench import sphere_scene
 new_scene, cam = sphere_scene(112)
 m, L = new_scene.meshes[0], new_scene.lights[0]
 P = pipeline_old

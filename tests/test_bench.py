@@ -54,10 +54,11 @@ def test_bench_smoke_with_pyvista(tmp_path):
 
 
 def test_bench_is_registered_on_the_cli():
+    from explorer.bench.cli import cmd_bench
     from explorer.cli import build_parser
 
     args = build_parser().parse_args(["bench", "--smoke", "--parts", "depth", "--no-plots"])
-    assert args.preset == "smoke" and args.func is bench.cmd_bench
+    assert args.preset == "smoke" and args.func is cmd_bench
     assert build_parser().parse_args(["bench"]).preset == "quick"
 
 

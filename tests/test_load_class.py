@@ -9,19 +9,21 @@ import sys
 import pytest
 
 from explorer.bench import classroom as B
+from explorer.bench import session as S
+from explorer.bench.procstat import rss_bytes
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="reads /proc")
 
 
 def test_pressed_values_step_by_one_slider_step_and_stay_in_range():
-    values = [B.pressed_value(i, 0.5) for i in range(200)]
+    values = [S.pressed_value(i, 0.5) for i in range(200)]
     steps = [round(abs(b - a), 4) for a, b in zip([0.5] + values, values)]
-    assert set(steps) == {B.STEP}
-    assert min(values) == B.LOW and max(values) == B.HIGH
+    assert set(steps) == {S.STEP}
+    assert min(values) == S.LOW and max(values) == S.HIGH
 
 
 def test_analyse_counts_latency_coalesced_and_lost_presses():
-    log = B.SessionLog(presses=[(0.0, 0.51), (0.4, 0.52), (0.8, 0.53), (1.2, 0.54)],
+    log = S.SessionLog(presses=[(0.0, 0.51), (0.4, 0.52), (0.8, 0.53), (1.2, 0.54)],
                        images=[(0.05, 0.51, 2.0),            # press 0: 50 ms
                                (0.9, 0.53, 2.0),             # press 1 merged into 2: 500 ms
                                (1.0, 0.52, 2.0)])            # a stale image answers nothing
@@ -57,17 +59,17 @@ def _check(logs, presses_each):
 
 
 def test_two_light_sessions_lose_no_update():
-    with B.Server(num_procs=1) as server:
+    with S.Server(num_procs=1) as server:
         pids = server.pids
-        before = B.rss_bytes(pids)
+        before = rss_bytes(pids)
         logs = asyncio.run(B.run_light(server.url, sessions=2, seconds=3.2))
-        after = B.rss_bytes(pids)
+        after = rss_bytes(pids)
     _check(logs, presses_each=8)
     assert before > 50e6 and after >= before * 0.9
 
 
 def test_num_procs_two_serves_sessions_from_two_processes():
-    with B.Server(num_procs=2) as server:
+    with S.Server(num_procs=2) as server:
         commands = [_cmdline(p) for p in server.pids]
         logs = asyncio.run(B.run_light(server.url, sessions=2, seconds=1.6))
     # Panel's --num-procs: one parent that forks two server processes (under explorer serve,

@@ -15,7 +15,8 @@ import urllib.request
 
 import pytest
 
-from explorer.bench.classroom import LightSession, Server, rss_bytes
+from explorer.bench.procstat import rss_bytes
+from explorer.bench.session import LightSession, Server
 from explorer.sandbox.procs import proc_status
 
 LESSON = "14-programmable-shading"

@@ -378,9 +378,9 @@ def test_translation_far_from_the_origin_is_bounded(capsys):
 def test_depth_precision_at_huge_far_near_ratios():
     """Measured: two slanted planes 1e-4 apart (relative) never z-fight in the engine up to
     far/near = 1e7, while float32 / 24-bit depth buffers collapse (reported, not asserted)."""
-    from explorer.bench.run import _depth_precision
+    from explorer.bench.depth import depth_precision
 
-    rows = _depth_precision({"depth": {"ratios": (1e1, 1e4, 1e7), "size": (40, 40)}}, print)
+    rows = depth_precision({"depth": {"ratios": (1e1, 1e4, 1e7), "size": (40, 40)}}, print)
     for r in rows:
         assert r["zfight_share"]["engine"] == 0.0, r
         assert r["distinct_levels"]["float64"] == r["slant_pixels"], r

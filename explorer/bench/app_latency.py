@@ -15,12 +15,13 @@ import argparse
 import datetime
 import os
 import platform
-import socket
 import statistics
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+
+from .session import free_port
 
 CHROMIUM = "/usr/bin/chromium"
 LAUNCH_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -42,12 +43,6 @@ _JS_ARM = """(img) => {
     window.__pe.armed = true;
   }
 }"""
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def engine_only(size: int, repeats: int = 30) -> list[float]:

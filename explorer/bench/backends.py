@@ -164,7 +164,7 @@ def threads(scene, cam, size, repeats) -> dict:
 FIRST_FRAME = r"""
 import json, sys, time
 t0 = time.perf_counter()
-from explorer.bench.run import sphere_scene
+from explorer.bench.scene import sphere_scene
 from pipeline import render
 t1 = time.perf_counter()
 scene, cam = sphere_scene(int(sys.argv[1]))

@@ -3,8 +3,8 @@
     python -m explorer.bench.classroom --memory                          # lessons 05 and 14, K = 4
     python -m explorer.bench.classroom --memory --lesson 14-programmable-shading --sessions 6
 
-Starts the server as a user does (``classroom.Server``), opens K light sessions of the lesson
-(``classroom.LightSession``: what a browser's session costs the server), waits until each has
+Starts the server as a user does (``session.Server``), opens K light sessions of the lesson
+(``session.LightSession``: what a browser's session costs the server), waits until each has
 shown its picture (lesson 14: until its shader's first image, i.e. its sandbox is running), and
 reports the resident memory (Linux ``VmRSS``) per session of
 
@@ -26,18 +26,17 @@ import os
 import statistics
 import time
 
-from .procstat import mapped_rss
+from .procstat import mapped_rss, rss_bytes
+from .session import LightSession, Server
 
 LESSONS = ("05-phong-shading", "14-programmable-shading")
 SETTLE = 2.0          # seconds of quiet before memory is read (renders finished)
 
 
 async def _open(url, lesson, sessions):
-    from explorer.bench import classroom as bc
-
     clients = []
     for _ in range(sessions):
-        c = bc.LightSession(url, lesson)
+        c = LightSession(url, lesson)
         await c.open()
         c.shader_images = 0
         clients.append(c)
@@ -60,20 +59,18 @@ async def _wait_shader(clients, seconds=60.0):
 
 def measure(lesson: str, sessions: int) -> dict:
     """One run: MB per session in the server process and in its child processes."""
-    from explorer.bench import classroom as bc
-
-    with bc.Server() as server:
+    with Server() as server:
         main = [server.proc.pid]
         time.sleep(SETTLE)
-        base_main = bc.rss_bytes(main)
-        base_children = bc.rss_bytes(server.pids[1:])
+        base_main = rss_bytes(main)
+        base_children = rss_bytes(server.pids[1:])
 
         async def run():
             clients = await _open(server.url, lesson, sessions)
             if lesson.startswith("14"):
                 await _wait_shader(clients)
             await asyncio.sleep(SETTLE)
-            out = (bc.rss_bytes(main), bc.rss_bytes(server.pids[1:]), len(server.pids) - 1,
+            out = (rss_bytes(main), rss_bytes(server.pids[1:]), len(server.pids) - 1,
                    mapped_rss(main[0], "explorer-sandbox"))
             for c in clients:
                 await c.close()

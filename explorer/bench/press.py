@@ -5,7 +5,7 @@
 
 The lesson app is served in this process (``pn.serve`` in a thread: the Bokeh server, its
 Tornado IO loop and every session callback run on that one thread), and one light client
-(``classroom.LightSession``: Bokeh's websocket protocol, what a browser sends for one
+(``session.LightSession``: Bokeh's websocket protocol, what a browser sends for one
 ArrowRight on the k_s slider) presses k_s every ``PERIOD`` seconds, each press answered before
 the next. What is measured is CPU time (user + system) of the server's thread, read from
 ``/proc/self/task/<tid>/stat``: unlike wall time it does not grow when other programs share the
@@ -30,6 +30,7 @@ import threading
 import time
 
 from .procstat import thread_cpu
+from .session import LESSON, LightSession, free_port, pressed_value
 
 PERIOD = 0.25        # seconds between presses (a press is served in well under this)
 IDLE_SECONDS = 3.0   # how long the idle baseline is measured
@@ -83,13 +84,12 @@ def profile_presses(presses: int = 60, lesson: str | None = None, cprofile: int 
     import panel as pn
 
     import explorer.app as app_pkg
-    from explorer.bench import classroom as bc
     from explorer.app import create_app, state, widgets
 
     for info in pkgutil.iter_modules(app_pkg.__path__):     # (the modules create_app uses)
         importlib.import_module(f"explorer.app.{info.name}")
 
-    lesson = lesson or bc.LESSON
+    lesson = lesson or LESSON
     meter = Meter()
     meter.wrap(state.LessonState, "render", "engine")
     meter.wrap(widgets, "data_url", "png")
@@ -98,7 +98,7 @@ def profile_presses(presses: int = 60, lesson: str | None = None, cprofile: int 
         if name.startswith("explorer.app.") and getattr(mod, "data_url", None) is \
                 meter.original("png"):
             meter.wrap(mod, "data_url", "png")
-    port = bc.free_port()
+    port = free_port()
     thread = pn.serve({"app": create_app}, port=port, address="127.0.0.1", threaded=True,
                       show=False, websocket_origin=[f"127.0.0.1:{port}"], verbose=False)
     try:
@@ -127,15 +127,14 @@ def _wait_for_port(port: int, seconds: float = 60.0) -> None:
 
 
 async def _drive(url, lesson, presses, tid, meter, server_loop, cprofile):
-    from explorer.bench import classroom as bc
 
-    session = bc.LightSession(url, lesson)
+    session = LightSession(url, lesson)
     await session.open()
     listener = asyncio.ensure_future(session.listen())
     # warm up (the first presses fill caches and the JIT-free paths' first allocations)
     value = session.start_value
     for i in range(5):
-        value = bc.pressed_value(i, session.start_value)
+        value = pressed_value(i, session.start_value)
         await _press_and_wait(session, value)
     await asyncio.sleep(0.5)
     idle0 = thread_cpu(tid)
@@ -151,7 +150,7 @@ async def _drive(url, lesson, presses, tid, meter, server_loop, cprofile):
     cpu0, t0 = thread_cpu(tid), time.perf_counter()
     lat = []
     for i in range(presses):
-        value = bc.pressed_value(i + 5, session.start_value)
+        value = pressed_value(i + 5, session.start_value)
         t_press = time.perf_counter()
         await _press_and_wait(session, value)
         lat.append((time.perf_counter() - t_press) * 1e3)

@@ -113,7 +113,8 @@ def browser_latency(size: int, changes: int) -> tuple[list[float], list[float]]:
     from playwright.sync_api import sync_playwright
 
     from explorer.app import create_app
-    from explorer.bench.app_latency import CHROMIUM, LAUNCH_ARGS, free_port
+    from explorer.bench.app_latency import CHROMIUM, LAUNCH_ARGS
+    from explorer.bench.session import free_port
     from explorer.shaders import preset_source
 
     port = free_port()

@@ -1,4 +1,5 @@
-"""Timing for the benchmarks: medians of repeats, and several callables timed round-robin.
+"""Timing for the benchmarks: medians of repeats, several callables timed round-robin, and the
+progress bar of a long part.
 
 The machine is shared and noisy: compare medians, and ratios of configurations timed
 interleaved in the same run (slow drifts of the machine then hit them alike).
@@ -6,6 +7,7 @@ interleaved in the same run (slow drifts of the machine then hit them alike).
 from __future__ import annotations
 
 import statistics
+import sys
 import time
 
 
@@ -34,3 +36,25 @@ def interleaved(fns: dict, repeats: int, warmup: int = 1):
             fn()
             out[k].append((time.perf_counter() - t0) * 1e3)
     return {k: (statistics.median(v), v) for k, v in out.items()}
+
+
+def progress_bar(total, desc, enabled):
+    """A tqdm bar of ``total`` configurations on stderr, or one that shows nothing (``enabled``
+    false, or no tqdm): ``update()``, ``set_postfix_str(s)``, ``close()``."""
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency of the benchmark
+        tqdm = None
+    if tqdm is None or not enabled:
+        class _Null:
+            def update(self, n=1):
+                pass
+
+            def set_postfix_str(self, s):
+                pass
+
+            def close(self):
+                pass
+        return _Null()
+    return tqdm(total=total, desc=desc, unit="cfg", file=sys.stderr, dynamic_ncols=True,
+                mininterval=1.0)

@@ -18,7 +18,7 @@ from . import render
 #: sandbox; shaders.cli adds ``--shader`` to compare), in the order ``explorer --help`` lists
 #: them.
 PLUGINS = ("explorer.pictures.cli", "explorer.reference.cli", "explorer.cli.serve",
-           "explorer.grader.cli", "explorer.bench.run", "explorer.shaders.cli",
+           "explorer.grader.cli", "explorer.bench.cli", "explorer.shaders.cli",
            "explorer.sandbox.check")
 
 DESCRIPTION = ("The pipeline explorer's command line: render any buffer of the NumPy engine, "
