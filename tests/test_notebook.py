@@ -359,31 +359,19 @@ def test_offline_page_keeps_stylesheets_local_after_updates():
 
 
 # -- shape ------------------------------------------------------------------------------------
-def test_dependencies_point_one_way():
-    """pipeline never imports explorer (the pictures live in the engine, the app uses them),
-    and nothing that explorer.notebook imports imports it back."""
-    from test_structure import ROOT, imports, name_of
+def test_nothing_the_notebook_uses_imports_it_back():
+    """The notebook is built on the app and the pictures, never the reverse (the graph and the
+    whole tree's rules, pipeline never importing explorer among them: tests/test_structure.py)."""
+    from test_structure import import_graph
 
-    for path in sorted((ROOT / "pipeline").rglob("*.py")):
-        for mod, _ in imports(path):
-            assert not (mod or "").startswith("explorer"), f"{path.name} imports {mod}"
-    paths = {name_of(p): p for p in sorted((ROOT / "explorer").rglob("*.py"))}
-
-    def deps(name):
-        for mod, names in imports(paths[name]):
-            for m in [mod] + [f"{mod}.{n}" for n in names]:
-                while m and m not in paths and "." in m:
-                    m = m.rsplit(".", 1)[0]
-                if m in paths and m != name:
-                    yield m
-
-    for start in [n for n in paths if n.startswith("explorer.notebook")]:
-        seen, todo = set(), [d for d in deps(start) if not d.startswith("explorer.notebook")]
+    graph = import_graph()
+    for start in [n for n in graph if n.startswith("explorer.notebook")]:
+        seen, todo = set(), [d for d in graph[start] if not d.startswith("explorer.notebook")]
         while todo:
             n = todo.pop()
             if n in seen:
                 continue
             seen.add(n)
-            for d in deps(n):
+            for d in graph[n]:
                 assert not d.startswith("explorer.notebook"), f"{n} imports {d} back"
                 todo.append(d)

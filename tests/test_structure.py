@@ -1,5 +1,7 @@
-"""The engine's shape, as the design asks it: one readable module per stage, speed in
-``pipeline/fast/`` behind the dispatcher, no import cycles, no reach-ins, small units."""
+"""The repository's shape, as the design asks it: one readable module per stage of the engine,
+speed in ``pipeline/fast/`` behind the dispatcher, dependencies pointing one way (pipeline never
+imports explorer), and over the whole tree — pipeline/, explorer/, tests/, scripts/, app.py — no
+import cycle, no reach-in for another module's private names, small units."""
 import ast
 from pathlib import Path
 
@@ -7,12 +9,22 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PIPELINE = ROOT / "pipeline"
+EXPLORER = ROOT / "explorer"
+TESTS = ROOT / "tests"
 CORE_STAGES = ("scene", "vertex", "clip", "project", "rasterize", "depth", "interpolate",
                "lighting", "shade", "output", "frame", "explain", "stages")
 
 
 def modules():
     return sorted(PIPELINE.rglob("*.py"))
+
+
+def tree():
+    """Every module of the repository. Not tests/submissions/: those are students' files (some
+    hostile on purpose), the grader's input, not modules of this project."""
+    tests = [p for p in sorted(TESTS.rglob("*.py")) if "submissions" not in p.parts]
+    return (modules() + sorted(EXPLORER.rglob("*.py")) + tests
+            + sorted((ROOT / "scripts").glob("*.py")) + [ROOT / "app.py"])
 
 
 def name_of(path: Path) -> str:
@@ -46,6 +58,38 @@ def imports(path: Path):
                 yield a.name, []
 
 
+def import_graph() -> dict:
+    """{module: the modules of ``tree()`` it imports}. ``from package import name`` is an edge
+    to the submodule ``package.name`` when there is one, else to ``package``; a package's
+    ``__init__`` running before its submodules is not an edge (it would make every package that
+    re-exports its parts a cycle). tests/'s helpers are imported by their bare names (conftest
+    puts tests/ on the path)."""
+    paths = {name_of(p): p for p in tree()}
+    helpers = {p.stem: name_of(p) for p in TESTS.glob("*.py")}
+
+    def known(mod):
+        head, _, rest = mod.partition(".")
+        if head in helpers:
+            mod = helpers[head] + (f".{rest}" if rest else "")
+        while mod not in paths and "." in mod:
+            mod = mod.rsplit(".", 1)[0]
+        return mod if mod in paths else None
+
+    graph = {}
+    for name, path in paths.items():
+        deps = set()
+        for mod, names in imports(path):
+            if not mod:
+                continue
+            target = known(mod)
+            subs = [m for m in (known(f"{mod}.{n}") for n in names) if m != target]
+            deps.update(subs)
+            if len(subs) < len(names) or not names:  # a name of the module, or the module
+                deps.add(target)
+        graph[name] = {d for d in deps if d and d != name}
+    return graph
+
+
 def test_one_module_per_stage_in_pipeline_order():
     for stage in CORE_STAGES:
         assert (PIPELINE / f"{stage}.py").is_file(), stage
@@ -62,50 +106,65 @@ def test_the_core_never_imports_fast():
             assert not (mod or "").startswith("pipeline.fast"), f"{name} imports {mod}"
 
 
-def test_no_import_cycles_in_pipeline():
-    graph = {}
-    for path in modules():
-        deps = set()
-        for mod, _ in imports(path):
-            if mod and mod.startswith("pipeline") and mod != "pipeline":
-                while mod not in {name_of(p) for p in modules()} and "." in mod:
-                    mod = mod.rsplit(".", 1)[0]
-                deps.add(mod)
-        graph[name_of(path)] = deps - {name_of(path)}
-    graph.pop("pipeline", None)
-    state = {}
+def test_no_import_cycle_anywhere():
+    """Among all modules of pipeline/, explorer/, tests/, scripts/ and app.py, module-level and
+    function-level imports alike: no module reaches itself again."""
+    graph = import_graph()
+    state, trail = {}, []
 
-    def visit(n, trail):
+    def visit(n):
         if state.get(n) == "done":
             return
-        assert state.get(n) != "open", "import cycle: " + " -> ".join(trail + [n])
+        if state.get(n) == "open":
+            loop = trail[trail.index(n):] + [n]
+            pytest.fail("import cycle: " + " -> ".join(loop))
         state[n] = "open"
-        for d in graph.get(n, ()):
-            if d != "pipeline":
-                visit(d, trail + [n])
+        trail.append(n)
+        for d in sorted(graph[n]):
+            visit(d)
+        trail.pop()
         state[n] = "done"
 
-    for n in graph:
-        visit(n, [])
+    for n in sorted(graph):
+        visit(n)
 
 
-@pytest.mark.parametrize("path", modules() + [ROOT / "explorer" / "bench" / "run.py"],
-                         ids=lambda p: str(p.relative_to(ROOT)))
-def test_no_module_imports_another_modules_private_names(path):
-    for mod, names in imports(path):
-        private = [n for n in names if n.startswith("_") and not n.startswith("__")]
-        assert not private, f"{path.name} imports {private} from {mod}"
+def test_no_module_imports_another_modules_private_names():
+    offenders = [f"{path.relative_to(ROOT)} imports {', '.join(private)} from {mod}"
+                 for path in tree() for mod, names in imports(path)
+                 if (private := [n for n in names if n.startswith("_") and not n.startswith("__")])]
+    assert not offenders, "private names imported: " + "; ".join(offenders)
+
+
+def test_dependencies_point_one_way():
+    """The engine never imports the explorer (at module level or inside a function)."""
+    offenders = [f"{path.relative_to(ROOT)} imports {mod}" for path in modules()
+                 for mod, _ in imports(path) if (mod or "").split(".")[0] == "explorer"]
+    assert not offenders, "pipeline/ depends on explorer/: " + "; ".join(offenders)
+
+
+def _too_big(paths, max_lines, max_function_lines, lines_too=lambda path: True) -> list[str]:
+    out = []
+    for path in paths:
+        text = path.read_text()
+        lines = text.count("\n")
+        if lines_too(path) and lines > max_lines:
+            out.append(f"{path.relative_to(ROOT)}: {lines} lines (at most {max_lines})")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > max_function_lines:
+                    out.append(f"{path.relative_to(ROOT)}: {node.name} is {n} lines (at most "
+                               f"{max_function_lines})")
+    return out
 
 
 def test_small_units():
-    for path in modules():
-        lines = path.read_text().count("\n")
-        if not name_of(path).startswith("pipeline.fast"):
-            assert lines <= 450, f"{path.name}: {lines} lines"
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                n = node.end_lineno - node.lineno + 1
-                assert n <= 100, f"{path.name}: {node.name} is {n} lines"
+    """pipeline/: a core module at most 450 lines (pipeline/fast/ is exempt), a function at most
+    100; explorer/: a module at most 600 lines, a function at most 80."""
+    big = _too_big(modules(), 450, 100, lambda p: not name_of(p).startswith("pipeline.fast"))
+    big += _too_big(sorted(EXPLORER.rglob("*.py")), 600, 80)
+    assert not big, "too big: " + "; ".join(big)
 
 
 def test_no_process_parameters_in_the_engine():
