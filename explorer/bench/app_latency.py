@@ -18,6 +18,7 @@ import platform
 import statistics
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
@@ -64,7 +65,10 @@ def engine_only(size: int, repeats: int = 30) -> list[float]:
     return out
 
 
-def browser_latency(size: int, changes: int) -> list[float]:
+@contextmanager
+def app_page(lesson: str):
+    """The lesson app served in this process and one Chromium page of ``lesson`` (1700x1300;
+    every request not to this machine aborted); the server stops after."""
     import panel as pn
     from playwright.sync_api import sync_playwright
 
@@ -79,31 +83,36 @@ def browser_latency(size: int, changes: int) -> list[float]:
             page = browser.new_page(viewport={"width": 1700, "height": 1300})
             page.route("**/*", lambda r: r.continue_() if r.request.url.startswith(
                 ("http://127.0.0.1", "data:", "blob:")) else r.abort())
-            page.goto(f"http://127.0.0.1:{port}/app?lesson={LESSON}")
-            img = page.locator(".pe-final img")
-            img.wait_for(timeout=30000)
-            page.locator(".pe-size select").select_option(str(size))
-            t0 = time.time()
-            while time.time() - t0 < 20:
-                w = img.evaluate("e => e.naturalWidth")
-                if w == size:
-                    break
-                page.wait_for_timeout(50)
-            else:
-                raise RuntimeError("the image never reached the requested size")
-            img.evaluate(_JS_ARM)
-            handle = page.locator(".pe-ks .noUi-handle")
-            handle.focus()
-            for i in range(changes + 3):  # 3 warm-up presses
-                n_before = page.evaluate("window.__pe.times.length")
-                handle.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
-                page.wait_for_function("(n) => window.__pe.times.length > n", arg=n_before,
-                                       timeout=10000)
-                page.wait_for_timeout(120)  # let the release callbacks finish
-            times = page.evaluate("window.__pe.times")[3:]
+            page.goto(f"http://127.0.0.1:{port}/app?lesson={lesson}")
+            yield page
             browser.close()
     finally:
         server.stop()
+
+
+def browser_latency(size: int, changes: int) -> list[float]:
+    with app_page(LESSON) as page:
+        img = page.locator(".pe-final img")
+        img.wait_for(timeout=30000)
+        page.locator(".pe-size select").select_option(str(size))
+        t0 = time.time()
+        while time.time() - t0 < 20:
+            w = img.evaluate("e => e.naturalWidth")
+            if w == size:
+                break
+            page.wait_for_timeout(50)
+        else:
+            raise RuntimeError("the image never reached the requested size")
+        img.evaluate(_JS_ARM)
+        handle = page.locator(".pe-ks .noUi-handle")
+        handle.focus()
+        for i in range(changes + 3):  # 3 warm-up presses
+            n_before = page.evaluate("window.__pe.times.length")
+            handle.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
+            page.wait_for_function("(n) => window.__pe.times.length > n", arg=n_before,
+                                   timeout=10000)
+            page.wait_for_timeout(120)  # let the release callbacks finish
+        times = page.evaluate("window.__pe.times")[3:]
     return times
 
 

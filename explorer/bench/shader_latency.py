@@ -109,59 +109,42 @@ def server_side(size: int, repeats: int) -> dict:
 def browser_latency(size: int, changes: int) -> tuple[list[float], list[float]]:
     """ms from key press to the visible shader image, and to the visible main image (the
     app's own, the same-run peer), per k_s step."""
-    import panel as pn
-    from playwright.sync_api import sync_playwright
-
-    from explorer.app import create_app
-    from explorer.bench.app_latency import CHROMIUM, LAUNCH_ARGS
-    from explorer.bench.session import free_port
+    from explorer.bench.app_latency import app_page
     from explorer.shaders import preset_source
 
-    port = free_port()
-    server = pn.serve({"app": create_app}, port=port, address="127.0.0.1", threaded=True,
-                      show=False, websocket_origin=[f"127.0.0.1:{port}"])
-    try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
-            page = browser.new_page(viewport={"width": 1700, "height": 1300})
-            page.route("**/*", lambda r: r.continue_() if r.request.url.startswith(
-                ("http://127.0.0.1", "data:", "blob:")) else r.abort())
-            page.goto(f"http://127.0.0.1:{port}/app?lesson={LESSON}")
-            img = page.locator(".pe-shader-image img")
-            img.wait_for(timeout=60000)
-            page.locator(".pe-size select").select_option(str(size))
-            status = page.locator(".pe-shader-status-line")
-            # the visitor's code: the toon preset typed into the editor, run with Ctrl+Enter
-            page.locator(".pe-shader-editor .ace_text-input").focus()
-            page.keyboard.press("Control+a")
-            page.keyboard.insert_text(preset_source(PRESET) + "\n# mine\n")
-            page.keyboard.press("Control+Enter")
-            t0 = time.time()
-            while time.time() - t0 < 30:
-                if img.evaluate("e => e.naturalWidth") == size and \
-                        status.get_attribute("data-runs") not in (None, "0"):
-                    break
-                page.wait_for_timeout(50)
-            else:
-                raise RuntimeError("the shader image never reached the requested size")
-            page.wait_for_timeout(500)
-            # (lesson 14 shows the editor in the place of the app's own images: the peer is
-            # the built-in model's picture, which the editor's update brings with the shader's)
-            page.evaluate(_JS_ARM, [img.element_handle(),
-                                    page.locator(".pe-shader-builtin img").element_handle()])
-            handle = page.locator(".pe-ks .noUi-handle")
-            handle.focus()
-            for i in range(changes + 3):  # 3 warm-up presses
-                n_before = page.evaluate("window.__ps.shader.length")
-                handle.press("ArrowLeft")         # a new k_s every time (no cached result)
-                page.wait_for_function("(n) => window.__ps.shader.length > n", arg=n_before,
-                                       timeout=10000)
-                page.wait_for_timeout(150)
-            times = page.evaluate("window.__ps.shader")[3:]
-            main_times = page.evaluate("window.__ps.main")[3:]
-            browser.close()
-    finally:
-        server.stop()
+    with app_page(LESSON) as page:
+        img = page.locator(".pe-shader-image img")
+        img.wait_for(timeout=60000)
+        page.locator(".pe-size select").select_option(str(size))
+        status = page.locator(".pe-shader-status-line")
+        # the visitor's code: the toon preset typed into the editor, run with Ctrl+Enter
+        page.locator(".pe-shader-editor .ace_text-input").focus()
+        page.keyboard.press("Control+a")
+        page.keyboard.insert_text(preset_source(PRESET) + "\n# mine\n")
+        page.keyboard.press("Control+Enter")
+        t0 = time.time()
+        while time.time() - t0 < 30:
+            if img.evaluate("e => e.naturalWidth") == size and \
+                    status.get_attribute("data-runs") not in (None, "0"):
+                break
+            page.wait_for_timeout(50)
+        else:
+            raise RuntimeError("the shader image never reached the requested size")
+        page.wait_for_timeout(500)
+        # (lesson 14 shows the editor in the place of the app's own images: the peer is
+        # the built-in model's picture, which the editor's update brings with the shader's)
+        page.evaluate(_JS_ARM, [img.element_handle(),
+                                page.locator(".pe-shader-builtin img").element_handle()])
+        handle = page.locator(".pe-ks .noUi-handle")
+        handle.focus()
+        for i in range(changes + 3):  # 3 warm-up presses
+            n_before = page.evaluate("window.__ps.shader.length")
+            handle.press("ArrowLeft")         # a new k_s every time (no cached result)
+            page.wait_for_function("(n) => window.__ps.shader.length > n", arg=n_before,
+                                   timeout=10000)
+            page.wait_for_timeout(150)
+        times = page.evaluate("window.__ps.shader")[3:]
+        main_times = page.evaluate("window.__ps.main")[3:]
     return times, main_times
 
 

@@ -19,7 +19,8 @@ from explorer.metrics import (NEITHER, ONLY_A, ONLY_B, DepthMetrics, Metrics, co
 from explorer.reference.agreement import COLOUR_LEVELS, COVERAGE_SHARE, DEPTH_MAX, DEPTH_MEDIAN
 
 from .sheet import (ACCENT, FRAME, INK, MODE_TITLES, MUTED, Sheet, Style, block_height,
-                    describe_scene, font, line_height, text_width, wrap)
+                    describe_scene, font, heading_height, line_height, text_width,
+                    wrap)
 
 #: What the engine does with each set of conventions (panel subtitles).
 ENGINE_LABELS = {
@@ -225,15 +226,11 @@ def draw_comparison(c: Comparison, title: str | None = None, scale: int = 1, sce
     metrics = [ln for m in _metric_lines(c) for ln in wrap(m, fb, text_w)]
     caption = wrap(comparison_caption(c), fb, text_w)
     bar_h = _colour_bar(None, 0, 0, pw, c.amplify, st)
-    height = (st.margin + line_height(ft) + 4 + line_height(fs) + st.gap + head_h + ph + 8 + bar_h
+    height = (heading_height(st, ft, fs) + head_h + ph + 8 + bar_h
               + st.gap + block_height(metrics, fb) + st.gap // 2 + block_height(caption, fb)
               + st.margin)
     sh = Sheet(width, height)
-    y = st.margin
-    sh.text((st.margin, y), title, ft)
-    y += line_height(ft) + 4
-    sh.text((st.margin, y), subtitle, fs, MUTED)
-    y += line_height(fs) + st.gap
+    y = sh.heading(title, subtitle, st, ft, fs)
     xs = [st.margin + i * (pw + st.gap) for i in range(3)]
     hh = max(block_height(hl, fh, 1.1) for hl in heads_w)
     for x, hl, wl in zip(xs, heads_w, wrapped):

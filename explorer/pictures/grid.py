@@ -7,7 +7,7 @@ from dataclasses import replace
 from pipeline import render
 
 from .sheet import (BACKGROUND, MUTED, Sheet, Style, block_height, describe_scene, font,
-                    line_height, text_width, wrap)
+                    heading_height, line_height, text_width, wrap)
 
 DEFAULT_KS = (0.1, 0.4, 0.8)
 DEFAULT_N = (4.0, 16.0, 64.0, 256.0)
@@ -55,16 +55,11 @@ def grid_picture(scene, cam, size=(200, 200), ks=DEFAULT_KS, n=DEFAULT_N, mode: 
                    f"material parameters as in the scene (first mesh: k_a = {mat0.ka:g}, "
                    f"k_d = {mat0.kd:g}). Larger n: a smaller, sharper highlight; larger k_s: a "
                    "brighter one.", fb, text_w)
-    top = (st.margin + line_height(ft) + 4 + line_height(fs) + st.gap + line_height(fb) + 6
-           + line_height(fh) + 8)
+    top = heading_height(st, ft, fs) + line_height(fb) + 6 + line_height(fh) + 8
     grid_h = len(ks) * ph + (len(ks) - 1) * st.gap // 2
     height = top + grid_h + st.gap + block_height(caption, fb) + st.margin
     sh = Sheet(width, height)
-    y = st.margin
-    sh.text((st.margin, y), title, ft)
-    y += line_height(ft) + 4
-    sh.text((st.margin, y), describe_scene(scene, cam, size), fs, MUTED)
-    y += line_height(fs) + st.gap
+    y = sh.heading(title, describe_scene(scene, cam, size), st, ft, fs)
     grid_w = len(n) * pw + (len(n) - 1) * st.gap // 2
     sh.text((left + grid_w // 2, y), "shininess n  →", fb, MUTED, anchor="ma")
     y += line_height(fb) + 6

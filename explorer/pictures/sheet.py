@@ -117,6 +117,15 @@ class Sheet:
             y += step
         return y
 
+    def heading(self, title, subtitle, st, ft, fs) -> int:
+        """The title (font ``ft``) and the line under it (``fs``, muted) at the top margin of
+        ``st``; returns the y below them (``heading_height``)."""
+        y = st.margin
+        self.text((st.margin, y), title, ft)
+        y += line_height(ft) + 4
+        self.text((st.margin, y), subtitle, fs, MUTED)
+        return y + line_height(fs) + st.gap
+
     def paste(self, name, arr, x, y, scale=1):
         from PIL import Image
 
@@ -141,6 +150,11 @@ def _enlarge(a, scale):
 def block_height(lines, f, spacing=1.25) -> int:
     """Height in pixels of ``lines`` drawn by ``Sheet.lines`` with this ``spacing``."""
     return int(round(line_height(f) * spacing)) * len(lines)
+
+
+def heading_height(st, ft, fs) -> int:
+    """The height ``Sheet.heading`` takes, its top margin included."""
+    return st.margin + line_height(ft) + 4 + line_height(fs) + st.gap
 
 
 def save_picture(img, path) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pipeline import render
 
 from .sheet import (MODE_TITLES, MUTED, Sheet, Style, block_height, describe_scene, font,
-                    line_height, wrap)
+                    heading_height, line_height, wrap)
 
 STRIP_MODES = ("minimal", "zbuffer", "flat", "gouraud", "phong")
 STRIP_NOTES = {
@@ -48,14 +48,10 @@ def strip_picture(scene, cam, size=(320, 320), conventions: str = "textbook",
                    f"minimal and z-buffer stages are unlit and show {unlit_text}; the last three "
                    "add ambient + Lambert diffuse + specular with the scene's lights.", fb, text_w)
     title = title or "From the minimal pipeline to Phong shading"
-    height = (st.margin + line_height(ft) + 4 + line_height(fs) + st.gap + head_h + ph + st.gap
+    height = (heading_height(st, ft, fs) + head_h + ph + st.gap
               + block_height(caption, fb) + st.margin)
     sh = Sheet(width, height)
-    y = st.margin
-    sh.text((st.margin, y), title, ft)
-    y += line_height(ft) + 4
-    sh.text((st.margin, y), describe_scene(scene, cam, size), fs, MUTED)
-    y += line_height(fs) + st.gap
+    y = sh.heading(title, describe_scene(scene, cam, size), st, ft, fs)
     for i, (m, note) in enumerate(zip(STRIP_MODES, notes)):
         x = st.margin + i * (pw + st.gap)
         sh.text((x, y), f"{i + 1}. {MODE_TITLES[m]}", fh)
