@@ -155,6 +155,8 @@ def test_type_a_shader_run_it_and_flip_the_sites(app_server, chromium, tmp_path)
         pg.wait(lambda: pg.version() > v2)
         assert int(pg.status("runs")) == runs + 1, "one Run press, one run"
         error = pg.page.locator(".pe-shader-error")
+        # (the new picture and the error's restatement are two updates of the page)
+        pg.wait(lambda: error.get_attribute("data-stale") == "1")
         assert "NameError" in error.inner_text() and error.get_attribute("data-stale") == "1"
         assert "last code that ran without an error" in error.inner_text()
         # a click on the shader's image: its story in the dock, beside it, no scrolling
