@@ -1,5 +1,6 @@
 """Catalog scenes (explorer.scenes) under the report's cameras and light setups
-(explorer.reference.agreement): engine with conventions="vtk" against the VTK reference, issue 3's bounds.
+(explorer.reference.agreement): engine with conventions="vtk" against the VTK reference, issue
+3's bounds.
 
 A sample of `explorer agreement`'s cases at 96x96, chosen to cover every catalog scene, every camera
 (default, oblique, orthographic, near plane cutting the object), every light setup and the three lit

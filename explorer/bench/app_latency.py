@@ -1,6 +1,7 @@
 """Latency of the lesson app in a real browser: slider change -> new 512x512 image visible.
 
-    python -m explorer.bench.app_latency [--changes 40] [--size 512] [--out docs/benchmarks/app-latency.md]
+    python -m explorer.bench.app_latency [--changes 40] [--size 512]
+                                         [--out docs/benchmarks/app-latency.md]
 
 Serves the app in-process (``pn.serve``, threaded), opens it in Debian's Chromium via Playwright,
 sets the image size, then presses ArrowRight/ArrowLeft on the k_s slider ``--changes`` times. For

@@ -33,8 +33,8 @@ Supersampling: the engine has no supersampling option, so the benchmark renders 
 and box-filters the colour down (``explorer.reference.analytic.box_filter``); the analytic truth
 is sampled on the same k x k grid. The headline "error" of a configuration (``err``) is the mean
 absolute error in 8-bit levels over every pixel either image covers, against the truth
-box-filtered from 6 x 6 samples per pixel (an anti-aliased ideal), so that silhouette aliasing counts and supersampling can
-reduce it. ``interior_*`` errors compare only pixels fully covered in both, against the truth at
+box-filtered from 6 x 6 samples per pixel (an anti-aliased ideal), so that silhouette aliasing
+counts and supersampling can reduce it. ``interior_*`` errors compare only pixels fully covered in both, against the truth at
 the same sample positions: pure tessellation + interpolation error.
 
 The specular model is Phong's v·r for everything (``--specular``), because that is what VTK runs:

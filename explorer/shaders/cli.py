@@ -1,8 +1,8 @@
 """``--shader FILE.py`` for ``explorer compare`` (``explorer render --shader`` is in
 ``explorer/cli/render.py``, which calls ``shader_from_args``).
 
-``register`` adds the option to the ``compare`` subcommand that ``explorer.pictures.cli`` defined:
-with ``--shader`` the comparison is the user's shader against the built-in model (see
+``register`` adds the option to the ``compare`` subcommand that ``explorer.pictures.cli``
+defines: with ``--shader`` the comparison is the user's shader against the built-in model (see
 ``explorer.shaders.compare``); without it ``compare`` is unchanged (engine vs PyVista).
 """
 from __future__ import annotations
