@@ -33,7 +33,9 @@ SUITES = ["tests/test_sandbox.py", "tests/test_sandbox_walls.py", "tests/test_se
           "tests/test_grader_redteam.py::test_a_replaced_refusal_log_is_seen_and_flagged",
           "tests/test_grader_redteam.py::test_a_list_of_strings_cannot_blow_up_the_grader",
           "tests/test_grader_redteam.py::test_forged_protocol_and_feedback_get_nothing",
-          "tests/test_grader_redteam.py::test_borrowing_the_engine_gets_nothing_and_is_flagged"]
+          "tests/test_grader_redteam.py::test_borrowing_the_engine_gets_nothing_and_is_flagged",
+          # not an attack: the compiled kernels' cache for a user with no home folder
+          "tests/test_compiled.py::test_a_normal_user_without_a_home_gets_the_compiled_backend"]
 UID = 1_899_000_000 + os.getpid() % 100_000   # below the sandbox's own range (1_900_000_000)
 
 pytestmark = pytest.mark.skipif(os.geteuid() != 0, reason="this run IS the normal user's")

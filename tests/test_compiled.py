@@ -316,41 +316,26 @@ def test_the_kernel_cache_is_a_private_folder_of_the_user(monkeypatch, tmp_path)
     assert not list(package.rglob("*.nbi")) and not list(package.rglob("*.nbc"))
 
 
-@pytest.mark.skipif(os.getuid() != 0, reason="needs root to run a child as another user")
-def test_a_normal_user_without_a_home_gets_the_compiled_backend():
-    """As ``nobody`` with no home: the kernels are cached in a private folder of its own in the
-    temporary directory (here a fresh one the user can reach, TMPDIR), and work. (The package
-    is copied there: a checkout may be a folder only root can enter.)"""
-    import shutil
-    import tempfile
-
-    tmp = Path(tempfile.mkdtemp(prefix="pipeline-test-nobody-", dir="/tmp"))
-    try:
-        tmp.chmod(0o1777)
-        shutil.copytree(ROOT / "pipeline", tmp / "src" / "pipeline",
-                        ignore=shutil.ignore_patterns("__pycache__"))
-        env = {"PATH": "/usr/bin:/bin", "HOME": "/nonexistent", "TMPDIR": str(tmp),
-               "PYTHONPATH": str(tmp / "src")}
-        probe = _as_nobody(["-c", "import numba, numpy"], env, tmp)
-        if probe.returncode:
-            pytest.skip("this Python or its packages cannot be read by another user here: "
-                        + probe.stderr.strip().splitlines()[-1])
-        code = ("import json; from pipeline.fast import compiled; import numpy as np; "
-                "m = compiled.load(); w = np.zeros(3, np.int64); v = np.zeros(3, bool); "
-                "m['raster'].decode(np.full(3, 7, np.int64), 2, 0, True, w, v); "
-                "print(json.dumps([compiled.cache_dir(), w.tolist()]))")
-        out = _as_nobody(["-c", code], env, tmp)
-        assert out.returncode == 0, out.stderr[-2000:]
-        folder, winners = json.loads(out.stdout.strip().splitlines()[-1])
-        assert folder == str(tmp / "pipeline-explorer-65534" / "numba") and winners == [3, 3, 3]
-        assert list(Path(folder).rglob("*.nbi")), "nothing cached"
-        assert (os.stat(Path(folder).parent).st_mode & 0o777) == 0o700
-        assert not list((tmp / "src").rglob("*.nbi")), "cached next to the source"
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-
-
-def _as_nobody(args, env, cwd):
-    return subprocess.run(["setpriv", "--reuid", "65534", "--regid", "65534", "--clear-groups",
-                           sys.executable, *args], capture_output=True, text=True, env=env,
-                          cwd=cwd, timeout=300)
+@pytest.mark.skipif(os.getuid() == 0, reason="a normal user's case: tests/test_as_user.py runs "
+                    "this test as an unprivileged uid")
+def test_a_normal_user_without_a_home_gets_the_compiled_backend(tmp_path):
+    """Run by a normal user with no home folder: the kernels are cached in a private folder of
+    its own in the temporary directory, never next to the package, and work."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "HOME": "/nonexistent", "TMPDIR": str(tmp)}
+    env.pop("NUMBA_CACHE_DIR", None)
+    env.pop("XDG_CACHE_HOME", None)
+    code = ("import json; from pipeline.fast import compiled; import numpy as np; "
+            "m = compiled.load(); w = np.zeros(3, np.int64); v = np.zeros(3, bool); "
+            "m['raster'].decode(np.full(3, 7, np.int64), 2, 0, True, w, v); "
+            "print(json.dumps([compiled.cache_dir(), w.tolist()]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         cwd=tmp, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    folder, winners = json.loads(out.stdout.strip().splitlines()[-1])
+    assert folder == str(tmp / f"pipeline-explorer-{os.getuid()}" / "numba")
+    assert winners == [3, 3, 3]
+    assert list(Path(folder).rglob("*.nbi")), "nothing cached"
+    assert (os.stat(Path(folder).parent).st_mode & 0o777) == 0o700
+    assert not list(Path(compiled.__file__).parent.rglob("*.nbi")), "cached next to the source"
