@@ -239,3 +239,11 @@ def test_grade_batch_checks_its_folders_before_grading(tmp_path):
         assert run.returncode == 2 and words in run.stderr, run.stderr
         assert not out.exists()
     assert time.monotonic() - t0 < 30          # refused at once: nothing was graded
+
+
+def test_what_a_failing_import_printed_is_in_the_feedback(tmp_path):
+    sub = tmp_path / "shading.py"
+    sub.write_text("print('reading my notes', 7)\nraise RuntimeError('half done')\n")
+    results = grade(sub, "shading", only=["1.1"]).results
+    assert "half done" in results["output"]
+    assert "reading my notes 7" in results["output"]

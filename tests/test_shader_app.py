@@ -389,6 +389,16 @@ def test_print_output_is_shown_escaped_and_bounded(editor):
     assert editor.output.object == ""
 
 
+def test_what_a_failing_load_printed_is_shown_not_the_last_shaders(editor):
+    run(editor, "import numpy as np\n\ndef fragment(s):\n    print('old shader')\n"
+                "    return s.n * 0.5 + 0.5\n")
+    assert "old shader" in editor.output.object
+    run(editor, "print('checking <b>', 42)\nraise ValueError('at the top')\n")
+    assert "at the top" in editor.message.object
+    out = editor.output.object
+    assert "checking &lt;b&gt; 42" in out and "old shader" not in out
+
+
 def test_download_and_open_a_shader_file(editor, state):
     editor.refresh()
     editor.editor.value_input = "# typed, not yet run\n" + GOOD

@@ -330,13 +330,13 @@ class ShaderEditor:
         """(worker thread) Load ``source`` if given and render: returns the outcome for
         ``apply``: (new shader or None, view or None, builtin, error or None, ms, source,
         (story of pixel ``xy`` or None, printed, dropped))."""
-        new = None
+        new = candidate = None
         shader = self.shader
         printed = ("", 0)
         try:
             if source is not None:
-                new = self._make_shader(source).start()
-                shader = new
+                candidate = self._make_shader(source)
+                new = shader = candidate.start()
             if shader is None or mode not in LIT_MODES:
                 return new, None, builtin, None, 0.0, source, (None, "", 0)
             t0 = time.perf_counter()
@@ -353,10 +353,11 @@ class ShaderEditor:
             err = exc
         except Exception as exc:   # the engine's checks (StageError) and anything else
             err = engine_message(exc, shader)
-        if shader is not None:
-            printed = (shader.output, shader.output_dropped)
-        if new is not None:
-            new.close()
+        failed = candidate if candidate is not None else shader  # (its own prints, not the last
+        if failed is not None:                                   # good shader's)
+            printed = (failed.output, failed.output_dropped)
+        if candidate is not None:
+            candidate.close()
         return None, None, builtin, err, 0.0, source, (None,) + printed
 
     def _make_shader(self, source):

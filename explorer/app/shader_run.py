@@ -142,6 +142,7 @@ class SandboxShader:
         self.error: ShaderRunError | None = None
         self.__name__ = "fragment"  # how the engine's messages name the shader
         self._box = None
+        self._printed = ("", 0)     # what a load that failed printed (the box is gone)
         self._sender = SiteSender()
         self._lock = threading.Lock()
 
@@ -178,6 +179,7 @@ class SandboxShader:
         from explorer.sandbox import SandboxCrashed, SandboxTimeout, UserCodeError
 
         if isinstance(exc, UserCodeError):
+            self._printed = (exc.output, exc.output_dropped)   # what it printed before failing
             return self._fail(_user_message(exc, self.filename), _lineno(exc))
         if isinstance(exc, SandboxTimeout):
             return self._fail(f"loading {self.filename} took longer than {LOAD_SECONDS:g} s and "
@@ -189,15 +191,16 @@ class SandboxShader:
 
     @property
     def output(self) -> str:
-        """What the shader printed (bounded by the sandbox), "" before it started."""
+        """What the shader printed (bounded by the sandbox): while loading if that failed, ""
+        before it started."""
         box = self._box
-        return box.output if box is not None else ""
+        return box.output if box is not None else self._printed[0]
 
     @property
     def output_dropped(self) -> int:
         """Bytes the shader printed beyond what the sandbox keeps (0 before it started)."""
         box = self._box
-        return box.output_dropped if box is not None else 0
+        return box.output_dropped if box is not None else self._printed[1]
 
     def close(self):
         with self._lock:

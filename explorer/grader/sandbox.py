@@ -134,6 +134,7 @@ class StudentCode:
         if isinstance(e, UserCodeError):
             self.import_error = {"kind": "import", "message": e.message, "lineno": e.lineno,
                                  "traceback": e.traceback_text, "exc_type": e.exc_type}
+            self._final_output = (e.output, e.output_dropped)   # printed before it failed
         elif isinstance(e, SandboxTimeout):
             self.import_error = {"kind": "timeout", "message": "importing your file did not "
                                  f"finish within {limits.import_seconds:g} s (a loop at the "

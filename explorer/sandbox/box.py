@@ -311,7 +311,9 @@ class Sandbox:
         header, value = self._exchange(body, left, "import")
         if not header.get("ok"):
             self.stop()
-            raise self._user_error(header)
+            err = self._user_error(header)
+            err.output, err.output_dropped = self.output, self.output_dropped
+            raise err
         self._child.cpu_before = self._child.cpu_seconds()
         self.names = tuple(v for v in (value or []) if isinstance(v, str))
 

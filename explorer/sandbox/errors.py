@@ -19,7 +19,9 @@ class UserCodeError(SandboxError):
     user's file where it was raised (None if not in it); ``traceback_text``: the user's frames
     only; ``exc_type``: the exception's class name; ``phase``: "import" or "call" (or
     "missing": the function is not defined); ``exit_code``: for SystemExit, its code (str);
-    ``bases``: the names of the exception's classes (MRO), e.g. to tell a MemoryError."""
+    ``bases``: the names of the exception's classes (MRO), e.g. to tell a MemoryError;
+    ``output`` / ``output_dropped``: what the code printed before an import failed (bounded as
+    ``Sandbox.output``; the box is gone, so this is the only place it is kept), else ""."""
 
     def __init__(self, message, lineno=None, traceback_text="", exc_type="Exception",
                  phase="call", exit_code=None, bases=()):
@@ -27,6 +29,7 @@ class UserCodeError(SandboxError):
         self.message, self.lineno, self.traceback_text = message, lineno, traceback_text
         self.exc_type, self.phase, self.exit_code = exc_type, phase, exit_code
         self.bases = tuple(bases)
+        self.output, self.output_dropped = "", 0
 
     def __str__(self):
         where = f" (line {self.lineno})" if self.lineno else ""
