@@ -41,6 +41,8 @@ CONVENTIONS = ("textbook", "vtk")
 BACKENDS = ("auto", "numpy", "compiled")
 #: The environment variable that chooses the backend when ``render`` is not told.
 BACKEND_ENV = "PIPELINE_BACKEND"
+#: ... and the compiled kernels' threads (``render(..., threads=)``), default 1.
+THREADS_ENV = "PIPELINE_THREADS"
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,7 @@ class Options:
     vertex_shader: object
     backend: str = "numpy"   # "numpy" | "compiled": the fast stand-ins that run
     forced: bool = False     # the backend was asked for by name (no fallback to NumPy)
+    threads: int = 1         # threads of the compiled rasterizer and interpolation
 
     @property
     def z_test(self) -> bool:
@@ -85,7 +88,7 @@ class Options:
                     two_sided=self.two_sided, precision=self.precision, unlit=self.unlit,
                     flat_per_pixel=self.vtk, local_viewer=self.vtk,
                     shader=_name(self.shader), vertex_shader=_name(self.vertex_shader),
-                    backend=self.backend)
+                    backend=self.backend, threads=self.threads)
 
 
 def _name(fn):
@@ -130,9 +133,23 @@ def choose_backend(backend=None) -> tuple[str, bool]:
     return "numpy", False
 
 
+def choose_threads(threads=None) -> int:
+    """``render``'s ``threads``: None reads ``$PIPELINE_THREADS`` (default 1); 1..64."""
+    source = "threads"
+    if threads is None:
+        threads, source = os.environ.get(THREADS_ENV) or 1, f"${THREADS_ENV}"
+    try:
+        n = int(threads)
+    except (TypeError, ValueError):
+        n = 0
+    if isinstance(threads, bool) or str(n) != str(threads).strip() or not 1 <= n <= 64:
+        raise ValueError(f"{source} must be a whole number of threads in 1..64, got {threads!r}")
+    return n
+
+
 def options(scene, camera, mode, size, specular, conventions, tie_rule, cull_backfaces,
             two_sided, precision, unlit, overrides, shader, vertex_shader=None,
-            backend=None) -> Options:
+            backend=None, threads=None) -> Options:
     """Validate ``render``'s arguments (a one-line ValueError naming the problem)."""
     _choose("mode", mode, MODES)
     _choose("conventions", conventions, CONVENTIONS)
@@ -173,17 +190,20 @@ def options(scene, camera, mode, size, specular, conventions, tie_rule, cull_bac
         tuple(sorted(k for k in stages.RASTER_STAGES if k in given)),
         any(k in given for k in stages.SHADING_STAGES),
         "perspective_barycentrics" in given, (SITES_VTK if vtk else SITES).get(mode), shader,
-        vertex_shader, backend, forced)
+        vertex_shader, backend, forced, choose_threads(threads))
 
 
 # -- the dispatcher: core or fast, per stage -------------------------------------------------------
-def fast(o: Options, ran: dict, stage: str, module: str, numpy_fn, *args, **kwargs):
+def fast(o: Options, ran: dict, stage: str, module: str, numpy_fn, *args, threaded=False,
+         **kwargs):
     """The fast stand-in of ``stage``: ``pipeline.fast.compiled.<module>``'s function of the
     same name as ``numpy_fn`` when the compiled backend runs (if compiling it fails: NumPy from
     now on, warned once — or a RuntimeError when "compiled" was asked for by name), else
-    ``numpy_fn``. ``ran[stage]`` says which ran."""
+    ``numpy_fn``. ``ran[stage]`` says which ran. ``threaded``: the compiled function takes
+    ``threads`` (the NumPy one runs in one thread)."""
     if o.backend == "compiled":
-        out = compiled.run(module, numpy_fn.__name__, *args, **kwargs)
+        more = {"threads": o.threads} if threaded and o.threads > 1 else {}
+        out = compiled.run(module, numpy_fn.__name__, *args, **kwargs, **more)
         if out is not compiled.FAILED:
             ran[stage] = "compiled"
             return out
@@ -203,7 +223,7 @@ def rasterize_depth(vert, clip_out, proj, o: Options, ran: dict):
                                o.fns["edge_function"], o.fns["owns_edge"])
         return run_depth(raster, o.size, o.z_test, o.fns["depth_test"])
     return fast(o, ran, "rasterize", "raster", rasterize_and_resolve, vert, clip_out, proj,
-                o.size, o.tie_rule, o.z_test, o.cull, o.vtk)
+                o.size, o.tie_rule, o.z_test, o.cull, o.vtk, threaded=True)
 
 
 def interpolate(raster, vert, proj, camera, o: Options, ran: dict):
@@ -215,7 +235,7 @@ def interpolate(raster, vert, proj, camera, o: Options, ran: dict):
     # shading stages, which get world positions and the scene's lights as documented
     origin = np.asarray(camera.eye, dtype=np.float64) if o.relative else None
     return fast(o, ran, "interpolate", "interpolate", fast_interpolate, raster, vert, proj,
-                o.size, o.dtype, weights=o.mode == "gouraud", origin=origin)
+                o.size, o.dtype, weights=o.mode == "gouraud", origin=origin, threaded=True)
 
 
 def lighting(g, vert, lights, camera, o: Options, ran: dict):
@@ -262,8 +282,8 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
            specular: str | None = None, conventions: str = "textbook", tie_rule: str | None = None,
            cull_backfaces: bool = False, two_sided: bool | None = None,
            precision: str = "float64", unlit: str = "material", overrides: dict | None = None,
-           cache: bool = True, shader=None, vertex_shader=None, backend: str | None = None
-           ) -> Frame:
+           cache: bool = True, shader=None, vertex_shader=None, backend: str | None = None,
+           threads: int | None = None) -> Frame:
     """Render ``scene`` through ``camera``; returns a Frame holding every buffer.
 
     - ``mode``: ``minimal`` (no z test, last drawn wins, unlit) | ``zbuffer`` (nearest wins,
@@ -299,9 +319,13 @@ def render(scene: Scene, camera: Camera, mode: str = "phong", size=(256, 256), *
       reads the environment variable ``PIPELINE_BACKEND``, else ``auto``. Substituted stages
       (``overrides``) run the readable core whatever the backend. Each stage record says which
       implementation ran (``StageRecord.backend``: core, numpy or compiled).
+    - ``threads``: threads of the compiled rasterizer and interpolation (1..64; the same pixels
+      with any number); None (default) reads ``PIPELINE_THREADS``, else 1. Two win on an idle
+      2-core machine and lose on a busy one (a class's server spends its cores on sessions):
+      ``docs/performance.md``. The NumPy path runs in one thread.
     """
     o = options(scene, camera, mode, size, specular, conventions, tie_rule, cull_backfaces,
-                two_sided, precision, unlit, overrides, shader, vertex_shader, backend)
+                two_sided, precision, unlit, overrides, shader, vertex_shader, backend, threads)
     store = scene_cache(scene) if cache else StageCache()
     meshes, lights = list(scene.meshes), tuple(scene.lights)
     materials, Ia = tuple(m.material for m in meshes), tuple(scene.ambient)

@@ -109,12 +109,13 @@ def shader(s):
        specular=st.sampled_from([None, "blinn", "phong"]), cull=st.booleans(),
        two_sided=st.sampled_from([None, True, False]), unlit=st.sampled_from(["material", "face"]),
        extra=st.sampled_from(["none", "none", "none", "shader", "raster", "bary"]),
-       size=st.sampled_from([(24, 18), (40, 30), (17, 33)]))
+       size=st.sampled_from([(24, 18), (40, 30), (17, 33)]), threads=st.sampled_from([1, 2, 3]))
 def test_random_scenes_are_the_same_with_each_backend(scene, cam, mode, precision, conventions,
                                                       tie_rule, specular, cull, two_sided,
-                                                      unlit, extra, size):
+                                                      unlit, extra, size, threads):
     opts = dict(precision=precision, conventions=conventions, tie_rule=tie_rule,
-                specular=specular, cull_backfaces=cull, two_sided=two_sided, unlit=unlit)
+                specular=specular, cull_backfaces=cull, two_sided=two_sided, unlit=unlit,
+                threads=threads)      # (the compiled kernels' threads; NumPy runs in one)
     if extra == "shader" and mode not in ("minimal", "zbuffer"):
         opts["shader"] = shader
     elif extra == "raster":
@@ -149,6 +150,31 @@ def test_catalog_is_the_same_with_each_backend(name):
             assert_same(a, b, f"{name} {view} {mode} {opts}")
             if view == "near-clip" and mode == "phong" and name in SOLIDS:
                 assert a.stage("clip").counts["clipped"] > 0, "the near plane cuts nothing"
+
+
+def test_threads_draw_the_same_pixels_and_are_checked(monkeypatch):
+    """Two and three threads (bands of rows, shares of the pixels) give the NumPy frame bit for
+    bit; ``threads`` and $PIPELINE_THREADS are whole numbers in 1..64."""
+    for name in ("sphere", "overlap", "cube-60"):
+        scene, cam = build_scene(name)
+        for mode, opts in (("phong", {}), ("gouraud", dict(precision="float32",
+                                                           conventions="vtk")),
+                           ("minimal", dict(unlit="face"))):
+            a = render(scene, cam, mode, (97, 61), cache=False, backend="numpy", **opts)
+            for n in (2, 3):
+                b = render(scene, cam, mode, (97, 61), cache=False, backend="compiled",
+                           threads=n, **opts)
+                assert b.options["threads"] == n
+                assert_same(a, b, f"{name} {mode} {n} threads")
+    scene, cam = build_scene("quad")
+    monkeypatch.setenv("PIPELINE_THREADS", "2")
+    assert render(scene, cam, "phong", (16, 16), cache=False).options["threads"] == 2
+    for bad in (0, 65, 2.5, "2.5", True, "two"):
+        with pytest.raises(ValueError, match="threads must be a whole number"):
+            render(scene, cam, "phong", (16, 16), threads=bad)
+    monkeypatch.setenv("PIPELINE_THREADS", "many")
+    with pytest.raises(ValueError, match=r"\$PIPELINE_THREADS must be"):
+        render(scene, cam, "phong", (16, 16))
 
 
 def test_tiny_triangles_and_a_big_frame_are_the_same():

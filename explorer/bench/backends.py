@@ -12,7 +12,7 @@ round-robin with a PyVista frame of the same scene (mesh uploaded once, ``render
   including the colour image (``frame.color``), each backend, against the PyVista frame;
 - ``threads``: the compiled rasterize + depth + interpolation stages in one thread against
   two (bands of rows, halves of the pixels; the kernels release the GIL), interleaved — the
-  A/B that decides whether the engine uses threads (it does not: ``pipeline/fast/compiled``);
+  A/B behind ``render(..., threads=)``'s default of one (two win only on an idle machine);
 - ``first_frame``: a fresh Python process rendering the headline frame, with the kernels'
   disk cache empty (what the first user meets without ``sh scripts/setup.sh``'s warm-up:
   numba compiles the kernels) and warm (after it, or any earlier run): the first ``render``
@@ -42,7 +42,7 @@ PRESETS = {
     "smoke": dict(tess=8, size=(64, 64), big_tess=8, big_size=(64, 48), repeats=2,
                   big_repeats=1, cold=False),
     "quick": dict(tess=112, size=(512, 512), big_tess=354, big_size=(1024, 768), repeats=15,
-                  big_repeats=5, cold=True),
+                  big_repeats=9, cold=True),
     "full": dict(tess=112, size=(512, 512), big_tess=354, big_size=(1024, 768), repeats=31,
                  big_repeats=9, cold=True),
 }
@@ -63,10 +63,11 @@ def _pyvista(make, scene, cam, size, log):
         return None
 
 
-def _frame_fn(scene, cam, size, specular, backend, precision):
+def _frame_fn(scene, cam, size, specular, backend, precision, threads=1):
     def frame():
         return render(scene, cam, "phong", size, cache=False, conventions="vtk",
-                      specular=specular, precision=precision, backend=backend).rgb8()
+                      specular=specular, precision=precision, backend=backend,
+                      threads=threads).rgb8()
     return frame
 
 
@@ -84,10 +85,13 @@ def _ratios(ms: dict, peer: str = "pyvista") -> dict:
 
 
 def frames(scene, cam, size, specular, repeats, precisions, log, pyvista=None) -> dict:
-    """Full frames of each backend (and precision) and PyVista's (``pyvista``: see
-    ``_pyvista``), interleaved."""
+    """Full frames of each backend (and precision; the compiled one also in two threads,
+    ``render(..., threads=2)``, as PyVista's llvmpipe uses both cores) and PyVista's
+    (``pyvista``: see ``_pyvista``), interleaved."""
     fns = {f"{b} {p}": _frame_fn(scene, cam, size, specular, b, p)
            for b in BACKENDS for p in precisions}
+    fns.update({f"compiled 2 threads {p}": _frame_fn(scene, cam, size, specular, "compiled", p, 2)
+                for p in precisions})
     pv = _pyvista(pyvista, scene, cam, size, log)
     if pv is not None:
         fns["pyvista"] = pv.frame

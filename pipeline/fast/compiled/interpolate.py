@@ -105,7 +105,7 @@ def interpolate_pixels(pix, face, skip, faces_cm, attr, width, height, one, tiny
 
 def _arrays(raster, vert, proj, size, pix, face, dtype, surface, weights, origin, threads=1):
     """(position, normal, weights) (3, P) of ``interpolate``, as ``fast.interpolate``'s;
-    ``threads`` > 1 splits the pixels between that many threads (for the benchmark's A/B)."""
+    ``threads`` > 1 splits the pixels between that many threads (``render(..., threads=)``)."""
     width, height = size
     n = len(pix)
     position = np.empty((3, n if surface else 0), dtype)
@@ -138,7 +138,7 @@ def _arrays(raster, vert, proj, size, pix, face, dtype, surface, weights, origin
 def interpolate(raster, vert, proj, size, dtype=np.float64, weights=True,
                 origin=None, threads=1) -> GBuffer:
     """``pipeline.fast.interpolate.interpolate``, compiled (see the module docstring);
-    ``threads``: see ``_arrays`` (1: the engine's)."""
+    ``threads``: see ``_arrays`` (``render``'s, default 1)."""
     dtype = np.dtype(dtype).type
     n = raster.counts["covered_pixels"]
     pix = np.empty(n, dtype=np.int64)

@@ -248,9 +248,8 @@ def _triangle_sets(vert, clip_out, proj, size):
 def _draw(sets, size, tie_rule, cull, mode, key_bits, flip, scale, buf, flags, threads=1):
     """``set_up_and_draw`` over the triangle sets: (kept triangles, fragments). With
     ``threads`` > 1, that many threads draw bands of rows side by side (every one sets up every
-    triangle and writes the same flags; each writes only its rows of ``buf``) — for the
-    benchmark's A/B of threads against one (``explorer.bench.backends``): the engine draws in
-    one thread."""
+    triangle and writes the same flags; each writes only its rows of ``buf``): ``render(...,
+    threads=)``, default one (``explorer.bench.backends`` measures one against two)."""
     width, height = size
     edges = np.linspace(0, height, threads + 1).astype(int)
     kept = frags = 0
@@ -282,7 +281,7 @@ def rasterize_and_resolve(vert, clip_out, proj, size, tie_rule, z_test, cull,
                           later_wins_ties=False, threads=1) -> DepthOut:
     """Stages 4 and 5: the same ``DepthOut`` as ``pipeline.fast.raster.rasterize_and_resolve``
     (see the module docstring), the coverage counted when first read (``count_coverage``).
-    ``threads``: see ``_draw`` (1: the engine's)."""
+    ``threads``: see ``_draw`` (``render``'s, default 1)."""
     t0 = time.perf_counter()
     width, height = size
     nf = len(vert.faces)
