@@ -104,24 +104,33 @@ def _tree_rss(root: int) -> int:
     return total
 
 
+#: The engine's backends measured for memory: NumPy is what the Gradescope image runs (its
+#: [grader] extra has no numba), the compiled one what a machine with the full set-up runs.
+MEMORY_BACKENDS = ("numpy", "compiled")
+
+
 def peak_memory(root: Path) -> list[dict]:
-    """Peak resident memory of ``explorer grade`` (grader + sandbox, sampled every 10 ms)."""
+    """Peak resident memory of ``explorer grade`` (grader + sandbox, sampled every 10 ms), with
+    each backend of the engine (``MEMORY_BACKENDS``)."""
+    import os
     import subprocess
     import sys
 
     rows = []
-    for assignment, name, mb in MEMORY_CASES:
-        with tempfile.TemporaryDirectory() as tmp:
-            proc = subprocess.Popen(
-                [sys.executable, "-m", "explorer.cli", "grade", str(root / name),
-                 "--assignment", assignment, "--out", str(Path(tmp) / "results.json"),
-                 "--memory-mb", str(mb)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            peak = 0
-            while proc.poll() is None:
-                peak = max(peak, _tree_rss(proc.pid))
-                time.sleep(0.01)
-        rows.append({"assignment": assignment, "submission": name, "memory_mb": mb,
-                     "peak_mb": peak / 2 ** 20})
+    for backend in MEMORY_BACKENDS:
+        for assignment, name, mb in MEMORY_CASES:
+            with tempfile.TemporaryDirectory() as tmp:
+                proc = subprocess.Popen(
+                    [sys.executable, "-m", "explorer.cli", "grade", str(root / name),
+                     "--assignment", assignment, "--out", str(Path(tmp) / "results.json"),
+                     "--memory-mb", str(mb)], stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL, env={**os.environ, "PIPELINE_BACKEND": backend})
+                peak = 0
+                while proc.poll() is None:
+                    peak = max(peak, _tree_rss(proc.pid))
+                    time.sleep(0.01)
+            rows.append({"assignment": assignment, "submission": name, "memory_mb": mb,
+                         "backend": backend, "peak_mb": peak / 2 ** 20})
     return rows
 
 
@@ -159,13 +168,20 @@ def memory_markdown(mem) -> list[str]:
     lines = ["", "## Peak memory of one grading (for Gradescope's memory setting)", "",
              "`explorer grade` as a subprocess; the resident memory of its whole process tree "
              "(the grader and the sandboxed child) sampled every 10 ms. `--memory-mb` is the "
-             "child's address-space limit (run_autograder passes 512).", "",
-             "| assignment | submission | --memory-mb | peak MB |", "|---|---|---|---|"]
+             "child's address-space limit (run_autograder passes 512). The engine's backend: "
+             "`numpy` is what the Gradescope image runs (its `[grader]` extra has no numba), "
+             "`compiled` a machine with the full set-up (numba and its LLVM add ~120 MB to the "
+             "grader's process).", "",
+             "| assignment | submission | --memory-mb | backend | peak MB |",
+             "|---|---|---|---|---|"]
     lines += [f"| {m['assignment']} | {m['submission']} | {m['memory_mb']} | "
-              f"{m['peak_mb']:.0f} |" for m in mem]
-    worst = max(m["peak_mb"] for m in mem if m["memory_mb"] == 512)
-    lines += ["", f"With run_autograder's 512 MB limit the largest peak is **{worst:.0f} MB**: "
-                  f"Gradescope's default container memory (768 MB) holds it."]
+              f"{m.get('backend', '')} | {m['peak_mb']:.0f} |" for m in mem]
+    image = [m["peak_mb"] for m in mem if m["memory_mb"] == 512
+             and m.get("backend", "numpy") == "numpy"]
+    worst = max(image or [m["peak_mb"] for m in mem])
+    lines += ["", f"With run_autograder's 512 MB limit the largest peak of the Gradescope "
+                  f"image's grader is **{worst:.0f} MB**: Gradescope's default container memory "
+                  f"(768 MB) holds it."]
     return lines
 
 
