@@ -85,7 +85,7 @@ def offline_guard(page, local=("http://127.0.0.1", "http://localhost", "data:", 
 
 def wait_until(page, cond, timeout: float = 30.0):
     """Poll ``cond()`` (exceptions count as not yet) every 50 ms of the page's clock until it is
-    true; RuntimeError after ``timeout`` seconds."""
+    true; AssertionError (the test fails) after ``timeout`` seconds."""
     t0 = time.time()
     while time.time() - t0 < timeout:
         try:
@@ -94,7 +94,7 @@ def wait_until(page, cond, timeout: float = 30.0):
         except Exception:
             pass
         page.wait_for_timeout(50)
-    raise RuntimeError("timed out waiting for the page")
+    raise AssertionError("timed out waiting for the page")
 
 
 def largest_blank(png: bytes, region=None, cell: int = 8, background=(255, 255, 255)):

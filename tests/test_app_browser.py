@@ -10,12 +10,11 @@ import base64
 import io
 import json
 import os
-import time
 
 import numpy as np
 import pytest
 
-from browser_harness import CHROMIUM
+from browser_harness import CHROMIUM, offline_guard, wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -32,24 +31,8 @@ class Page:
         self.url = url
         self.context = browser.new_context(viewport={"width": width, "height": height},
                                            accept_downloads=True)
-        self.errors, self.external = [], []
         self.page = self.context.new_page()
-        self.page.route("**/*", self._route)
-        self.page.on("console", lambda m: self.errors.append(f"console {m.type}: {m.text}")
-                     if m.type == "error" else None)
-        self.page.on("pageerror", lambda e: self.errors.append(f"page error: {e}"))
-        self.page.on("requestfailed", lambda r: self.errors.append(
-            f"request failed: {r.url} {r.failure}"))
-        self.page.on("websocket", lambda ws: None if ws.url.startswith("ws://127.0.0.1")
-                     else self.external.append(ws.url))
-
-    def _route(self, route):
-        u = route.request.url
-        if u.startswith(("http://127.0.0.1", "http://localhost", "data:", "blob:")):
-            route.continue_()
-        else:
-            self.external.append(u)
-            route.abort()
+        self.errors, self.external = offline_guard(self.page)
 
     def open(self, lesson, query=""):
         self.page.goto(f"{self.url}?lesson={lesson}{query}")
@@ -71,15 +54,7 @@ class Page:
             label=lesson_label(load_lesson(name)))
 
     def wait(self, cond, timeout=20.0):
-        t0 = time.time()
-        while time.time() - t0 < timeout:
-            try:
-                if cond():
-                    return
-            except Exception:
-                pass
-            self.page.wait_for_timeout(50)
-        raise AssertionError("timed out waiting for the page")
+        wait_until(self.page, cond, timeout)
 
     def status(self):
         el = self.page.locator(".pe-status-line")

@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from browser_harness import CHROMIUM
+from browser_harness import CHROMIUM, offline_guard, wait_until
 
 pytestmark = pytest.mark.browser
 LESSON = "14-programmable-shading"
@@ -46,34 +46,13 @@ LOOP = "def fragment(s):\n    while True:\n        pass\n"
 class ShaderPage:
     def __init__(self, browser, url):
         self.context = browser.new_context(viewport={"width": 1280, "height": 800})
-        self.errors, self.external = [], []
         self.page = self.context.new_page()
-        self.page.route("**/*", self._route)
-        self.page.on("console", lambda m: self.errors.append(f"console: {m.text}")
-                     if m.type == "error" else None)
-        self.page.on("pageerror", lambda e: self.errors.append(f"page error: {e}"))
-        self.page.on("requestfailed", lambda r: self.errors.append(f"failed: {r.url}"))
+        self.errors, self.external = offline_guard(self.page)
         self.page.goto(f"{url}?lesson={LESSON}")
         self.wait(lambda: self.version() >= 1, 60)
 
-    def _route(self, route):
-        u = route.request.url
-        if u.startswith(("http://127.0.0.1", "http://localhost", "data:", "blob:")):
-            route.continue_()
-        else:
-            self.external.append(u)
-            route.abort()
-
     def wait(self, cond, timeout=20.0):
-        t0 = time.time()
-        while time.time() - t0 < timeout:
-            try:
-                if cond():
-                    return
-            except Exception:
-                pass
-            self.page.wait_for_timeout(50)
-        raise AssertionError("timed out waiting for the page")
+        wait_until(self.page, cond, timeout)
 
     def status(self, key):
         return self.page.locator(".pe-shader-status-line").get_attribute(f"data-{key}")
