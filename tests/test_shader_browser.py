@@ -52,7 +52,11 @@ class ShaderPage:
         self.wait(lambda: self.version() >= 1, 60)
 
     def wait(self, cond, timeout=20.0):
-        wait_until(self.page, cond, timeout)
+        try:
+            wait_until(self.page, cond, timeout)
+        except AssertionError:   # say what the page shows (an error, a server problem)
+            raise AssertionError(f"timed out waiting for the page; it says: {self.message()!r}; "
+                                 f"errors: {self.errors}") from None
 
     def status(self, key):
         return self.page.locator(".pe-shader-status-line").get_attribute(f"data-{key}")
